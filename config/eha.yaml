@@ -1,0 +1,49 @@
+# EHA virtual actuator: ROS 2 params file, one section per node. SI units throughout.
+# The plant values start from the reconstructed Table 1 (shared/design/parameters.md);
+# every deviation from it says why on its line.
+eha_plant:
+  ros__parameters:
+    # Motor, eq. (1); current protection of Fig. 2
+    supply_voltage: 270.0            # V, paper
+    winding_resistance: 0.4          # ohm
+    winding_inductance: 1.5e-3       # H
+    back_emf_constant: 0.215         # V s/rad, 270 V at 12000 r/min
+    torque_constant: 0.215           # N m/A, = K_c in SI
+    rotor_inertia: 1.3e-3            # kg m^2
+    motor_viscous_friction: 2.0e-3   # N m s/rad
+    current_limit: 60.0              # A
+    # Pump, eqs. (2)-(3)
+    pump_displacement: 2.0e-7        # m^3/rad
+    pump_internal_leakage: 1.0e-13   # m^3/(s Pa)
+    pump_external_leakage: 5.0e-14   # m^3/(s Pa)
+    # Refeeding circuit and accumulator, eqs. (4)-(5)
+    refeeding: true
+    accumulator_initial_pressure: 1.0e6    # Pa
+    accumulator_initial_gas_volume: 2.0e-4 # m^3
+    polytropic_exponent: 1.4
+    check_valve_pressure: [0.0, 2.0e4, 1.0e5, 5.0e5]   # Pa, P_ac - P_line
+    check_valve_flow: [0.0, 0.0, 2.5e-4, 6.0e-4]       # m^3/s; 0.02 MPa cracking
+    # Hydraulic jack, eqs. (6)-(8)
+    piston_area: 1.0e-3              # m^2
+    stroke: 0.1                      # m
+    chamber1_volume: 1.0e-4          # m^3
+    chamber2_volume: 1.0e-4          # m^3
+    bulk_modulus: 7.0e8              # Pa
+    jack_internal_leakage: 1.0e-14   # m^3/(s Pa)
+    moving_mass: 20.0                # kg
+    # Friction, eqs. (9)-(10)
+    friction_model: stribeck_tanh
+    coulomb_friction: 300.0          # N
+    static_friction: 600.0           # N
+    viscous_friction: 2000.0         # N s/m
+    stribeck_velocity: 1.0e-3        # m/s, alpha, in the paper's range
+    # beta leaves the paper's 0.001-0.01 m/s range on purpose: inside it tanh acts as a
+    # viscous damper of F_s/beta below ~1 mm/s and the 0.075 mm/s ramp creeps smoothly,
+    # so the stick-slip of Fig. 17 cannot appear. 1e-5 m/s restores it.
+    tanh_velocity: 1.0e-5            # m/s, beta
+    stick_velocity: 1.0e-6           # m/s, Karnopp stick band of eq. (9) (not in the paper)
+    # Physical limits the paper leaves out (not in Table 1)
+    vapour_pressure: 3.0e3           # Pa, absolute
+    cavitation_pressure: 1.0e5       # Pa; below it the oil's bulk modulus falls to 0 at vapour pressure
+    end_stop_stiffness: 1.0e8        # N/m
+    end_stop_damping: 5.0e4          # N s/m, about 0.6 of critical with the moving mass

@@ -1,0 +1,114 @@
+"""Discrete position controllers: a PID and the gain-variable PID of the paper (eq. 11).
+
+Pure Python, no ROS: the controller node and the headless loop call the same `update`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, replace
+from typing import Any
+
+MODES = ("fixed", "gain_variable")
+TERMS = frozenset("pid")
+
+
+class GainError(ValueError):
+    """A controller setting that cannot be used."""
+
+
+@dataclass(frozen=True)
+class PidConfig:
+    """Controller settings (SI: error in m, output in V).
+
+    mode: `fixed` PID, or `gain_variable`, where the terms named in `scaled_terms` are
+    multiplied by K_v = 1 + K_1 exp(-T |xdot|) (eq. 11, K_1 = gain_k1, T = gain_t).
+    """
+
+    mode: str
+    kp: float  # V/m
+    ki: float  # V/(m s)
+    kd: float  # V s/m
+    derivative_filter_time: float  # s, first-order filter on the derivative
+    output_limit: float  # V, |u| <= output_limit
+    gain_k1: float  # -, K_1 of eq. (11)
+    gain_t: float  # s/m, T of eq. (11)
+    scaled_terms: str  # letters of the terms K_v multiplies: any of "p", "i", "d"
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise GainError(f"mode={self.mode!r}: must be one of {MODES}")
+        for key in ("kp", "ki", "kd", "derivative_filter_time", "gain_k1", "gain_t"):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise GainError(f"{key}={v!r}: must be a finite number >= 0")
+        if not (math.isfinite(self.output_limit) and self.output_limit > 0):
+            raise GainError(f"output_limit={self.output_limit!r}: must be a finite number > 0 V")
+        if not self.scaled_terms or not set(self.scaled_terms) <= TERMS:
+            raise GainError(f"scaled_terms={self.scaled_terms!r}: must be letters from 'pid'")
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> PidConfig:
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise GainError(f"unknown controller key(s) {unknown}; allowed keys: {sorted(known)}")
+        missing = sorted(known - set(values))
+        if missing:
+            raise GainError(f"missing controller key(s) {missing}")
+        return cls(**values)
+
+    def with_(self, **changes: Any) -> PidConfig:
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def gain_factor(velocity: float, k1: float, t: float) -> float:
+    """K_v = 1 + K_1 exp(-T |xdot|), eq. (11): large near standstill, 1 at speed."""
+    return 1.0 + k1 * math.exp(-t * abs(velocity))
+
+
+class PositionController:
+    """PID on position with output limit, anti-windup and a filtered derivative.
+
+    - P and I act on the error; D acts on the measured position (no kick on setpoint steps),
+      through a first-order filter (backward Euler) of time constant derivative_filter_time.
+    - Anti-windup by clamping: the integral does not grow while the output is saturated in
+      the direction the error pushes.
+    - In `gain_variable` mode K_v (eq. 11) scales the chosen terms. Scaling the integral is
+      done on its increments, so changing K_v never makes the output jump.
+    """
+
+    def __init__(self, config: PidConfig) -> None:
+        self.config = config
+        self.reset()
+
+    def reset(self) -> None:
+        self._integral = 0.0
+        self._deriv = 0.0
+        self._last_meas: float | None = None
+        self.kv = 1.0
+
+    def update(self, setpoint: float, position: float, velocity: float, dt: float) -> float:
+        """Voltage command for this tick; dt in s (a non-positive dt holds the integral)."""
+        c = self.config
+        kv = gain_factor(velocity, c.gain_k1, c.gain_t) if c.mode == "gain_variable" else 1.0
+        self.kv = kv
+        sp, si, sd = ((kv if t in c.scaled_terms else 1.0) for t in "pid")
+        error = setpoint - position
+        if self._last_meas is not None and dt > 0:
+            raw = -(position - self._last_meas) / dt
+            self._deriv = (c.derivative_filter_time * self._deriv + dt * raw) / (
+                c.derivative_filter_time + dt)
+        self._last_meas = position
+        p_term = sp * c.kp * error
+        d_term = sd * c.kd * self._deriv
+        if dt > 0:
+            candidate = self._integral + si * c.ki * error * dt
+            u = p_term + candidate + d_term
+            if abs(u) <= c.output_limit or (u > 0) != (error > 0):
+                self._integral = candidate
+        u = p_term + self._integral + d_term
+        return min(max(u, -c.output_limit), c.output_limit)

@@ -1,0 +1,1 @@
+"""The topic contract of the EHA nodes (names, types, units, QoS, conversions)."""
