@@ -22,7 +22,11 @@ eha_plant:
     accumulator_initial_gas_volume: 2.0e-4 # m^3
     polytropic_exponent: 1.4
     check_valve_pressure: [0.0, 2.0e4, 1.0e5, 5.0e5]   # Pa, P_ac - P_line
-    check_valve_flow: [0.0, 0.0, 2.5e-4, 6.0e-4]       # m^3/s; 0.02 MPa cracking
+    # m^3/s, 0.02 MPa cracking. 3x the reconstructed table (2.5e-4 at 1e5, 6.0e-4 at 5e5):
+    # the 10 kN load step drives the piston at up to ~0.7 m/s (7e-4 m^3/s, more than the
+    # pump's 2.5e-4), and the smaller valve cannot refill the expanding chamber, which then
+    # falls to vapour pressure for ~2 ms. With this one the low side stays above 0.85 MPa.
+    check_valve_flow: [0.0, 0.0, 7.5e-4, 1.8e-3]
     # Hydraulic jack, eqs. (6)-(8)
     piston_area: 1.0e-3              # m^2
     stroke: 0.1                      # m
@@ -47,3 +51,21 @@ eha_plant:
     cavitation_pressure: 1.0e5       # Pa; below it the oil's bulk modulus falls to 0 at vapour pressure
     end_stop_stiffness: 1.0e8        # N/m
     end_stop_damping: 5.0e4          # N s/m, about 0.6 of critical with the moving mass
+
+eha_controller:
+  ros__parameters:
+    # Position PID of the step-and-load scenario (Fig. 14); the scenarios in
+    # config/scenarios.yaml override gains where the paper's test differs.
+    mode: fixed                      # fixed | gain_variable
+    kp: 40000.0                      # V/m
+    ki: 20000.0                      # V/(m s)
+    kd: 600.0                        # V s/m
+    derivative_filter_time: 2.0e-3   # s
+    output_limit: 270.0              # V, the supply voltage
+    # Gain-variable PID, eq. (11): K_v = 1 + gain_k1 exp(-gain_t |xdot|) multiplies the
+    # proportional term only (scaled_terms: p). Near standstill the larger P gain builds the
+    # breakaway force from a smaller position error; at speed K_v -> 1 so the loop keeps the
+    # stability margins of the base gains. Scaling I or D as well gave no further gain.
+    gain_k1: 9.0                     # -, K_v = 10 at standstill
+    gain_t: 1000.0                   # s/m, K_v - 1 halves at 0.7 mm/s
+    scaled_terms: p

@@ -1,0 +1,62 @@
+# The paper's results as headless closed-loop scenarios (`eha scenario NAME`).
+# Each scenario: a setpoint and a load profile (eha_sim/profiles.py), a control period, and
+# runs that differ only in what they override: `model` (nonlinear | linear), `plant` (keys of
+# eha_plant in eha.yaml) and `controller` (keys of eha_controller). `metrics` holds the
+# settings of the scenario's measures. SI units.
+step_load:
+  figure: Fig. 14
+  title: Position response to a 10 mm step with a 10 kN load at 2.5 s
+  kind: step_load
+  duration: 5.0
+  control_period: 1.0e-3
+  setpoint: {kind: step, start: 0.0, value: 0.01}
+  load: {kind: step, start: 2.5, value: 1.0e+4}
+  runs:
+    nonlinear: {}
+  metrics:
+    settle_band: 0.02          # fraction of the step
+refeeding:
+  figure: Figs. 15/16
+  title: Pressures under the 10 kN load step, linear model versus refeeding circuit
+  kind: pressure
+  duration: 3.5
+  control_period: 1.0e-3
+  setpoint: {kind: step, start: 0.0, value: 0.01}
+  load: {kind: step, start: 2.5, value: 1.0e+4}
+  runs:
+    with_refeeding: {}
+    linear: {model: linear}
+  metrics:
+    load_time: 2.5
+    # ripple: peak-to-peak of P1 - P2 from 20 ms after the load step (past the first
+    # swings) to 100 ms after it, while the hydraulic resonance (~130 Hz) rings
+    ripple_window: [2.52, 2.6]
+low_velocity:
+  figure: Fig. 17
+  title: Friction-induced velocity oscillation on a 0.075 mm/s ramp, fixed PID
+  kind: low_velocity
+  duration: 4.0
+  control_period: 1.0e-3
+  setpoint: {kind: ramp, start: 0.0, slope: 7.5e-5}
+  load: {kind: "off"}
+  # A moderate PI: with it the gain-variable PID of eq. (11) has room to raise the gain at
+  # standstill (a stiff base PID gets worse when its gain is raised further).
+  controller: {mode: fixed, kp: 3000.0, ki: 3000.0, kd: 0.0}
+  runs:
+    stribeck: {}
+    viscous_only: {plant: {friction_model: viscous}}
+  metrics:
+    ramp_speed: 7.5e-5
+friction_compensation:
+  figure: Figs. 19/20
+  title: Tracking of the 0.075 mm/s ramp, fixed versus gain-variable PID, same base gains
+  kind: tracking
+  duration: 4.0
+  control_period: 1.0e-3
+  setpoint: {kind: ramp, start: 0.0, slope: 7.5e-5}
+  load: {kind: "off"}
+  controller: {kp: 3000.0, ki: 3000.0, kd: 0.0}
+  runs:
+    fixed: {controller: {mode: fixed}}
+    gain_variable: {controller: {mode: gain_variable}}
+  metrics: {}

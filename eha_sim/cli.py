@@ -1,0 +1,84 @@
+"""`eha`: the project's command line.
+
+    eha scenario [NAME ...|all]   run the paper's scenarios headless and print their metrics
+    eha bench                      speed and accuracy of the headless core (name=value lines)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from .params import ParameterError
+from .scenarios import claims, evaluate, load_scenarios, run_scenario
+
+UNITS = (("_pct", "%", 1.0), ("_mps", "mm/s", 1e3), ("_m", "mm", 1e3), ("_pa", "MPa", 1e-6),
+         ("_s", "s", 1.0))
+
+
+def _fmt(key: str, value: float) -> str:
+    for suffix, unit, scale in UNITS:
+        if key.endswith(suffix):
+            return f"{key[: -len(suffix)]} = {value * scale:.4g} {unit}"
+    return f"{key} = {value:.4g}"
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    scenarios = load_scenarios(args.scenarios)
+    names = list(scenarios) if args.names in ([], ["all"]) else args.names
+    unknown = [n for n in names if n not in scenarios]
+    if unknown:
+        print(f"unknown scenario(s) {unknown}; known: {list(scenarios)}", file=sys.stderr)
+        return 2
+    report, failed = {}, 0
+    for name in names:
+        s = scenarios[name]
+        t0 = time.perf_counter()
+        metrics = evaluate(s, run_scenario(s, args.params))
+        wall = time.perf_counter() - t0
+        checked = claims(s, metrics)
+        failed += sum(not ok for _, ok in checked)
+        report[name] = {"metrics": metrics, "claims": dict(checked)}
+        if not args.json:
+            print(f"== {name} ({s.figure}): {s.title}  [{wall:.1f} s wall]")
+            for run, values in metrics.items():
+                print(f"  {run}: " + "; ".join(_fmt(k, v) for k, v in values.items()))
+            for text, ok in checked:
+                print(f"  paper: {text}: {'holds' if ok else 'DOES NOT HOLD'}")
+    if args.json:
+        print(json.dumps(report, indent=2))
+    return 1 if failed else 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import run_bench
+
+    for key, value in run_bench(reference=not args.no_reference).items():
+        print(f"{key}={value}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="eha", description="EHA virtual actuator")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sc = sub.add_parser("scenario", help="run the paper's scenarios headless")
+    sc.add_argument("names", nargs="*", help="scenario names, or all (default)")
+    sc.add_argument("--params", help="ROS params file (default: config/eha.yaml)")
+    sc.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
+    sc.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    sc.set_defaults(func=cmd_scenario)
+    be = sub.add_parser("bench", help="speed and accuracy of the headless core")
+    be.add_argument("--no-reference", action="store_true", help="skip the slow reference run")
+    be.set_defaults(func=cmd_bench)
+    args = ap.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ParameterError, ValueError, OSError) as exc:
+        print(f"eha: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
