@@ -12,17 +12,22 @@ import numpy as np
 
 from eha_controller import PositionController
 
+from .model import S
 from .plant import EhaPlant
 from .profiles import Profile
 
-# Columns of a Trajectory, sampled at each tick (before the step) and at the end.
+# Columns of a Trajectory, sampled at each tick (before its step) and once at the end; the
+# inputs (voltage, force, kv) of the last sample repeat those of the tick before.
 COLUMNS = ("t", "setpoint", "position", "velocity", "p1", "p2", "p_acc", "current",
-           "motor_speed", "voltage", "force", "kv")
+           "motor_speed", "motor_angle", "acc_oil_volume", "voltage", "force", "kv")
+_STATE_COLUMNS = {"current": S.CURRENT, "motor_speed": S.SPEED, "motor_angle": S.ANGLE,
+                  "position": S.POSITION, "velocity": S.VELOCITY, "p1": S.P1, "p2": S.P2,
+                  "acc_oil_volume": S.ACC_OIL}
 
 
 @dataclass
 class Trajectory:
-    """One run's signals, one numpy array per column, SI units."""
+    """One run's signals, one numpy array per column of COLUMNS, SI units."""
 
     data: dict[str, np.ndarray]
 
@@ -30,6 +35,7 @@ class Trajectory:
         return self.data[key]
 
     def window(self, t0: float, t1: float) -> np.ndarray:
+        """Mask of the samples with t0 <= t <= t1."""
         t = self.data["t"]
         return (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
 
@@ -38,20 +44,22 @@ def run_closed_loop(plant: EhaPlant, controller: PositionController, setpoint: P
                     load: Profile, duration: float, dt: float) -> Trajectory:
     """Run for `duration` s at control period `dt` s and return the sampled trajectory."""
     n = int(round(duration / dt))
-    out = {c: np.empty(n + 1) for c in COLUMNS}
-    t0 = plant.time
-    voltage = force = 0.0
-    for k in range(n + 1):
-        t = t0 + k * dt
-        s = plant.state
-        sp = setpoint(t)
-        if k < n:
-            voltage = controller.update(sp, s.position, s.velocity, dt)
-            force = load(t)
-        row = (t, sp, s.position, s.velocity, s.p1, s.p2, s.p_acc, s.current, s.motor_speed,
-               voltage, force, controller.kv)
-        for c, v in zip(COLUMNS, row):
-            out[c][k] = v
-        if k < n:
-            plant.step(dt, voltage, force)
-    return Trajectory(out)
+    t = plant.time + dt * np.arange(n + 1)
+    ys = np.empty((n + 1, len(S)))
+    inputs = np.empty((n + 1, 4))  # setpoint, voltage, force, kv
+    y = plant.y_view
+    for k in range(n):
+        ys[k] = y
+        sp = setpoint(t[k])
+        voltage = controller.update(sp, y[S.POSITION], y[S.VELOCITY], dt)
+        force = load(t[k])
+        inputs[k] = (sp, voltage, force, controller.kv)
+        plant.step(dt, voltage, force)
+    ys[n] = y
+    inputs[n] = inputs[n - 1] if n else (setpoint(t[0]), 0.0, load(t[0]), 1.0)
+    inputs[n, 0] = setpoint(t[n])
+    data = {"t": t, "setpoint": inputs[:, 0], "voltage": inputs[:, 1], "force": inputs[:, 2],
+            "kv": inputs[:, 3]}
+    data.update({name: ys[:, i].copy() for name, i in _STATE_COLUMNS.items()})
+    data["p_acc"] = plant.p_acc(data["acc_oil_volume"])
+    return Trajectory(data)

@@ -14,11 +14,11 @@ from .refeeding import low_pressure_side
 
 # Error control of the integrator: relative tolerance and per-state absolute tolerance
 # (A, rad/s, rad, m, m/s, Pa, Pa, m^3). Stick-slip makes the trajectory sensitive: the
-# pressure at breakaway decides when the piston slips, so pressures are held to 0.1 Pa.
-# With these values the position stays within ~0.2 um of a tight-tolerance reference over
-# the step-and-load scenario (see the benchmark).
-RTOL = 1e-7
-ATOL = np.array([1e-5, 1e-4, 1e-4, 1e-10, 1e-9, 0.1, 0.1, 1e-13])
+# pressure at breakaway decides when the piston slips, so pressures are held to 0.01 Pa.
+# With these values the position stays within ~0.4 um of a tight-tolerance reference over
+# the step-and-load scenario (the benchmark prints it); ten times looser gives ~3 um.
+RTOL = 1e-8
+ATOL = np.array([1e-6, 1e-5, 1e-5, 1e-11, 1e-10, 0.01, 0.01, 1e-14])
 MAX_STEPS_PER_CALL = 200_000
 
 CONDITION_NAMES = {
@@ -82,7 +82,7 @@ class EhaPlant:
         self._atol = np.asarray(atol, dtype=float)
         self.stats = np.zeros(3, dtype=np.int64)
 
-    def step(self, dt: float, voltage: float, external_force: float) -> PlantState:
+    def step(self, dt: float, voltage: float, external_force: float) -> None:
         """Advance by dt (s) with the voltage command (V) and external force (N) held."""
         if not dt > 0:
             raise ValueError(f"dt={dt!r}: must be > 0 s")
@@ -90,7 +90,6 @@ class EhaPlant:
         self._u[1] = external_force
         self._advance(dt)
         self._t += dt
-        return self.state
 
     def _advance(self, dt: float) -> None:
         h = integrate(self._y, self._u, self._p, self._table, dt, self._h,
@@ -103,6 +102,19 @@ class EhaPlant:
     def y(self) -> np.ndarray:
         """A copy of the state vector (order of `model.S`)."""
         return self._y.copy()
+
+    @property
+    def y_view(self) -> np.ndarray:
+        """The live state vector (read-only view; changes with each step)."""
+        v = self._y.view()
+        v.flags.writeable = False
+        return v
+
+    def p_acc(self, acc_oil_volume: np.ndarray | float) -> np.ndarray | float:
+        """Accumulator (or, without refeeding, case) pressure for an oil volume (eq. 5)."""
+        v = np.asarray(acc_oil_volume, dtype=float)
+        out = np.array([low_pressure_side(x, self._p) for x in v.ravel()]).reshape(v.shape)
+        return out if out.ndim else float(out)
 
     @property
     def time(self) -> float:
@@ -120,7 +132,7 @@ class EhaPlant:
     def state(self) -> PlantState:
         y = self._y
         return PlantState(self._t, *(float(v) for v in y[:S.ACC_OIL]),
-                          p_acc=float(low_pressure_side(y[S.ACC_OIL], self._p)),
+                          p_acc=self.p_acc(y[S.ACC_OIL]),
                           acc_oil_volume=float(y[S.ACC_OIL]))
 
     @property
