@@ -1,0 +1,34 @@
+# All set-up is done here: each target creates or updates the virtual environment first.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+# DDS stays on this host, on a domain of the project's own.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+export ROS_DOMAIN_ID ?= 57
+export AMENT_PREFIX_PATH := $(abspath $(VENV))
+
+.PHONY: venv demo test bench lint clean
+
+$(STAMP): setup.py setup.cfg requirements-ros.txt requirements-dev.txt
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements-ros.txt -r requirements-dev.txt -e .
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/eha scenario all
+
+test: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(VENV)/bin/eha bench
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+
+clean:
+	rm -rf $(VENV) build install log *.egg-info

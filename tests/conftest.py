@@ -1,0 +1,18 @@
+"""Shared fixtures. DDS traffic stays on this host, on a domain of the tests' own."""
+
+import os
+import sys
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_DOMAIN_ID", "57")
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+
+import pytest  # noqa: E402
+
+from eha_sim import load_params  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def params():
+    """The default parameter set of config/eha.yaml."""
+    return load_params()
