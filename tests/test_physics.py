@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from eha_sim import EhaPlant, PlantState
+from eha_sim import EhaPlant
 from eha_sim import model as m
 from eha_sim.friction import friction_force
 from eha_sim.linear_model import LinearEhaPlant, linearise

@@ -1,0 +1,85 @@
+"""The discrete PID and the gain-variable PID of eq. (11)."""
+
+import math
+
+import pytest
+
+from eha_controller import GainError, PidConfig, PositionController, gain_factor
+
+BASE = dict(mode="fixed", kp=1000.0, ki=0.0, kd=0.0, derivative_filter_time=1e-3,
+            output_limit=10.0, gain_k1=9.0, gain_t=1000.0, scaled_terms="p")
+
+
+def ctrl(**kw):
+    return PositionController(PidConfig(**{**BASE, **kw}))
+
+
+def test_proportional_and_limit():
+    c = ctrl()
+    assert c.update(0.002, 0.0, 0.0, 1e-3) == pytest.approx(2.0)
+    assert c.update(1.0, 0.0, 0.0, 1e-3) == 10.0
+    assert c.update(-1.0, 0.0, 0.0, 1e-3) == -10.0
+
+
+def test_integral_accumulates_and_anti_windup_stops_it_in_saturation():
+    c = ctrl(kp=0.0, ki=100.0)
+    for _ in range(100):
+        u = c.update(0.01, 0.0, 0.0, 1e-3)
+    assert u == pytest.approx(100.0 * 0.01 * 0.1)  # ki * e * t
+    c = ctrl(kp=1000.0, ki=1000.0)
+    for _ in range(5000):  # 5 s of a saturated output
+        assert c.update(1.0, 0.0, 0.0, 1e-3) == 10.0
+    # once the error reverses the output leaves saturation at once: no wound-up integral
+    assert c.update(-0.001, 0.0, 0.0, 1e-3) < 10.0
+    assert abs(c._integral) <= 10.0
+
+
+def test_derivative_is_filtered_and_acts_on_the_measurement():
+    c = ctrl(kp=0.0, kd=1.0, derivative_filter_time=1e-2, output_limit=1e9)
+    c.update(0.0, 0.0, 0.0, 1e-3)
+    u1 = c.update(5.0, 0.0, 0.0, 1e-3)   # setpoint step: no derivative kick
+    assert u1 == 0.0
+    u = c.update(5.0, 0.001, 0.0, 1e-3)  # measurement moves 1 mm in 1 ms: raw rate 1 m/s
+    assert u == pytest.approx(-1.0 * 1e-3 / (1e-2 + 1e-3))  # first-order filter, backward Euler
+    for _ in range(200):                 # a steady ramp of the measurement at 1 m/s
+        x = c._last_meas + 1e-3
+        u = c.update(5.0, x, 0.0, 1e-3)
+    assert u == pytest.approx(-1.0, rel=1e-6)
+
+
+def test_gain_factor_of_eq_11():
+    assert gain_factor(0.0, 9.0, 1000.0) == 10.0
+    assert gain_factor(-1e-3, 9.0, 1000.0) == pytest.approx(1 + 9 * math.exp(-1))
+    assert gain_factor(1.0, 9.0, 1000.0) == pytest.approx(1.0)
+
+
+def test_gain_variable_scales_only_the_chosen_terms():
+    e, v = 0.001, 2e-4
+    kv = gain_factor(v, 9.0, 1000.0)
+    c = ctrl(mode="gain_variable", ki=0.0)
+    assert c.update(e, 0.0, v, 1e-3) == pytest.approx(kv * 1000.0 * e)
+    assert c.kv == pytest.approx(kv)
+    # scaled_terms "i": P unscaled, the integral grows kv times faster
+    c = ctrl(mode="gain_variable", kp=0.0, ki=100.0, scaled_terms="i")
+    assert c.update(e, 0.0, v, 1e-3) == pytest.approx(kv * 100.0 * e * 1e-3)
+    # fixed mode ignores K_v
+    c = ctrl(mode="fixed")
+    assert c.update(e, 0.0, 0.0, 1e-3) == pytest.approx(1000.0 * e)
+
+
+def test_zero_dt_holds_the_integral_and_gives_no_nan():
+    c = ctrl(ki=100.0, kd=1.0)
+    u = c.update(0.001, 0.0, 0.0, 0.0)
+    assert math.isfinite(u) and c._integral == 0.0
+
+
+@pytest.mark.parametrize("key,value,match", [
+    ("mode", "adaptive", "mode"), ("kp", -1.0, "kp"), ("ki", float("nan"), "ki"),
+    ("output_limit", 0.0, "output_limit"), ("scaled_terms", "px", "scaled_terms"),
+    ("scaled_terms", "", "scaled_terms"),
+])
+def test_invalid_settings_are_refused(key, value, match):
+    with pytest.raises(GainError, match=match):
+        PidConfig(**{**BASE, key: value})
+    with pytest.raises(GainError, match="unknown controller key"):
+        PidConfig.from_dict({**BASE, "kq": 1.0})
