@@ -9,6 +9,8 @@ import math
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
+from eha_sim.params import check_keys
+
 MODES = ("fixed", "gain_variable")
 TERMS = frozenset("pid")
 
@@ -49,13 +51,8 @@ class PidConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> PidConfig:
-        known = set(cls.__dataclass_fields__)
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise GainError(f"unknown controller key(s) {unknown}; allowed keys: {sorted(known)}")
-        missing = sorted(known - set(values))
-        if missing:
-            raise GainError(f"missing controller key(s) {missing}")
+        """Build from a key -> value mapping; unknown or missing keys are errors."""
+        check_keys(values, cls.__dataclass_fields__, "controller", GainError)
         return cls(**values)
 
     def with_(self, **changes: Any) -> PidConfig:

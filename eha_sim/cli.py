@@ -27,7 +27,7 @@ def _fmt(key: str, value: float) -> str:
 
 def cmd_scenario(args: argparse.Namespace) -> int:
     scenarios = load_scenarios(args.scenarios)
-    names = list(scenarios) if args.names in ([], ["all"]) else args.names
+    names = list(scenarios) if args.names in ([], ["all"]) else [n.replace("-", "_") for n in args.names]
     unknown = [n for n in names if n not in scenarios]
     if unknown:
         print(f"unknown scenario(s) {unknown}; known: {list(scenarios)}", file=sys.stderr)

@@ -85,18 +85,23 @@ class EhaParams:
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> EhaParams:
         """Build from a flat key -> value mapping; unknown or missing keys are errors."""
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - names)
-        if unknown:
-            raise ParameterError(f"unknown parameter key(s) {unknown}; allowed keys: {sorted(names)}")
-        missing = sorted(names - set(values))
-        if missing:
-            raise ParameterError(f"missing parameter key(s) {missing}")
+        check_keys(values, [f.name for f in fields(cls)], "parameter")
         return cls(**{k: _coerce(k, v) for k, v in values.items()})
 
     def with_(self, **changes: Any) -> EhaParams:
         """A copy with some values changed (validated)."""
         return replace(self, **{k: _coerce(k, v) for k, v in changes.items()})
+
+
+def check_keys(values: dict[str, Any], known, what: str, error: type[Exception] = ParameterError,
+               required: bool = True) -> None:
+    """Raise `error` for keys of `values` not in `known` (and, if required, for missing ones)."""
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise error(f"unknown {what} key(s) {unknown}; allowed keys: {sorted(known)}")
+    missing = sorted(set(known) - set(values))
+    if required and missing:
+        raise error(f"missing {what} key(s) {missing}")
 
 
 def _coerce(key: str, value: Any) -> Any:

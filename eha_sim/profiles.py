@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from .params import check_keys
+
 KINDS = ("off", "step", "ramp", "sine")
 
 
@@ -42,9 +44,7 @@ class Profile:
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> Profile:
         values = dict(values or {})
-        unknown = sorted(set(values) - set(cls.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f"unknown profile key(s) {unknown}; allowed: {sorted(cls.__dataclass_fields__)}")
+        check_keys(values, cls.__dataclass_fields__, "profile", ValueError, required=False)
         return cls(**values)
 
     def __call__(self, t: float) -> float:
