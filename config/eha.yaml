@@ -3,6 +3,15 @@
 # every deviation from it says why on its line.
 eha_plant:
   ros__parameters:
+    # The node (not the model): see the README's "Time" section.
+    rate: 1000.0                     # Hz, plant tick = control period
+    clock_mode: lockstep             # lockstep (plant owns /clock) | realtime (wall clock)
+    real_time_factor: 0.0            # lockstep pacing: 0 = as fast as the nodes allow
+    wait_for_load: true              # lockstep: wait each tick for the load node's force
+    stop_time: 0.0                   # s of simulated time to run; 0 = forever
+    model: nonlinear                 # nonlinear | linear (the conventional linear model)
+    initial_position: 0.0            # m
+    republish_period: 0.25           # s (wall): lockstep re-sends a tick nobody answered
     # Motor, eq. (1); current protection of Fig. 2
     supply_voltage: 270.0            # V, paper
     winding_resistance: 0.4          # ohm
@@ -54,6 +63,10 @@ eha_plant:
 
 eha_controller:
   ros__parameters:
+    rate: 1000.0                     # Hz, the control period of the first tick
+    # A scripted setpoint evaluated on the tick's stamp (lands on the same tick every run);
+    # with kind "off" the controller follows /eha/position_command.
+    setpoint: {kind: "off", start: 0.0, value: 0.0, offset: 0.0, slope: 0.0, amplitude: 0.0, frequency: 0.0}
     # Position PID of the step-and-load scenario (Fig. 14); the scenarios in
     # config/scenarios.yaml override gains where the paper's test differs.
     mode: fixed                      # fixed | gain_variable
@@ -69,3 +82,9 @@ eha_controller:
     gain_k1: 9.0                     # -, K_v = 10 at standstill
     gain_t: 1000.0                   # s/m, K_v - 1 halves at 0.7 mm/s
     scaled_terms: p
+
+eha_load:
+  ros__parameters:
+    # External force F_ex (N): the paper's 10 kN step at 2.5 s. kind: off | step | ramp | sine
+    profile: {kind: step, start: 2.5, value: 1.0e+4, offset: 0.0, slope: 0.0, amplitude: 0.0, frequency: 0.0}
+    rate: 1000.0                     # Hz, publishing rate in real-time mode

@@ -12,6 +12,8 @@ from typing import Any
 from eha_sim.params import check_keys
 
 MODES = ("fixed", "gain_variable")
+# Keys of the eha_controller section that configure the node, not the control law.
+CONTROLLER_NODE_KEYS = ("rate", "setpoint")
 TERMS = frozenset("pid")
 
 

@@ -1,1 +1,1 @@
-"""The topic contract of the EHA nodes (names, types, units, QoS, conversions)."""
+"""The ROS-facing side shared by the EHA nodes: topic contract, parameters, diagnostics."""

@@ -19,6 +19,9 @@ import numpy as np
 import yaml
 
 FRICTION_MODELS = ("viscous", "stribeck_sign", "stribeck_tanh")
+# Keys of the eha_plant section that configure the node, not the model.
+PLANT_NODE_KEYS = ("rate", "clock_mode", "real_time_factor", "wait_for_load", "stop_time", "model",
+                   "initial_position", "republish_period")
 
 
 class ParameterError(ValueError):
@@ -284,5 +287,7 @@ def read_ros_params(path: Path | str, node: str) -> dict[str, Any]:
 def load_params(path: Path | str | None = None, **overrides: Any) -> EhaParams:
     """EhaParams from the `eha_plant` section of a params file (default: config/eha.yaml)."""
     values = read_ros_params(path or config_dir() / "eha.yaml", "eha_plant")
+    for key in PLANT_NODE_KEYS:
+        values.pop(key, None)
     values.update(overrides)
     return EhaParams.from_dict(values)

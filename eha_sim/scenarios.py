@@ -14,6 +14,7 @@ import numpy as np
 import yaml
 
 from eha_controller import PidConfig, PositionController
+from eha_controller.pid import CONTROLLER_NODE_KEYS
 
 from .closed_loop import Trajectory, run_closed_loop
 from .linear_model import LinearEhaPlant
@@ -81,6 +82,8 @@ def load_scenarios(path: Path | str | None = None) -> dict[str, Scenario]:
 def controller_config(overrides: dict[str, Any], params_file: Path | str | None = None) -> PidConfig:
     """PidConfig from the eha_controller section of a params file, with overrides."""
     values = read_ros_params(params_file or config_dir() / "eha.yaml", "eha_controller")
+    for key in CONTROLLER_NODE_KEYS:
+        values.pop(key, None)
     values.update(overrides)
     return PidConfig.from_dict(values)
 

@@ -5,7 +5,14 @@ import textwrap
 import pytest
 import yaml
 
-from eha_sim.params import EhaParams, ParameterError, config_dir, load_params, read_ros_params
+from eha_sim.params import (
+    PLANT_NODE_KEYS,
+    EhaParams,
+    ParameterError,
+    config_dir,
+    load_params,
+    read_ros_params,
+)
 
 
 def test_defaults_load_from_the_ros_params_file(params):
@@ -18,7 +25,7 @@ def test_defaults_load_from_the_ros_params_file(params):
 
 def test_params_file_has_ros_layout():
     doc = yaml.safe_load((config_dir() / "eha.yaml").read_text())
-    assert set(doc) >= {"eha_plant", "eha_controller"}
+    assert set(doc) == {"eha_plant", "eha_controller", "eha_load"}
     assert all(set(v) == {"ros__parameters"} for v in doc.values())
 
 
@@ -52,6 +59,7 @@ def test_check_valve_table_must_be_monotonic(params):
 
 def test_unknown_and_missing_keys_are_errors(params, tmp_path):
     values = read_ros_params(config_dir() / "eha.yaml", "eha_plant")
+    values = {k: v for k, v in values.items() if k not in PLANT_NODE_KEYS}
     with pytest.raises(ParameterError, match=r"unknown parameter key\(s\) \['piston_aera'\]"):
         EhaParams.from_dict({**values, "piston_aera": 1e-3})
     del values["stroke"]

@@ -1,0 +1,117 @@
+"""The topic contract of the EHA nodes: names, message types, units, QoS and conversions.
+
+Every node imports its topics from here; the README's table is this module in prose.
+Only common_interfaces types are used, so rqt, PlotJuggler and Foxglove show them as they are.
+
+| topic | type | from -> to | content (SI) |
+|---|---|---|---|
+| /eha/joint_states | sensor_msgs/JointState | plant -> any | joints `piston` (position m, velocity m/s, effort = hydraulic force A (P1 - P2) N) and `motor` (angle rad, speed rad/s, torque K_i i N m) |
+| /eha/chamber1_pressure, /eha/chamber2_pressure, /eha/accumulator_pressure | sensor_msgs/FluidPressure | plant -> any | absolute pressure, Pa |
+| /eha/motor_current | std_msgs/Float64 | plant -> any | winding current, A |
+| /eha/position_command | std_msgs/Float64 | any -> controller | piston position setpoint, m |
+| /eha/voltage_command | std_msgs/Float64 | controller -> plant | motor voltage command, V |
+| /eha/external_force | geometry_msgs/WrenchStamped | load -> plant | force.x = F_ex of eq. (8), N; positive pushes the piston towards -x |
+| /clock | rosgraph_msgs/Clock | plant -> all | simulated time (lockstep mode) |
+| /diagnostics | diagnostic_msgs/DiagnosticArray | all | about 1 Hz |
+
+All topics are reliable with a history of 10: a best-effort subscriber (rqt, a sensor-data
+QoS) still connects, and the lockstep loop never waits for a dropped message.
+"""
+
+from __future__ import annotations
+
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import Float64
+
+from eha_sim.plant import PlantState
+
+JOINT_STATES = "/eha/joint_states"
+CHAMBER1_PRESSURE = "/eha/chamber1_pressure"
+CHAMBER2_PRESSURE = "/eha/chamber2_pressure"
+ACCUMULATOR_PRESSURE = "/eha/accumulator_pressure"
+MOTOR_CURRENT = "/eha/motor_current"
+POSITION_COMMAND = "/eha/position_command"
+VOLTAGE_COMMAND = "/eha/voltage_command"
+EXTERNAL_FORCE = "/eha/external_force"
+CLOCK = "/clock"
+DIAGNOSTICS = "/diagnostics"
+
+JOINTS = ("piston", "motor")
+FRAME_ID = "eha"
+
+TYPES = {
+    JOINT_STATES: JointState,
+    CHAMBER1_PRESSURE: FluidPressure,
+    CHAMBER2_PRESSURE: FluidPressure,
+    ACCUMULATOR_PRESSURE: FluidPressure,
+    MOTOR_CURRENT: Float64,
+    POSITION_COMMAND: Float64,
+    VOLTAGE_COMMAND: Float64,
+    EXTERNAL_FORCE: WrenchStamped,
+    CLOCK: Clock,
+}
+
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                 durability=DurabilityPolicy.VOLATILE)
+
+
+class MessageError(ValueError):
+    """A message that cannot be used (wrong layout, non-finite values)."""
+
+
+def to_stamp(t: float) -> Time:
+    """Simulated time in s -> builtin_interfaces/Time (rounded to the nanosecond)."""
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def stamp_ns(stamp: Time) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def state_messages(s: PlantState, stamp: Time, area: float, torque_constant: float):
+    """(JointState, P1, P2, P_ac FluidPressures, current Float64) for a plant state."""
+    js = JointState()
+    js.header.stamp = stamp
+    js.header.frame_id = FRAME_ID
+    js.name = list(JOINTS)
+    js.position = [s.position, s.motor_angle]
+    js.velocity = [s.velocity, s.motor_speed]
+    js.effort = [area * (s.p1 - s.p2), torque_constant * s.current]
+    pressures = []
+    for p in (s.p1, s.p2, s.p_acc):
+        fp = FluidPressure()
+        fp.header.stamp = stamp
+        fp.header.frame_id = FRAME_ID
+        fp.fluid_pressure = p
+        fp.variance = 0.0  # unknown
+        pressures.append(fp)
+    return (js, *pressures, Float64(data=s.current))
+
+
+def piston_measurement(js: JointState) -> tuple[float, float]:
+    """(position m, velocity m/s) of the piston from a JointState; MessageError if unusable."""
+    try:
+        i = list(js.name).index(JOINTS[0])
+        x, v = float(js.position[i]), float(js.velocity[i])
+    except (ValueError, IndexError):
+        raise MessageError(
+            f"joint_states without piston position and velocity (names {list(js.name)}, "
+            f"{len(js.position)} positions, {len(js.velocity)} velocities)") from None
+    if not (math.isfinite(x) and math.isfinite(v)):
+        raise MessageError(f"non-finite piston state x={x!r}, v={v!r}")
+    return x, v
+
+
+def force_message(force: float, stamp: Time) -> WrenchStamped:
+    w = WrenchStamped()
+    w.header.stamp = stamp
+    w.header.frame_id = FRAME_ID
+    w.wrench.force.x = float(force)
+    return w

@@ -1,0 +1,61 @@
+"""ROS parameters of the EHA nodes: declared from the node's section of config/eha.yaml.
+
+The params file is the one source of defaults: each node declares every key of its section
+with the file's value (so it runs without --params-file), and the pure config classes
+(EhaParams, PidConfig, Profile) validate, so a ROS parameter and the core agree on the rules.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+
+from eha_sim.params import config_dir, read_ros_params
+from eha_sim.profiles import Profile
+
+ROS_BUILTIN = {"use_sim_time", "start_type_description_service"}
+
+
+def flatten(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested YAML mappings -> ROS dotted names (`profile: {kind: step}` -> `profile.kind`)."""
+    out: dict[str, Any] = {}
+    for k, v in values.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, name + "."))
+        else:
+            out[name] = v
+    return out
+
+
+def declare_section(node: Node, section: str) -> dict[str, Any]:
+    """Declare the keys of `section` with the file's defaults; return the values in force.
+
+    Overrides (--params-file, -p) that name no declared key are reported as errors: a typo
+    must not be ignored silently.
+    """
+    defaults = flatten(read_ros_params(config_dir() / "eha.yaml", section))
+    for key, value in defaults.items():
+        node.declare_parameter(key, value, ParameterDescriptor(dynamic_typing=True))
+    unknown = sorted(set(node._parameter_overrides) - set(defaults) - ROS_BUILTIN)
+    if unknown:
+        node.get_logger().error(
+            f"unknown parameter(s) {unknown} for {node.get_name()} (ignored); "
+            f"known: {sorted(defaults)}")
+    node.unknown_parameters = unknown
+    return {k: node.get_parameter(k).value for k in defaults}
+
+
+def profile_from(values: dict[str, Any], prefix: str) -> Profile:
+    """The Profile under `prefix.` in a flat parameter mapping."""
+    cut = len(prefix) + 1
+    return Profile.from_dict({k[cut:]: v for k, v in values.items() if k.startswith(prefix + ".")})
+
+
+def split(values: dict[str, Any], keys) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(the entries named in keys, the others)."""
+    keys = set(keys)
+    return ({k: v for k, v in values.items() if k in keys},
+            {k: v for k, v in values.items() if k not in keys})
