@@ -29,6 +29,9 @@ setup(
     entry_points={
         "console_scripts": [
             "eha = eha_sim.cli:main",
+            "plant_node = eha_sim.plant_node:main",
+            "controller_node = eha_controller.controller_node:main",
+            "load_node = eha_sim.load_node:main",
         ],
     },
 )

@@ -9,7 +9,7 @@ Only common_interfaces types are used, so rqt, PlotJuggler and Foxglove show the
 | /eha/chamber1_pressure, /eha/chamber2_pressure, /eha/accumulator_pressure | sensor_msgs/FluidPressure | plant -> any | absolute pressure, Pa |
 | /eha/motor_current | std_msgs/Float64 | plant -> any | winding current, A |
 | /eha/position_command | std_msgs/Float64 | any -> controller | piston position setpoint, m |
-| /eha/voltage_command | std_msgs/Float64 | controller -> plant | motor voltage command, V |
+| /eha/voltage_command | sensor_msgs/JointState | controller -> plant | joint `motor`, effort = winding voltage command, V; stamped with the state it answers |
 | /eha/external_force | geometry_msgs/WrenchStamped | load -> plant | force.x = F_ex of eq. (8), N; positive pushes the piston towards -x |
 | /clock | rosgraph_msgs/Clock | plant -> all | simulated time (lockstep mode) |
 | /diagnostics | diagnostic_msgs/DiagnosticArray | all | about 1 Hz |
@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -52,10 +53,14 @@ TYPES = {
     ACCUMULATOR_PRESSURE: FluidPressure,
     MOTOR_CURRENT: Float64,
     POSITION_COMMAND: Float64,
-    VOLTAGE_COMMAND: Float64,
+    VOLTAGE_COMMAND: JointState,
     EXTERNAL_FORCE: WrenchStamped,
     CLOCK: Clock,
+    DIAGNOSTICS: DiagnosticArray,
 }
+
+# Commands travel in JointState as topic-based ros2_control hardware interfaces carry them;
+# the stamp says which state a command answers (the lockstep handshake).
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.VOLATILE)
@@ -107,6 +112,28 @@ def piston_measurement(js: JointState) -> tuple[float, float]:
     if not (math.isfinite(x) and math.isfinite(v)):
         raise MessageError(f"non-finite piston state x={x!r}, v={v!r}")
     return x, v
+
+
+def voltage_message(voltage: float, stamp: Time) -> JointState:
+    """The motor voltage command (V) answering the state stamped `stamp`."""
+    js = JointState()
+    js.header.stamp = stamp
+    js.header.frame_id = FRAME_ID
+    js.name = [JOINTS[1]]
+    js.effort = [float(voltage)]
+    return js
+
+
+def voltage_of(js: JointState) -> float:
+    """The voltage command (V) of a command JointState; MessageError if unusable."""
+    try:
+        u = float(js.effort[list(js.name).index(JOINTS[1])])
+    except (ValueError, IndexError):
+        raise MessageError(f"voltage command without a motor effort (names {list(js.name)}, "
+                           f"{len(js.effort)} efforts)") from None
+    if not math.isfinite(u):
+        raise MessageError(f"non-finite voltage command {u!r}")
+    return u
 
 
 def force_message(force: float, stamp: Time) -> WrenchStamped:

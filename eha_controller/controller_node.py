@@ -1,0 +1,123 @@
+"""ROS 2 node `eha_controller`: fixed or gain-variable PID on /eha/position_command.
+
+It answers each new /eha/joint_states with one voltage command stamped like that state (a
+state it has answered already gets the same answer again), so in lockstep the plant knows
+which tick a command is for. Gains, limits, mode, rate and the scripted setpoint can be
+changed while it runs; an invalid value is refused with its reason and the old one stays.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+
+from eha_msgs_py import contract as c
+from eha_msgs_py.diagnostics import OK, WARN, diagnostic_array
+from eha_msgs_py.node_main import run_node
+from eha_msgs_py.node_params import declare_section, profile_from
+
+from .pid import GainError, PidConfig, PositionController
+
+
+def _law(values: dict) -> PidConfig:
+    return PidConfig.from_dict({k: v for k, v in values.items()
+                                if k != "rate" and not k.startswith("setpoint.")})
+
+
+class ControllerNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("eha_controller", **kwargs)
+        self.values = declare_section(self, "eha_controller")
+        self._apply(self.values)
+        self.controller = PositionController(_law(self.values))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._pub = self.create_publisher(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND, c.QOS)
+        self._diag_pub = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS, c.QOS)
+        self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_state, c.QOS)
+        self.create_subscription(c.TYPES[c.POSITION_COMMAND], c.POSITION_COMMAND, self._on_command,
+                                 c.QOS)
+        self.command: float | None = None
+        self._last_ns: int | None = None
+        self._last_msg = None
+        self.counts = {"states": 0, "commands": 0, "rejected": 0, "repeated": 0}
+        self._warned: set[str] = set()
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    def _apply(self, values: dict) -> None:
+        rate = values["rate"]
+        if not (isinstance(rate, (int, float)) and rate > 0):
+            raise ValueError(f"rate={rate!r}: must be > 0 Hz")
+        self.period = 1.0 / rate
+        self.setpoint_profile = profile_from(values, "setpoint")
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        candidate = {**self.values, **{p.name: p.value for p in params}}
+        try:
+            law = _law(candidate)
+            self._apply(candidate)
+        except (GainError, ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.values = candidate
+        self.controller.config = law  # the integral and filter states carry on
+        return SetParametersResult(successful=True)
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self.get_logger().warning(text + " (logged once; counted on /diagnostics)")
+
+    def _on_command(self, msg) -> None:
+        if not math.isfinite(msg.data):
+            self.counts["rejected"] += 1
+            self._warn_once("command", f"non-finite position command refused: {msg.data!r}")
+            return
+        self.counts["commands"] += 1
+        self.command = msg.data
+
+    def _on_state(self, js) -> None:
+        ns = c.stamp_ns(js.header.stamp)
+        if self._last_ns is not None and ns <= self._last_ns:
+            if ns == self._last_ns and self._last_msg is not None:
+                self.counts["repeated"] += 1
+                self._pub.publish(self._last_msg)
+            return
+        try:
+            x, v = c.piston_measurement(js)
+        except c.MessageError as exc:
+            self.counts["rejected"] += 1
+            self._warn_once("state", f"joint state refused: {exc}")
+            return
+        dt = self.period if self._last_ns is None else (ns - self._last_ns) * 1e-9
+        t = ns * 1e-9
+        if self.setpoint_profile.kind != "off":
+            setpoint = self.setpoint_profile(t)
+        else:
+            if self.command is None:
+                self.command = x  # no command yet: hold where the piston is
+            setpoint = self.command
+        u = self.controller.update(setpoint, x, v, dt)
+        self._last_ns = ns
+        self._last_msg = c.voltage_message(u, js.header.stamp)
+        self.counts["states"] += 1
+        self._pub.publish(self._last_msg)
+
+    def _publish_diagnostics(self) -> None:
+        level = WARN if self.counts["rejected"] else OK
+        values = {"mode": self.controller.config.mode, "kv": f"{self.controller.kv:.3f}",
+                  "setpoint": self.setpoint_profile.kind if self.setpoint_profile.kind != "off"
+                  else f"topic {self.command}",
+                  "unknown_parameters": ",".join(self.unknown_parameters) or "none",
+                  **{f"{k}_count": v for k, v in self.counts.items()}}
+        self._diag_pub.publish(diagnostic_array(self.get_clock().now().to_msg(), self.get_name(),
+                                                level, "running", values))
+
+
+def main(args=None) -> int:
+    return run_node(ControllerNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

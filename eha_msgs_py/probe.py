@@ -1,0 +1,41 @@
+"""A node that records the plant's state topics into a Trajectory (tests and `eha ros`)."""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+
+from eha_msgs_py import contract as c
+from eha_sim.closed_loop import Trajectory
+
+
+class StateProbe(Node):
+    """Keeps every /eha/joint_states and pressure sample, by stamp (a repeat overwrites)."""
+
+    def __init__(self, name: str = "eha_probe", **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self.samples: dict[int, dict[str, float]] = {}
+        self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_js, c.QOS)
+        for topic, key in ((c.CHAMBER1_PRESSURE, "p1"), (c.CHAMBER2_PRESSURE, "p2"),
+                           (c.ACCUMULATOR_PRESSURE, "p_acc")):
+            self.create_subscription(c.TYPES[topic], topic,
+                                     lambda m, k=key: self._put(m.header.stamp, k, m.fluid_pressure),
+                                     c.QOS)
+        self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND,
+                                 lambda m: self._put(m.header.stamp, "voltage", c.voltage_of(m)), c.QOS)
+
+    def _put(self, stamp, key: str, value: float) -> None:
+        self.samples.setdefault(c.stamp_ns(stamp), {})[key] = value
+
+    def _on_js(self, m) -> None:
+        x, v = c.piston_measurement(m)
+        s = self.samples.setdefault(c.stamp_ns(m.header.stamp), {})
+        s.update(position=x, velocity=v, motor_angle=m.position[1], motor_speed=m.velocity[1])
+
+    def trajectory(self) -> Trajectory:
+        """The complete samples in stamp order as a Trajectory (columns that arrived)."""
+        keys = sorted(self.samples)
+        cols = set.intersection(*(set(self.samples[k]) for k in keys)) if keys else set()
+        data = {"t": np.array(keys, dtype=float) * 1e-9}
+        data.update({col: np.array([self.samples[k][col] for k in keys]) for col in cols})
+        return Trajectory(data)

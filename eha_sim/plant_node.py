@@ -1,0 +1,254 @@
+"""ROS 2 node `eha_plant`: the EHA model on topics, in lockstep or in real time.
+
+Lockstep (clock_mode: lockstep): the plant owns simulated time. For tick k it publishes
+/clock = t_k and the state stamped t_k, then waits for the voltage command stamped t_k (and,
+with wait_for_load, for the external force stamped t_k); only then does it step to t_(k+1). Commands with another stamp are ignored. A tick nobody has
+answered within republish_period (wall) is published again, so late joiners catch up.
+
+Real time (clock_mode: realtime): a thread steps the plant every 1/rate s of wall time with
+the latest commands, stamps with the wall clock and counts overruns; no /clock.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from eha_msgs_py import contract as c
+from eha_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_array
+from eha_msgs_py.node_main import run_node
+from eha_msgs_py.node_params import declare_section, split
+
+from .linear_model import LinearEhaPlant
+from .model import initial_state
+from .params import PLANT_NODE_KEYS, EhaParams, pack
+from .plant import EhaPlant, IntegrationError
+
+CLOCK_MODES = ("lockstep", "realtime")
+MODELS = ("nonlinear", "linear")
+
+
+def _node_config(v: dict) -> dict:
+    """Validated node keys of eha_plant (ValueError names the key, value and rule)."""
+    rules = {"rate": v["rate"] > 0, "real_time_factor": v["real_time_factor"] >= 0,
+             "stop_time": v["stop_time"] >= 0, "republish_period": v["republish_period"] > 0,
+             "clock_mode": v["clock_mode"] in CLOCK_MODES, "model": v["model"] in MODELS,
+             "wait_for_load": isinstance(v["wait_for_load"], bool),
+             "initial_position": math.isfinite(v["initial_position"])}
+    allowed = {"rate": "> 0 Hz", "real_time_factor": ">= 0", "stop_time": ">= 0 s",
+               "republish_period": "> 0 s", "clock_mode": f"one of {CLOCK_MODES}",
+               "model": f"one of {MODELS}", "wait_for_load": "true or false",
+               "initial_position": "finite (m)"}
+    for key, ok in rules.items():
+        if not ok:
+            raise ValueError(f"{key}={v[key]!r}: must be {allowed[key]}")
+    return v
+
+
+class PlantNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("eha_plant", **kwargs)
+        values = declare_section(self, "eha_plant")
+        node_values, model_values = split(values, PLANT_NODE_KEYS)
+        self.cfg = _node_config(node_values)
+        self.params = EhaParams.from_dict(model_values)
+        y0 = initial_state(pack(self.params)[0], self.cfg["initial_position"])
+        cls = LinearEhaPlant if self.cfg["model"] == "linear" else EhaPlant
+        self.plant = cls(self.params, y0)
+        self.dt = 1.0 / self.cfg["rate"]
+        self.lockstep = self.cfg["clock_mode"] == "lockstep"
+        self.add_on_set_parameters_callback(self._refuse_changes)
+
+        self._pubs = [self.create_publisher(c.TYPES[t], t, c.QOS) for t in
+                      (c.JOINT_STATES, c.CHAMBER1_PRESSURE, c.CHAMBER2_PRESSURE,
+                       c.ACCUMULATOR_PRESSURE, c.MOTOR_CURRENT)]
+        self._clock_pub = self.create_publisher(Clock, c.CLOCK, c.QOS) if self.lockstep else None
+        self._diag_pub = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS, c.QOS)
+        self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND, self._on_voltage, c.QOS)
+        self.create_subscription(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, self._on_force, c.QOS)
+
+        self.voltage = 0.0
+        self.force = 0.0
+        self.tick = 0
+        self.counts = {"voltage": 0, "force": 0, "rejected": 0, "stale": 0, "overruns": 0}
+        self.periods: list[float] = []
+        self.stopped = False
+        self._warned: set[str] = set()
+        self._got_voltage = self._got_force = False
+        self._last_progress = time.monotonic()
+        self._t0_wall = time.monotonic()
+        self.create_timer(1.0, self._publish_diagnostics)
+        if self.lockstep:
+            self.create_timer(self.cfg["republish_period"], self._republish)
+            self._publish_tick()
+        else:
+            self._rt_stop = threading.Event()
+            self._rt_thread = threading.Thread(target=self._realtime_loop, daemon=True)
+            self._rt_thread.start()
+
+    # --- inputs ---------------------------------------------------------------------
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self.get_logger().warning(text + " (logged once; counted on /diagnostics)")
+
+    def _on_voltage(self, msg) -> None:
+        try:
+            u = c.voltage_of(msg)
+        except c.MessageError as exc:
+            self.counts["rejected"] += 1
+            self._warn_once("voltage", f"voltage command refused: {exc}")
+            return
+        if self.lockstep and c.stamp_ns(msg.header.stamp) != self._tick_ns():
+            self.counts["stale"] += 1
+            return
+        self.counts["voltage"] += 1
+        self.voltage = u
+        if self.lockstep:
+            self._got_voltage = True
+            self._try_step()
+
+    def _on_force(self, msg) -> None:
+        f = msg.wrench.force.x
+        if not math.isfinite(f):
+            self.counts["rejected"] += 1
+            self._warn_once("force", f"non-finite external force refused: {f!r}")
+            return
+        if self.lockstep and c.stamp_ns(msg.header.stamp) != self._tick_ns():
+            self.counts["stale"] += 1
+            return
+        self.counts["force"] += 1
+        self.force = f
+        if self.lockstep:
+            self._got_force = True
+            self._try_step()
+
+    # --- lockstep -------------------------------------------------------------------
+
+    def _tick_ns(self) -> int:
+        return self.tick * round(self.dt * 1e9)
+
+    def _tick_time(self) -> float:
+        return self._tick_ns() * 1e-9
+
+    def _try_step(self) -> None:
+        if self.stopped or not self._got_voltage:
+            return
+        if self.cfg["wait_for_load"] and not self._got_force:
+            return
+        rtf = self.cfg["real_time_factor"]
+        if rtf > 0:  # pace: simulated time may not run ahead of rtf x wall time
+            ahead = (self.tick + 1) * self.dt / rtf - (time.monotonic() - self._t0_wall)
+            if ahead > 0:
+                time.sleep(ahead)
+        if not self._step():
+            return
+        self._got_voltage = self._got_force = False
+        self._last_progress = time.monotonic()
+        self._publish_tick()
+
+    def _step(self) -> bool:
+        try:
+            self.plant.step(self.dt, self.voltage, self.force)
+        except IntegrationError as exc:
+            self.stopped = True
+            self.get_logger().error(f"plant stopped: {exc}")
+            return False
+        self.tick += 1
+        stop = self.cfg["stop_time"]
+        if stop > 0 and self.tick * self.dt >= stop - 1e-9:
+            self.stopped = True
+            self.get_logger().info(f"stop_time {stop} s reached after {self.tick} ticks")
+        return True
+
+    def _publish_tick(self) -> None:
+        stamp = c.to_stamp(self._tick_time())
+        self._clock_pub.publish(Clock(clock=stamp))
+        self._publish_state(stamp)
+
+    def _publish_state(self, stamp) -> None:
+        msgs = c.state_messages(self.plant.state, stamp, self.params.piston_area,
+                                self.params.torque_constant)
+        for pub, msg in zip(self._pubs, msgs, strict=True):
+            pub.publish(msg)
+
+    def _republish(self) -> None:
+        if not self.stopped and time.monotonic() - self._last_progress > self.cfg["republish_period"]:
+            self._publish_tick()
+
+    # --- real time ------------------------------------------------------------------
+
+    def _realtime_loop(self) -> None:
+        next_t = time.monotonic()
+        last = None
+        while not self._rt_stop.is_set() and not self.stopped:
+            next_t += self.dt
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            now = time.monotonic()
+            if last is not None:
+                self.periods.append(now - last)
+                if now - last > 2 * self.dt:
+                    self.counts["overruns"] += 1
+            last = now
+            if now - next_t > 10 * self.dt:  # hopelessly behind: resynchronise, do not burst
+                next_t = now
+            if not self._step():
+                break
+            self._publish_state(self.get_clock().now().to_msg())
+
+    def period_stats(self) -> dict[str, float]:
+        """Real-time tick period statistics in ms (mean, p99, max) and the overrun count."""
+        p = np.array(self.periods[1:]) * 1e3
+        if len(p) == 0:
+            return {"mean_ms": 0.0, "p99_ms": 0.0, "max_ms": 0.0, "overruns": 0}
+        return {"mean_ms": float(p.mean()), "p99_ms": float(np.percentile(p, 99)),
+                "max_ms": float(p.max()), "overruns": self.counts["overruns"]}
+
+    # --- parameters and diagnostics -------------------------------------------------
+
+    def _refuse_changes(self, params) -> SetParametersResult:
+        names = [p.name for p in params]
+        return SetParametersResult(
+            successful=False,
+            reason=f"{names}: the plant's parameters are fixed while it runs; restart the node")
+
+    def _publish_diagnostics(self) -> None:
+        conditions = sorted(self.plant.conditions)
+        level = OK
+        message = "running" if not self.stopped else "stopped"
+        if self.counts["overruns"] or self.counts["rejected"]:
+            level = WARN
+        if self.stopped and self.cfg["stop_time"] == 0:
+            level, message = ERROR, "stopped: integration failed"
+        values = {"clock_mode": self.cfg["clock_mode"], "sim_time_s": f"{self.plant.time:.6f}",
+                  "ticks": self.tick, "conditions": ",".join(conditions) or "none",
+                  "unknown_parameters": ",".join(self.unknown_parameters) or "none",
+                  **{f"{k}_count": v for k, v in self.counts.items()}}
+        if not self.lockstep:
+            values.update({f"period_{k}": v for k, v in self.period_stats().items()})
+        stamp = c.to_stamp(self._tick_time()) if self.lockstep else self.get_clock().now().to_msg()
+        self._diag_pub.publish(diagnostic_array(stamp, self.get_name(), level, message, values))
+
+    def destroy_node(self) -> None:
+        if not self.lockstep:
+            self._rt_stop.set()
+            self._rt_thread.join(timeout=1.0)
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
