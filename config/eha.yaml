@@ -12,6 +12,7 @@ eha_plant:
     model: nonlinear                 # nonlinear | linear (the conventional linear model)
     initial_position: 0.0            # m
     republish_period: 0.25           # s (wall): lockstep re-sends a tick nobody answered
+    start_subscribers: 0             # lockstep: tick 0 waits for this many /eha/joint_states subscribers
     # Motor, eq. (1); current protection of Fig. 2
     supply_voltage: 270.0            # V, paper
     winding_resistance: 0.4          # ohm

@@ -80,8 +80,8 @@ def stamp_ns(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def state_messages(s: PlantState, stamp: Time, area: float, torque_constant: float):
-    """(JointState, P1, P2, P_ac FluidPressures, current Float64) for a plant state."""
+def joint_state_message(s: PlantState, stamp: Time, area: float, torque_constant: float) -> JointState:
+    """/eha/joint_states of a plant state: piston and motor joints."""
     js = JointState()
     js.header.stamp = stamp
     js.header.frame_id = FRAME_ID
@@ -89,15 +89,24 @@ def state_messages(s: PlantState, stamp: Time, area: float, torque_constant: flo
     js.position = [s.position, s.motor_angle]
     js.velocity = [s.velocity, s.motor_speed]
     js.effort = [area * (s.p1 - s.p2), torque_constant * s.current]
-    pressures = []
-    for p in (s.p1, s.p2, s.p_acc):
-        fp = FluidPressure()
-        fp.header.stamp = stamp
-        fp.header.frame_id = FRAME_ID
-        fp.fluid_pressure = p
-        fp.variance = 0.0  # unknown
-        pressures.append(fp)
-    return (js, *pressures, Float64(data=s.current))
+    return js
+
+
+def pressure_message(p: float, stamp: Time) -> FluidPressure:
+    fp = FluidPressure()
+    fp.header.stamp = stamp
+    fp.header.frame_id = FRAME_ID
+    fp.fluid_pressure = p
+    fp.variance = 0.0  # unknown
+    return fp
+
+
+def optional_messages(s: PlantState, stamp: Time, wanted) -> list:
+    """P1, P2, P_ac (FluidPressure) and the current (Float64), None where not wanted."""
+    values = (s.p1, s.p2, s.p_acc)
+    out = [pressure_message(p, stamp) if w else None for p, w in zip(values, wanted[:3], strict=True)]
+    out.append(Float64(data=s.current) if wanted[3] else None)
+    return out
 
 
 def piston_measurement(js: JointState) -> tuple[float, float]:

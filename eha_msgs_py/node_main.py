@@ -2,18 +2,29 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 
 from eha_sim.params import ParameterError
+
+
+def make_executor(context=None):
+    """rclpy's EventsExecutor (a ROS 2 round trip between two processes in ~0.3 ms instead of
+    ~0.5 ms with the SingleThreadedExecutor); EHA_EXECUTOR=single selects the latter."""
+    if os.environ.get("EHA_EXECUTOR", "events") == "single":
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
 
 
 def run_node(factory, args=None) -> int:
     """Create the node, spin until Ctrl-C or SIGTERM, then shut down cleanly.
 
-    A node that cannot start (a bad parameter) prints why and exits with status 2.
+    A node that cannot start (a bad parameter) prints why and exits with status 2. The loop
+    spins once at a time: the EventsExecutor's own spin() does not return on every error.
     """
     rclpy.init(args=args if args is not None else sys.argv)
     try:
@@ -22,11 +33,15 @@ def run_node(factory, args=None) -> int:
         print(f"cannot start: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    executor = make_executor()
+    executor.add_node(node)
     try:
-        rclpy.spin(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from rclpy.node import Node
 
@@ -12,22 +14,36 @@ from eha_sim.closed_loop import Trajectory
 class StateProbe(Node):
     """Keeps every /eha/joint_states and pressure sample, by stamp (a repeat overwrites)."""
 
-    def __init__(self, name: str = "eha_probe", **kwargs) -> None:
+    def __init__(self, name: str = "eha_probe", *, pressures: bool = True, voltage: bool = True,
+                 **kwargs) -> None:
         super().__init__(name, **kwargs)
         self.samples: dict[int, dict[str, float]] = {}
+        self.first_wall: float | None = None  # perf_counter at the first and latest state
+        self.last_wall: float | None = None
         self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_js, c.QOS)
         for topic, key in ((c.CHAMBER1_PRESSURE, "p1"), (c.CHAMBER2_PRESSURE, "p2"),
-                           (c.ACCUMULATOR_PRESSURE, "p_acc")):
+                           (c.ACCUMULATOR_PRESSURE, "p_acc")) if pressures else ():
             self.create_subscription(c.TYPES[topic], topic,
                                      lambda m, k=key: self._put(m.header.stamp, k, m.fluid_pressure),
                                      c.QOS)
-        self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND,
-                                 lambda m: self._put(m.header.stamp, "voltage", c.voltage_of(m)), c.QOS)
+        if voltage:
+            self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND,
+                                     lambda m: self._put(m.header.stamp, "voltage", c.voltage_of(m)),
+                                     c.QOS)
+        self.wanted = {"position"} | ({"p_acc"} if pressures else set()) | (
+            {"voltage"} if voltage else set())
+
+    def complete(self, ns: int) -> bool:
+        """All wanted samples of the state stamped ns have arrived."""
+        return self.wanted <= set(self.samples.get(ns, {}))
 
     def _put(self, stamp, key: str, value: float) -> None:
         self.samples.setdefault(c.stamp_ns(stamp), {})[key] = value
 
     def _on_js(self, m) -> None:
+        self.last_wall = time.perf_counter()
+        if self.first_wall is None:
+            self.first_wall = self.last_wall
         x, v = c.piston_measurement(m)
         s = self.samples.setdefault(c.stamp_ns(m.header.stamp), {})
         s.update(position=x, velocity=v, motor_angle=m.position[1], motor_speed=m.velocity[1])

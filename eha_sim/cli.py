@@ -1,6 +1,7 @@
 """`eha`: the project's command line.
 
     eha scenario [NAME ...|all]   run the paper's scenarios headless and print their metrics
+    eha ros [NAME ...|all]        the same with the three nodes as processes over ROS 2 topics
     eha bench                      speed and accuracy of the headless core (name=value lines)
 """
 
@@ -10,6 +11,8 @@ import argparse
 import json
 import sys
 import time
+
+import numpy as np
 
 from .params import ParameterError
 from .scenarios import claims, evaluate, load_scenarios, run_scenario
@@ -52,6 +55,39 @@ def cmd_scenario(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def cmd_ros(args: argparse.Namespace) -> int:
+    from .ros_run import run_over_ros
+    from .scenarios import MEASURES
+
+    scenarios = load_scenarios(args.scenarios)
+    names = [n.replace("-", "_") for n in (args.names or ["step_load"])]
+    if names == ["all"]:
+        names = list(scenarios)
+    unknown = [n for n in names if n not in scenarios]
+    if unknown:
+        print(f"unknown scenario(s) {unknown}; known: {list(scenarios)}", file=sys.stderr)
+        return 2
+    failed = 0
+    for name in names:
+        s = scenarios[name]
+        headless = run_scenario(s, args.params)
+        print(f"== {name} ({s.figure}) over ROS 2 topics, nodes as processes, lockstep")
+        metrics = {}
+        for run in s.runs:
+            tr, rtf = run_over_ros(s, run, args.params)
+            metrics[run.name] = MEASURES[s.kind](s, tr)
+            ref = headless[run.name]
+            k = np.rint(tr["t"] / s.control_period).astype(int)  # tick of each received sample
+            diff = float(np.abs(tr["position"] - ref["position"][k]).max())
+            print(f"  {run.name}: " + "; ".join(_fmt(k, v) for k, v in metrics[run.name].items()))
+            print(f"  {run.name}: {len(k)} of {len(ref['t'])} ticks received, {rtf:.2f}x real time; "
+                  f"max |x_ros - x_headless| = {diff:.3g} m")
+        for text, ok in claims(s, metrics):
+            failed += not ok
+            print(f"  paper: {text}: {'holds' if ok else 'DOES NOT HOLD'}")
+    return 1 if failed else 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_bench
 
@@ -69,6 +105,11 @@ def main(argv: list[str] | None = None) -> int:
     sc.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
     sc.add_argument("--json", action="store_true", help="print the metrics as JSON")
     sc.set_defaults(func=cmd_scenario)
+    ro = sub.add_parser("ros", help="run scenarios with the nodes as processes over ROS 2 topics")
+    ro.add_argument("names", nargs="*", help="scenario names, or all (default: step_load)")
+    ro.add_argument("--params", help="ROS params file (default: config/eha.yaml)")
+    ro.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
+    ro.set_defaults(func=cmd_ros)
     be = sub.add_parser("bench", help="speed and accuracy of the headless core")
     be.add_argument("--no-reference", action="store_true", help="skip the slow reference run")
     be.set_defaults(func=cmd_bench)

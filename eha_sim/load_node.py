@@ -1,8 +1,10 @@
 """ROS 2 node `eha_load`: the external force F_ex on /eha/external_force.
 
-With use_sim_time it answers each /clock tick with the force of its profile at that tick,
-stamped with it (the plant in lockstep waits for it); otherwise it publishes at `rate` on the
-wall clock, the profile's time counting from the node's start.
+With use_sim_time (the plant in lockstep) it answers /clock = t_k with the force of its
+profile at the next tick t_(k+1), stamped t_(k+1) (and, on the first tick, the force at t_k
+too): one tick ahead, so the plant rarely waits for it. The tick period is learnt from
+consecutive /clock stamps (`rate` until then). Without use_sim_time it publishes at `rate` on
+the wall clock, the profile's time counting from the node's start.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ class LoadNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pub = self.create_publisher(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, c.QOS)
         self.published = 0
+        self._last_clock_ns: int | None = None
         if self.get_parameter("use_sim_time").value:
             self.create_subscription(Clock, c.CLOCK, self._on_clock, c.QOS)
         else:
@@ -51,7 +54,17 @@ class LoadNode(Node):
         self.published += 1
 
     def _on_clock(self, msg: Clock) -> None:
-        self._publish(c.stamp_ns(msg.clock) * 1e-9, msg.clock)
+        ns = c.stamp_ns(msg.clock)
+        last, self._last_clock_ns = self._last_clock_ns, ns
+        if last is None:
+            self._publish(ns * 1e-9, msg.clock)
+            period_ns = round(1e9 / self.values["rate"])
+        elif ns > last:
+            period_ns = ns - last
+        else:
+            return  # a repeated tick: its force has been sent
+        nxt = ns + period_ns
+        self._publish(nxt * 1e-9, c.to_stamp(nxt * 1e-9))
 
     def _on_timer(self) -> None:
         now = self.get_clock().now()

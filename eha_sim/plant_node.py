@@ -1,9 +1,15 @@
 """ROS 2 node `eha_plant`: the EHA model on topics, in lockstep or in real time.
 
-Lockstep (clock_mode: lockstep): the plant owns simulated time. For tick k it publishes
-/clock = t_k and the state stamped t_k, then waits for the voltage command stamped t_k (and,
-with wait_for_load, for the external force stamped t_k); only then does it step to t_(k+1). Commands with another stamp are ignored. A tick nobody has
-answered within republish_period (wall) is published again, so late joiners catch up.
+Lockstep (clock_mode: lockstep): the plant owns simulated time. For tick k it publishes the
+state stamped t_k and /clock = t_k, then waits for the voltage command stamped t_k (and, with
+wait_for_load, for the external force stamped t_k, which the load node sends one tick ahead);
+only then does it step to t_(k+1). Commands for another tick are ignored; forces for a later
+tick are kept for it. A tick nobody answers within republish_period (wall) is published again,
+so late joiners catch up. The pressure and current topics are published only while somebody
+subscribes (checked with the republish timer), which keeps the per-tick message count low.
+
+With start_subscribers > 0, tick 0 waits until that many subscribers of /eha/joint_states are
+matched, so that a recorder or probe started with the nodes misses nothing.
 
 Real time (clock_mode: realtime): a thread steps the plant every 1/rate s of wall time with
 the latest commands, stamps with the wall clock and counts overruns; no /clock.
@@ -41,11 +47,12 @@ def _node_config(v: dict) -> dict:
              "stop_time": v["stop_time"] >= 0, "republish_period": v["republish_period"] > 0,
              "clock_mode": v["clock_mode"] in CLOCK_MODES, "model": v["model"] in MODELS,
              "wait_for_load": isinstance(v["wait_for_load"], bool),
-             "initial_position": math.isfinite(v["initial_position"])}
+             "initial_position": math.isfinite(v["initial_position"]),
+             "start_subscribers": isinstance(v["start_subscribers"], int) and v["start_subscribers"] >= 0}
     allowed = {"rate": "> 0 Hz", "real_time_factor": ">= 0", "stop_time": ">= 0 s",
                "republish_period": "> 0 s", "clock_mode": f"one of {CLOCK_MODES}",
                "model": f"one of {MODELS}", "wait_for_load": "true or false",
-               "initial_position": "finite (m)"}
+               "initial_position": "finite (m)", "start_subscribers": "an integer >= 0"}
     for key, ok in rules.items():
         if not ok:
             raise ValueError(f"{key}={v[key]!r}: must be {allowed[key]}")
@@ -81,14 +88,19 @@ class PlantNode(Node):
         self.periods: list[float] = []
         self.stopped = False
         self._warned: set[str] = set()
-        self._got_voltage = self._got_force = False
+        self._got_voltage = False
+        self._forces: dict[int, float] = {}  # lockstep: force by the tick (ns) it is for
+        self._optional = [True] * 4  # the pressure and current topics have subscribers
         self._last_progress = time.monotonic()
-        self._t0_wall = time.monotonic()
+        self._t_start = time.monotonic()
         self.create_timer(1.0, self._publish_diagnostics)
+        self._check_subscribers()
         if self.lockstep:
+            self.started = False
             self.create_timer(self.cfg["republish_period"], self._republish)
-            self._publish_tick()
+            self._start_if_ready()
         else:
+            self.create_timer(self.cfg["republish_period"], self._check_subscribers)
             self._rt_stop = threading.Event()
             self._rt_thread = threading.Thread(target=self._realtime_loop, daemon=True)
             self._rt_thread.start()
@@ -122,14 +134,16 @@ class PlantNode(Node):
             self.counts["rejected"] += 1
             self._warn_once("force", f"non-finite external force refused: {f!r}")
             return
-        if self.lockstep and c.stamp_ns(msg.header.stamp) != self._tick_ns():
+        self.counts["force"] += 1
+        if not self.lockstep:
+            self.force = f
+            return
+        ns = c.stamp_ns(msg.header.stamp)
+        if ns < self._tick_ns():
             self.counts["stale"] += 1
             return
-        self.counts["force"] += 1
-        self.force = f
-        if self.lockstep:
-            self._got_force = True
-            self._try_step()
+        self._forces[ns] = f
+        self._try_step()
 
     # --- lockstep -------------------------------------------------------------------
 
@@ -142,16 +156,19 @@ class PlantNode(Node):
     def _try_step(self) -> None:
         if self.stopped or not self._got_voltage:
             return
-        if self.cfg["wait_for_load"] and not self._got_force:
+        tick_ns = self._tick_ns()
+        if tick_ns in self._forces:
+            self.force = self._forces.pop(tick_ns)
+        elif self.cfg["wait_for_load"]:
             return
         rtf = self.cfg["real_time_factor"]
         if rtf > 0:  # pace: simulated time may not run ahead of rtf x wall time
-            ahead = (self.tick + 1) * self.dt / rtf - (time.monotonic() - self._t0_wall)
+            ahead = (self.tick + 1) * self.dt / rtf - (time.monotonic() - self._t_start)
             if ahead > 0:
                 time.sleep(ahead)
         if not self._step():
             return
-        self._got_voltage = self._got_force = False
+        self._got_voltage = False
         self._last_progress = time.monotonic()
         self._publish_tick()
 
@@ -166,23 +183,49 @@ class PlantNode(Node):
         stop = self.cfg["stop_time"]
         if stop > 0 and self.tick * self.dt >= stop - 1e-9:
             self.stopped = True
-            self.get_logger().info(f"stop_time {stop} s reached after {self.tick} ticks")
+            wall = time.monotonic() - self._t_start
+            self.get_logger().info(f"stop_time {stop} s reached after {self.tick} ticks in "
+                                   f"{wall:.3f} s wall (real-time factor {stop / wall:.2f})")
         return True
 
     def _publish_tick(self) -> None:
-        stamp = c.to_stamp(self._tick_time())
-        self._clock_pub.publish(Clock(clock=stamp))
-        self._publish_state(stamp)
+        self._publish_state(c.to_stamp(self._tick_time()), clock=True)
 
-    def _publish_state(self, stamp) -> None:
-        msgs = c.state_messages(self.plant.state, stamp, self.params.piston_area,
-                                self.params.torque_constant)
-        for pub, msg in zip(self._pubs, msgs, strict=True):
-            pub.publish(msg)
+    def _publish_state(self, stamp, clock: bool = False) -> None:
+        s = self.plant.state
+        # the controller's input first: it is the critical path of the lockstep loop
+        self._pubs[0].publish(c.joint_state_message(s, stamp, self.params.piston_area,
+                                                    self.params.torque_constant))
+        if clock:
+            self._clock_pub.publish(Clock(clock=stamp))
+        for pub, msg in zip(self._pubs[1:], c.optional_messages(s, stamp, self._optional), strict=True):
+            if msg is not None:
+                pub.publish(msg)
+
+    def _check_subscribers(self) -> None:
+        self._optional = [pub.get_subscription_count() > 0 for pub in self._pubs[1:]]
+
+    def _start_if_ready(self) -> None:
+        """Publish tick 0 once enough subscribers (controller, recorders) are matched."""
+        if self._pubs[0].get_subscription_count() >= self.cfg["start_subscribers"]:
+            self.started = True
+            self._last_progress = self._t_start = time.monotonic()
+            self._publish_tick()
 
     def _republish(self) -> None:
-        if not self.stopped and time.monotonic() - self._last_progress > self.cfg["republish_period"]:
-            self._publish_tick()
+        self._check_subscribers()
+        if not self.started:
+            self._start_if_ready()
+            return
+        if self.stopped or time.monotonic() - self._last_progress <= self.cfg["republish_period"]:
+            return
+        missing = [name for name, got, needed in (
+            (c.VOLTAGE_COMMAND, self._got_voltage, True),
+            (c.EXTERNAL_FORCE, self._tick_ns() in self._forces, self.cfg["wait_for_load"]))
+            if needed and not got]
+        self._warn_once("waiting", f"tick {self.tick} waits for {missing} (start the controller "
+                        "and the load node, or set wait_for_load:=false)")
+        self._publish_tick()
 
     # --- real time ------------------------------------------------------------------
 

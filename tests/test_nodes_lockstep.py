@@ -25,7 +25,7 @@ def lockstep_run(duration=DURATION):
         ex.add_node(plant)
         spin_until(ex, lambda: plant.stopped, timeout=120)
         last_ns = round(duration * 1e9)
-        spin_until(ex, lambda: {"p_acc", "voltage"} <= set(probe.samples.get(last_ns, {})), 10)
+        spin_until(ex, lambda: probe.complete(last_ns), 10)
         return probe.trajectory(), plant
 
 

@@ -1,0 +1,124 @@
+"""Run a scenario with the three nodes as separate processes over topics (`eha ros`).
+
+Each run of the scenario becomes one params file (the three node sections of config/eha.yaml
+with the run's overrides, the scenario's setpoint as the controller's scripted setpoint and its
+load as the load node's profile); the nodes are started from their installed commands with
+`--ros-args --params-file`, in lockstep, and this process records the state topics with a probe
+node until the plant's stop_time.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .closed_loop import Trajectory
+from .params import config_dir, read_ros_params
+from .scenarios import Run, Scenario
+
+NODES = ("plant_node", "controller_node", "load_node")
+
+
+def executable(name: str) -> str:
+    """An installed node command: beside this Python (a venv), else on PATH."""
+    here = Path(sys.executable).with_name(name)
+    found = str(here) if here.exists() else shutil.which(name)
+    if not found:
+        raise FileNotFoundError(f"{name} is not installed here (in a ROS workspace: ros2 run eha {name})")
+    return found
+
+
+def params_for(s: Scenario, run: Run, params_file: Path | str | None = None) -> dict:
+    """The ROS params document of one run."""
+    src = params_file or config_dir() / "eha.yaml"
+    plant = read_ros_params(src, "eha_plant")
+    plant.update({**s.plant, **run.plant, "stop_time": s.duration, "model": run.model,
+                  "rate": 1.0 / s.control_period, "clock_mode": "lockstep",
+                  "start_subscribers": 2})  # the controller and this process's probe
+    ctrl = read_ros_params(src, "eha_controller")
+    ctrl.update({**s.controller, **run.controller, "rate": 1.0 / s.control_period,
+                 "setpoint": asdict(s.setpoint), "use_sim_time": True})
+    load = read_ros_params(src, "eha_load")
+    load.update({"profile": asdict(s.load), "use_sim_time": True})
+    return {"eha_plant": {"ros__parameters": plant}, "eha_controller": {"ros__parameters": ctrl},
+            "eha_load": {"ros__parameters": load}}
+
+
+def start_nodes(params_path: Path, env: dict, log_dir: Path) -> list[subprocess.Popen]:
+    procs = []
+    for name in NODES[::-1]:  # the plant last: its first tick then finds the others
+        log = open(log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
+        procs.append(subprocess.Popen([executable(name), "--ros-args", "--params-file", str(params_path)],
+                                      env=env, stdout=log, stderr=subprocess.STDOUT))
+    return procs
+
+
+def stop_nodes(procs: list[subprocess.Popen], timeout: float = 5.0) -> list[int]:
+    """SIGINT (a clean shutdown), then SIGKILL after `timeout`; the exit codes."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(timeout))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes.append(p.wait())
+    return codes
+
+
+def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0) -> tuple[Trajectory, float]:
+    """(recorded trajectory, real-time factor) of one run with the nodes as processes.
+
+    The real-time factor is simulated time over the wall time from the first state received
+    to the last (node start-up excluded)."""
+    import rclpy
+    from rclpy.context import Context
+
+    from eha_msgs_py.node_main import make_executor
+    from eha_msgs_py.probe import StateProbe
+
+    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    with tempfile.TemporaryDirectory(prefix="eha_ros_") as tmp:
+        path = Path(tmp) / "params.yaml"
+        path.write_text(yaml.safe_dump(params_for(s, run, params_file)))
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=int(env.get("ROS_DOMAIN_ID", "0")))
+        ex = make_executor(ctx)
+        probe = StateProbe(context=ctx, pressures=s.kind == "pressure", voltage=False)
+        ex.add_node(probe)
+        last_ns = round(s.duration * 1e9)
+        procs = start_nodes(path, env, Path(tmp))
+        try:
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+                if probe.complete(last_ns):
+                    break
+                dead = [NODES[::-1][i] for i, p in enumerate(procs) if p.poll() is not None]
+                if dead:
+                    logs = {d: (Path(tmp) / f"{d}.log").read_text()[-2000:] for d in dead}
+                    raise RuntimeError(f"node(s) {dead} exited early: {logs}")
+            else:
+                raise TimeoutError(f"{s.name}/{run.name}: no end of run within {timeout} s")
+            rtf = s.duration / (probe.last_wall - probe.first_wall)
+        finally:
+            stop_nodes(procs)
+            ex.shutdown()
+            probe.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+    tr = probe.trajectory()
+    tr.data["setpoint"] = np.array([s.setpoint(t) for t in tr["t"]])
+    return tr, rtf
