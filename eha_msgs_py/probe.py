@@ -55,3 +55,16 @@ class StateProbe(Node):
         data = {"t": np.array(keys, dtype=float) * 1e-9}
         data.update({col: np.array([self.samples[k][col] for k in keys]) for col in cols})
         return Trajectory(data)
+
+
+class DiagnosticsProbe(Node):
+    """Keeps the latest values of each /diagnostics status, by status name."""
+
+    def __init__(self, name: str = "eha_diagnostics_probe", **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self.status: dict[str, dict[str, str]] = {}
+        self.create_subscription(c.TYPES[c.DIAGNOSTICS], c.DIAGNOSTICS, self._on_diag, c.QOS)
+
+    def _on_diag(self, msg) -> None:
+        for st in msg.status:
+            self.status[st.name] = {kv.key: kv.value for kv in st.values}

@@ -252,11 +252,17 @@ def pack(p: EhaParams) -> tuple[np.ndarray, np.ndarray]:
 
 
 def config_dir() -> Path:
-    """The project's config/ folder: the source tree's, else the installed share/eha/config."""
+    """The project's config/ folder: the source tree's, else share/eha/config of the install
+    (found through the ament index in a ROS workspace, else under this Python's prefix)."""
     here = Path(__file__).resolve().parents[1] / "config"
     if (here / "eha.yaml").is_file():
         return here
-    return Path(sys.prefix) / "share" / "eha" / "config"
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        return Path(get_package_share_directory("eha")) / "config"
+    except (ImportError, PackageNotFoundError, ValueError):
+        return Path(sys.prefix) / "share" / "eha" / "config"
 
 
 class _RosYamlLoader(yaml.SafeLoader):

@@ -1,0 +1,78 @@
+"""Node parameters: params files, refused values with reasons, changes while running."""
+
+import pytest
+from rclpy.parameter import Parameter
+from ros_helpers import overrides, ros_context, spin_until
+
+from eha_controller.controller_node import ControllerNode
+from eha_sim.load_node import LoadNode
+from eha_sim.params import config_dir
+from eha_sim.plant_node import PlantNode
+
+
+def user_params(tmp_path, old, new):
+    f = tmp_path / "mine.yaml"
+    f.write_text((config_dir() / "eha.yaml").read_text().replace(old, new))
+    return ["--ros-args", "--params-file", str(f)]
+
+
+def test_params_file_is_taken_and_unknown_keys_reported(tmp_path):
+    args = user_params(tmp_path, "    kp: 40000.0", "    kp: 12345.0\n    kq: 1.0")
+    with ros_context() as (ctx, _):
+        node = ControllerNode(context=ctx, cli_args=args)
+        assert node.controller.config.kp == 12345.0
+        assert node.get_parameter("kp").value == 12345.0
+        assert node.unknown_parameters == ["kq"]
+
+
+def test_integer_values_in_a_params_file_are_taken(tmp_path):
+    args = user_params(tmp_path, "moving_mass: 20.0", "moving_mass: 35")
+    with ros_context() as (ctx, _):
+        node = PlantNode(context=ctx, cli_args=args)
+        assert node.params.moving_mass == 35.0
+
+
+def test_bad_controller_value_is_refused_with_reason_and_old_value_kept():
+    with ros_context() as (ctx, _):
+        node = ControllerNode(context=ctx)
+        old = node.get_parameter("kp").value
+        res = node.set_parameters([Parameter("kp", value=-1.0)])[0]
+        assert not res.successful and "kp=-1.0: must be a finite number >= 0" in res.reason
+        assert node.get_parameter("kp").value == old and node.controller.config.kp == old
+        res = node.set_parameters([Parameter("mode", value="adaptive")])[0]
+        assert not res.successful and "mode='adaptive'" in res.reason
+        res = node.set_parameters([Parameter("setpoint.kind", value="square")])[0]
+        assert not res.successful and "kind='square'" in res.reason
+        res = node.set_parameters([Parameter("ki", value=123.0)])[0]
+        assert res.successful and node.controller.config.ki == 123.0
+
+
+def test_bad_plant_or_load_value_stops_the_start_with_reason():
+    with ros_context() as (ctx, _):
+        with pytest.raises(ValueError, match=r"clock_mode='warp': must be one of"):
+            PlantNode(context=ctx, parameter_overrides=overrides(clock_mode="warp"))
+        with pytest.raises(ValueError, match=r"bulk_modulus=-1.0: must be > 0"):
+            PlantNode(context=ctx, parameter_overrides=overrides(bulk_modulus=-1.0))
+        with pytest.raises(ValueError, match="profile kind='pulse'"):
+            LoadNode(context=ctx, parameter_overrides=overrides(profile__kind="pulse"))
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(start_subscribers=1))
+        res = plant.set_parameters([Parameter("moving_mass", value=50.0)])[0]
+        assert not res.successful and "restart the node" in res.reason
+
+
+def test_switch_between_fixed_and_gain_variable_while_running():
+    ramp = dict(setpoint__kind="ramp", setpoint__slope=7.5e-5, kp=3000.0, ki=3000.0, kd=0.0)
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(use_sim_time=True, **ramp))
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(wait_for_load=False))
+        for n in (ctrl, plant):
+            ex.add_node(n)
+        spin_until(ex, lambda: plant.tick >= 500, 60)
+        assert ctrl.controller.kv == 1.0
+        assert ctrl.set_parameters([Parameter("mode", value="gain_variable")])[0].successful
+        spin_until(ex, lambda: plant.tick >= 520, 60)
+        assert ctrl.controller.config.mode == "gain_variable" and ctrl.controller.kv > 1.5
+        assert ctrl.set_parameters([Parameter("mode", value="fixed")])[0].successful
+        spin_until(ex, lambda: plant.tick >= 540, 60)
+        assert ctrl.controller.kv == 1.0
+        assert plant.counts["rejected"] == 0

@@ -1,0 +1,61 @@
+"""The three nodes as OS processes from their installed commands, driven by a fourth node."""
+
+import signal
+import subprocess
+import time
+
+import numpy as np
+from ros_helpers import ros_context
+
+from eha_msgs_py import contract as c
+from eha_msgs_py.probe import StateProbe
+from eha_sim.params import config_dir
+from eha_sim.ros_run import executable
+from eha_sim.scenarios import evaluate, load_scenarios, run_scenario
+
+PARAMS = str(config_dir() / "eha.yaml")
+
+
+def start(name, *overrides):
+    args = [executable(name), "--ros-args", "--params-file", PARAMS]
+    for o in overrides:
+        args += ["-p", o]
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def test_processes_follow_a_setpoint_from_another_node_and_reject_the_load(tmp_path):
+    from std_msgs.msg import Float64
+
+    procs = [start("controller_node", "use_sim_time:=true"),
+             start("load_node", "use_sim_time:=true"),
+             start("plant_node", "stop_time:=4.0", "start_subscribers:=2")]
+    try:
+        with ros_context() as (ctx, ex):
+            probe = StateProbe(context=ctx, pressures=False, voltage=False)
+            ex.add_node(probe)
+            pub = probe.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
+            deadline = time.monotonic() + 120
+            sent_at = None
+            while not probe.complete(round(4.0e9)) and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+                if probe.samples and pub.get_subscription_count() > 0 and sent_at is None:
+                    pub.publish(Float64(data=0.01))  # the step, from this fourth node
+                    sent_at = max(probe.samples) * 1e-9
+                assert all(p.poll() is None for p in procs), [p.stdout.read() for p in procs]
+            assert probe.complete(round(4.0e9)), "the run did not finish"
+            tr = probe.trajectory()
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGINT)  # Ctrl-C
+        codes = [p.wait(timeout=20) for p in procs]
+    assert codes == [0, 0, 0]  # each shut down cleanly
+    t, x = tr["t"], tr["position"]
+    assert len(t) == 4001  # no state lost
+    assert sent_at < 1.0
+    hold = (t > sent_at + 0.5) & (t < 2.5)
+    assert np.all(np.abs(x[hold] - 0.01) < 2e-4)             # reaches and holds 10 mm
+    s = load_scenarios()["step_load"]
+    ref = evaluate(s, run_scenario(s))["nonlinear"]
+    sag = 0.01 - x[t >= 2.5].min()
+    assert abs(sag - ref["load_deviation_m"]) < 0.1 * ref["load_deviation_m"]  # as headless
+    assert abs(x[-1] - 0.01) < 2e-4                          # and recovers
