@@ -12,6 +12,7 @@ eha_plant:
     model: nonlinear                 # nonlinear | linear (the conventional linear model)
     initial_position: 0.0            # m
     republish_period: 0.25           # s (wall): lockstep re-sends a tick nobody answered
+    clock_divider: 10                # lockstep: /clock every N ticks (100 Hz); every state is stamped
     start_subscribers: 0             # lockstep: tick 0 waits for this many /eha/joint_states subscribers
     # Motor, eq. (1); current protection of Fig. 2
     supply_voltage: 270.0            # V, paper
@@ -88,4 +89,5 @@ eha_load:
   ros__parameters:
     # External force F_ex (N): the paper's 10 kN step at 2.5 s. kind: off | step | ramp | sine
     profile: {kind: step, start: 2.5, value: 1.0e+4, offset: 0.0, slope: 0.0, amplitude: 0.0, frequency: 0.0}
-    rate: 1000.0                     # Hz, publishing rate in real-time mode
+    rate: 1000.0                     # Hz: the plant's tick rate (lockstep), publishing rate (real time)
+    lookahead: 0.05                  # s, lockstep: forces are announced this far ahead of /clock

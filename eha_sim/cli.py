@@ -92,7 +92,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_bench
 
     for key, value in run_bench(reference=not args.no_reference).items():
-        print(f"{key}={value}")
+        print(f"{key}={value}", flush=True)
+    if not args.no_ros:
+        from .ros_bench import run_ros_bench
+
+        for key, value in run_ros_bench().items():
+            print(f"{key}={value}", flush=True)
     return 0
 
 
@@ -112,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     ro.set_defaults(func=cmd_ros)
     be = sub.add_parser("bench", help="speed and accuracy of the headless core")
     be.add_argument("--no-reference", action="store_true", help="skip the slow reference run")
+    be.add_argument("--no-ros", action="store_true", help="only the headless core")
     be.set_defaults(func=cmd_bench)
     args = ap.parse_args(argv)
     try:

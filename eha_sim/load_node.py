@@ -1,10 +1,12 @@
 """ROS 2 node `eha_load`: the external force F_ex on /eha/external_force.
 
-With use_sim_time (the plant in lockstep) it answers /clock = t_k with the force of its
-profile at the next tick t_(k+1), stamped t_(k+1) (and, on the first tick, the force at t_k
-too): one tick ahead, so the plant rarely waits for it. The tick period is learnt from
-consecutive /clock stamps (`rate` until then). Without use_sim_time it publishes at `rate` on
-the wall clock, the profile's time counting from the node's start.
+With use_sim_time (the plant in lockstep) the profile is announced ahead of time: on each
+/clock = t it publishes, for every plant tick up to t + lookahead, the ticks where the force
+changes and the last tick (so the plant knows how far the announcement reaches), each message
+stamped with its tick and meaning "F from this tick on". A step profile costs one message per
+/clock; the plant never waits for it, and the force lands on the same tick in every run.
+Without use_sim_time it publishes at `rate` on the wall clock, the profile's time counting
+from the node's start.
 """
 
 from __future__ import annotations
@@ -13,7 +15,6 @@ import sys
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 
 from eha_msgs_py import contract as c
 from eha_msgs_py.node_main import run_node
@@ -25,15 +26,19 @@ class LoadNode(Node):
         super().__init__("eha_load", **kwargs)
         self.values = declare_section(self, "eha_load")
         self.profile = profile_from(self.values, "profile")
-        rate = self.values["rate"]
+        rate, ahead = self.values["rate"], self.values["lookahead"]
         if not (isinstance(rate, (int, float)) and rate > 0):
             raise ValueError(f"rate={rate!r}: must be > 0 Hz")
+        if not (isinstance(ahead, (int, float)) and ahead > 0):
+            raise ValueError(f"lookahead={ahead!r}: must be > 0 s")
+        self.period_ns = round(1e9 / rate)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pub = self.create_publisher(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, c.QOS)
         self.published = 0
-        self._last_clock_ns: int | None = None
+        self._announced_ns: int | None = None  # lockstep: last tick announced
+        self._announced_f = 0.0
         if self.get_parameter("use_sim_time").value:
-            self.create_subscription(Clock, c.CLOCK, self._on_clock, c.QOS)
+            self.create_subscription(c.TYPES[c.CLOCK], c.CLOCK, self._on_clock, c.QOS)
         else:
             self._t0 = self.get_clock().now()
             self.create_timer(1.0 / rate, self._on_timer)
@@ -44,8 +49,9 @@ class LoadNode(Node):
             profile = profile_from(candidate, "profile")
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        if any(p.name == "rate" for p in params):
-            return SetParametersResult(successful=False, reason="rate is fixed while the node runs")
+        if any(p.name in ("rate", "lookahead") for p in params):
+            return SetParametersResult(successful=False,
+                                       reason="rate and lookahead are fixed while the node runs")
         self.values, self.profile = candidate, profile
         return SetParametersResult(successful=True)
 
@@ -53,18 +59,20 @@ class LoadNode(Node):
         self._pub.publish(c.force_message(self.profile(t), stamp))
         self.published += 1
 
-    def _on_clock(self, msg: Clock) -> None:
-        ns = c.stamp_ns(msg.clock)
-        last, self._last_clock_ns = self._last_clock_ns, ns
-        if last is None:
-            self._publish(ns * 1e-9, msg.clock)
-            period_ns = round(1e9 / self.values["rate"])
-        elif ns > last:
-            period_ns = ns - last
-        else:
-            return  # a repeated tick: its force has been sent
-        nxt = ns + period_ns
-        self._publish(nxt * 1e-9, c.to_stamp(nxt * 1e-9))
+    def _on_clock(self, msg) -> None:
+        """Announce the force for the ticks up to /clock + lookahead (changes and the last)."""
+        now = c.stamp_ns(msg.clock)
+        horizon = now + round(self.values["lookahead"] * 1e9)
+        j = now if self._announced_ns is None else self._announced_ns + self.period_ns
+        first = self._announced_ns is None
+        while j <= horizon:
+            f = self.profile(j * 1e-9)
+            if first or f != self._announced_f or j + self.period_ns > horizon:
+                self._pub.publish(c.force_message(f, c.to_stamp(j * 1e-9)))
+                self.published += 1
+                first = False
+            self._announced_ns, self._announced_f = j, f
+            j += self.period_ns
 
     def _on_timer(self) -> None:
         now = self.get_clock().now()

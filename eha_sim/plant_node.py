@@ -1,12 +1,14 @@
 """ROS 2 node `eha_plant`: the EHA model on topics, in lockstep or in real time.
 
 Lockstep (clock_mode: lockstep): the plant owns simulated time. For tick k it publishes the
-state stamped t_k and /clock = t_k, then waits for the voltage command stamped t_k (and, with
-wait_for_load, for the external force stamped t_k, which the load node sends one tick ahead);
-only then does it step to t_(k+1). Commands for another tick are ignored; forces for a later
-tick are kept for it. A tick nobody answers within republish_period (wall) is published again,
-so late joiners catch up. The pressure and current topics are published only while somebody
-subscribes (checked with the republish timer), which keeps the per-tick message count low.
+state stamped t_k (and /clock = t_k every clock_divider ticks: the nodes' ROS time needs no
+more, and each /clock message costs every use_sim_time node a callback), then waits for the
+voltage command stamped t_k and, with wait_for_load, until the load node's announcement
+reaches t_k (a force message stamped t_j means "F from tick j on", see load_node); only then
+does it step to t_(k+1). Voltage commands for another tick are ignored. A tick nobody answers
+within republish_period (wall) is published again, /clock included, so late joiners catch up.
+The pressure and current topics are published only while somebody subscribes (checked with
+the republish timer), which keeps the per-tick message count low.
 
 With start_subscribers > 0, tick 0 waits until that many subscribers of /eha/joint_states are
 matched, so that a recorder or probe started with the nodes misses nothing.
@@ -48,11 +50,13 @@ def _node_config(v: dict) -> dict:
              "clock_mode": v["clock_mode"] in CLOCK_MODES, "model": v["model"] in MODELS,
              "wait_for_load": isinstance(v["wait_for_load"], bool),
              "initial_position": math.isfinite(v["initial_position"]),
-             "start_subscribers": isinstance(v["start_subscribers"], int) and v["start_subscribers"] >= 0}
+             "start_subscribers": isinstance(v["start_subscribers"], int) and v["start_subscribers"] >= 0,
+             "clock_divider": isinstance(v["clock_divider"], int) and v["clock_divider"] >= 1}
     allowed = {"rate": "> 0 Hz", "real_time_factor": ">= 0", "stop_time": ">= 0 s",
                "republish_period": "> 0 s", "clock_mode": f"one of {CLOCK_MODES}",
                "model": f"one of {MODELS}", "wait_for_load": "true or false",
-               "initial_position": "finite (m)", "start_subscribers": "an integer >= 0"}
+               "initial_position": "finite (m)", "start_subscribers": "an integer >= 0",
+               "clock_divider": "an integer >= 1"}
     for key, ok in rules.items():
         if not ok:
             raise ValueError(f"{key}={v[key]!r}: must be {allowed[key]}")
@@ -89,7 +93,8 @@ class PlantNode(Node):
         self.stopped = False
         self._warned: set[str] = set()
         self._got_voltage = False
-        self._forces: dict[int, float] = {}  # lockstep: force by the tick (ns) it is for
+        self._forces: list[tuple[int, float]] = []  # lockstep: announced (tick ns, force)
+        self._force_until = -1  # lockstep: the announcement reaches this tick (ns)
         self._optional = [True] * 4  # the pressure and current topics have subscribers
         self._last_progress = time.monotonic()
         self._t_start = time.monotonic()
@@ -142,7 +147,8 @@ class PlantNode(Node):
         if ns < self._tick_ns():
             self.counts["stale"] += 1
             return
-        self._forces[ns] = f
+        self._forces.append((ns, f))
+        self._force_until = max(self._force_until, ns)
         self._try_step()
 
     # --- lockstep -------------------------------------------------------------------
@@ -157,10 +163,10 @@ class PlantNode(Node):
         if self.stopped or not self._got_voltage:
             return
         tick_ns = self._tick_ns()
-        if tick_ns in self._forces:
-            self.force = self._forces.pop(tick_ns)
-        elif self.cfg["wait_for_load"]:
+        if self.cfg["wait_for_load"] and self._force_until < tick_ns:
             return
+        while self._forces and self._forces[0][0] <= tick_ns:
+            self.force = self._forces.pop(0)[1]
         rtf = self.cfg["real_time_factor"]
         if rtf > 0:  # pace: simulated time may not run ahead of rtf x wall time
             ahead = (self.tick + 1) * self.dt / rtf - (time.monotonic() - self._t_start)
@@ -189,7 +195,8 @@ class PlantNode(Node):
         return True
 
     def _publish_tick(self) -> None:
-        self._publish_state(c.to_stamp(self._tick_time()), clock=True)
+        self._publish_state(c.to_stamp(self._tick_time()),
+                            clock=self.tick % self.cfg["clock_divider"] == 0)
 
     def _publish_state(self, stamp, clock: bool = False) -> None:
         s = self.plant.state
@@ -221,11 +228,11 @@ class PlantNode(Node):
             return
         missing = [name for name, got, needed in (
             (c.VOLTAGE_COMMAND, self._got_voltage, True),
-            (c.EXTERNAL_FORCE, self._tick_ns() in self._forces, self.cfg["wait_for_load"]))
+            (c.EXTERNAL_FORCE, self._force_until >= self._tick_ns(), self.cfg["wait_for_load"]))
             if needed and not got]
         self._warn_once("waiting", f"tick {self.tick} waits for {missing} (start the controller "
                         "and the load node, or set wait_for_load:=false)")
-        self._publish_tick()
+        self._publish_state(c.to_stamp(self._tick_time()), clock=True)
 
     # --- real time ------------------------------------------------------------------
 

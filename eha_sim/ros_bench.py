@@ -1,0 +1,135 @@
+"""Benchmark of the ROS 2 nodes: lockstep speed in one process and across processes, and the
+tick period of the real-time mode (printed by `eha bench` as name=value lines)."""
+
+from __future__ import annotations
+
+import os
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from .ros_run import params_for, start_nodes, stop_nodes
+from .scenarios import load_scenarios
+
+REALTIME_S = 10.0
+
+
+def lockstep_inprocess(duration: float) -> float:
+    """Real-time factor of the step-and-load loop with the three nodes in one process."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from eha_controller.controller_node import ControllerNode
+    from eha_msgs_py.node_main import make_executor
+
+    from .load_node import LoadNode
+    from .plant_node import PlantNode
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    ex = make_executor(ctx)
+    sim = [Parameter("use_sim_time", value=True)]
+    nodes = [ControllerNode(context=ctx, parameter_overrides=sim + [
+                 Parameter("setpoint.kind", value="step"), Parameter("setpoint.value", value=0.01)]),
+             LoadNode(context=ctx, parameter_overrides=sim)]
+    plant = PlantNode(context=ctx, parameter_overrides=[Parameter("stop_time", value=duration),
+                                                        Parameter("start_subscribers", value=1)])
+    nodes.append(plant)
+    try:
+        for n in nodes:
+            ex.add_node(n)
+        deadline = time.monotonic() + 600
+        while not plant.stopped and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        end = time.monotonic()
+        return duration / (end - plant._t_start)
+    finally:
+        ex.shutdown()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _env() -> dict:
+    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    return env
+
+
+def lockstep_multiprocess() -> float:
+    """Real-time factor of the step-and-load scenario, three node processes (as the plant
+    reports it at stop_time: tick 0 to the last tick, start-up excluded)."""
+    s = load_scenarios()["step_load"]
+    doc = params_for(s, s.runs[0])
+    doc["eha_plant"]["ros__parameters"]["start_subscribers"] = 1  # the controller only
+    with tempfile.TemporaryDirectory(prefix="eha_bench_") as tmp:
+        path = Path(tmp) / "params.yaml"
+        path.write_text(yaml.safe_dump(doc))
+        procs = start_nodes(path, _env(), Path(tmp))
+        try:
+            log = Path(tmp) / "plant_node.log"
+            deadline = time.monotonic() + 600
+            while time.monotonic() < deadline:
+                m = re.search(r"real-time factor ([0-9.]+)", log.read_text())
+                if m:
+                    return float(m.group(1))
+                if procs[-1].poll() is not None:
+                    raise RuntimeError(f"plant_node exited: {log.read_text()[-2000:]}")
+                time.sleep(0.2)
+            raise TimeoutError("the lockstep run did not finish")
+        finally:
+            stop_nodes(procs)
+
+
+def realtime_periods() -> dict[str, float]:
+    """Tick period statistics of the real-time plant over REALTIME_S with the controller."""
+    import rclpy
+    from rclpy.context import Context
+
+    from eha_msgs_py.node_main import make_executor
+    from eha_msgs_py.probe import DiagnosticsProbe
+
+    doc = {"eha_plant": {"ros__parameters": {"clock_mode": "realtime"}},
+           "eha_controller": {"ros__parameters": {"setpoint": {"kind": "step", "value": 0.01}}},
+           "eha_load": {"ros__parameters": {}}}
+    with tempfile.TemporaryDirectory(prefix="eha_bench_") as tmp:
+        path = Path(tmp) / "params.yaml"
+        path.write_text(yaml.safe_dump(doc))
+        procs = start_nodes(path, _env(), Path(tmp))
+        ctx = Context()
+        rclpy.init(context=ctx)
+        ex = make_executor(ctx)
+        probe = DiagnosticsProbe(context=ctx)
+        ex.add_node(probe)
+        try:
+            first = None
+            deadline = time.monotonic() + REALTIME_S + 60
+            while time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.1)
+                st = probe.status.get("eha_plant: status")
+                if st and first is None:
+                    first = time.monotonic()
+                if first and time.monotonic() - first > REALTIME_S:
+                    break
+            st = probe.status["eha_plant: status"]
+            return {"realtime_period_mean_ms": round(float(st["period_mean_ms"]), 4),
+                    "realtime_period_p99_ms": round(float(st["period_p99_ms"]), 4),
+                    "realtime_period_max_ms": round(float(st["period_max_ms"]), 4),
+                    "realtime_overruns": int(st["period_overruns"]),
+                    "realtime_ticks": int(st["ticks"])}
+        finally:
+            stop_nodes(procs)
+            ex.shutdown()
+            probe.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+
+
+def run_ros_bench() -> dict[str, float]:
+    return {"lockstep_rtf_inprocess": round(lockstep_inprocess(5.0), 2),
+            "lockstep_rtf_multiprocess": round(lockstep_multiprocess(), 2),
+            **realtime_periods()}
