@@ -44,7 +44,8 @@ def run_closed_loop(plant: EhaPlant, controller: PositionController, setpoint: P
                     load: Profile, duration: float, dt: float) -> Trajectory:
     """Run for `duration` s at control period `dt` s and return the sampled trajectory."""
     n = int(round(duration / dt))
-    t = plant.time + dt * np.arange(n + 1)
+    # tick times as the nodes see them: integer nanoseconds of the stamps, times 1e-9
+    t = plant.time + np.arange(n + 1) * round(dt * 1e9) * 1e-9
     ys = np.empty((n + 1, len(S)))
     inputs = np.empty((n + 1, 4))  # setpoint, voltage, force, kv
     y = plant.y_view

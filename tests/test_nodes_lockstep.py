@@ -40,7 +40,7 @@ def test_lockstep_over_topics_equals_headless_loop(headless):
     tr, plant = lockstep_run()
     n = round(DURATION * 1000) + 1
     assert len(tr["t"]) == n
-    assert np.allclose(tr["t"], headless["t"], atol=1e-12)
+    assert np.array_equal(tr["t"], headless["t"])
     # identical to the last bit: the shells lose nothing
     assert np.array_equal(tr["position"], headless["position"])
     assert np.array_equal(tr["p1"], headless["p1"])
@@ -49,6 +49,27 @@ def test_lockstep_over_topics_equals_headless_loop(headless):
     # the scenario happened: step reached, load sag at 2.5 s
     assert abs(tr["position"][2400] - 0.01) < 2e-4
     assert tr["position"][2500:].min() < 0.0095
+
+
+def test_ramp_over_topics_equals_headless_loop():
+    """A scripted ramp setpoint (evaluated on the stamps) and stick-slip: still bit for bit."""
+    s = load_scenarios()["friction_compensation"]
+    s = s.__class__(**{**s.__dict__, "duration": 1.5})
+    headless = run_scenario(s)["gain_variable"]
+    with ros_context() as (ctx, ex):
+        probe = StateProbe(context=ctx, pressures=False, voltage=False)
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
+            use_sim_time=True, setpoint__kind="ramp", setpoint__slope=7.5e-5, kp=3000.0,
+            ki=3000.0, kd=0.0, mode="gain_variable"))
+        for n in (probe, ctrl):
+            ex.add_node(n)
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(
+            stop_time=1.5, wait_for_load=False, start_subscribers=2))
+        ex.add_node(plant)
+        spin_until(ex, lambda: probe.complete(round(1.5e9)), 120)
+        tr = probe.trajectory()
+    assert np.array_equal(tr["position"], headless["position"])
+    assert np.abs(headless["velocity"]).max() > 1e-3  # slips happened
 
 
 def test_two_lockstep_runs_are_identical():
