@@ -19,6 +19,7 @@ venv: $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/eha scenario all
+	$(VENV)/bin/eha ros all
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

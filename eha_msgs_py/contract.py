@@ -14,7 +14,7 @@ Only common_interfaces types are used, so rqt, PlotJuggler and Foxglove show the
 | /clock | rosgraph_msgs/Clock | plant -> all | simulated time (lockstep mode) |
 | /diagnostics | diagnostic_msgs/DiagnosticArray | all | about 1 Hz |
 
-All topics are reliable with a history of 10: a best-effort subscriber (rqt, a sensor-data
+All topics are reliable with a history of 100: a best-effort subscriber (rqt, a sensor-data
 QoS) still connects, and the lockstep loop never waits for a dropped message.
 """
 
@@ -62,7 +62,9 @@ TYPES = {
 # Commands travel in JointState as topic-based ros2_control hardware interfaces carry them;
 # the stamp says which state a command answers (the lockstep handshake).
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+# A history of 100 ticks: a subscriber (a recorder) that falls behind for up to 0.1 s of a
+# 1 kHz stream still gets every sample.
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.VOLATILE)
 
 

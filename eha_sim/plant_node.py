@@ -20,6 +20,7 @@ the latest commands, stamps with the wall clock and counts overruns; no /clock.
 from __future__ import annotations
 
 import math
+import os
 import sys
 import threading
 import time
@@ -40,6 +41,9 @@ from .params import PLANT_NODE_KEYS, EhaParams, pack
 from .plant import EhaPlant, IntegrationError
 
 CLOCK_MODES = ("lockstep", "realtime")
+SPIN_S = 2e-4  # real time: busy-wait this long before each tick's deadline
+PERIOD_WINDOW = 10_000  # real time: tick periods kept for the statistics
+RT_PRIORITY = 50  # real time: SCHED_FIFO priority of the tick thread, where allowed
 MODELS = ("nonlinear", "linear")
 
 
@@ -61,6 +65,15 @@ def _node_config(v: dict) -> dict:
         if not ok:
             raise ValueError(f"{key}={v[key]!r}: must be {allowed[key]}")
     return v
+
+
+def _realtime_priority(tid: int, priority: int) -> bool:
+    """SCHED_FIFO for a thread where allowed (root or CAP_SYS_NICE); False elsewhere."""
+    try:
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+        return True
+    except (OSError, AttributeError):
+        return False
 
 
 class PlantNode(Node):
@@ -89,7 +102,8 @@ class PlantNode(Node):
         self.force = 0.0
         self.tick = 0
         self.counts = {"voltage": 0, "force": 0, "rejected": 0, "stale": 0, "overruns": 0}
-        self.periods: list[float] = []
+        self._periods = np.zeros(PERIOD_WINDOW)  # real time: ring of the last tick periods (s)
+        self._n_periods = 0
         self.stopped = False
         self._warned: set[str] = set()
         self._got_voltage = False
@@ -237,16 +251,24 @@ class PlantNode(Node):
     # --- real time ------------------------------------------------------------------
 
     def _realtime_loop(self) -> None:
-        next_t = time.monotonic()
+        # The executor's thread must hand the GIL back within a fraction of a tick (Python's
+        # default switch interval is 5 ms), and sleep() alone wakes up late by ~0.1 ms: sleep
+        # to SPIN_S before the deadline, then spin.
+        sys.setswitchinterval(5e-5)
+        _realtime_priority(threading.get_native_id(), RT_PRIORITY)
+        next_t = time.perf_counter()
         last = None
         while not self._rt_stop.is_set() and not self.stopped:
             next_t += self.dt
-            delay = next_t - time.monotonic()
+            delay = next_t - time.perf_counter() - SPIN_S
             if delay > 0:
                 time.sleep(delay)
-            now = time.monotonic()
+            while time.perf_counter() < next_t:
+                pass
+            now = time.perf_counter()
             if last is not None:
-                self.periods.append(now - last)
+                self._periods[self._n_periods % PERIOD_WINDOW] = now - last
+                self._n_periods += 1
                 if now - last > 2 * self.dt:
                     self.counts["overruns"] += 1
             last = now
@@ -257,12 +279,13 @@ class PlantNode(Node):
             self._publish_state(self.get_clock().now().to_msg())
 
     def period_stats(self) -> dict[str, float]:
-        """Real-time tick period statistics in ms (mean, p99, max) and the overrun count."""
-        p = np.array(self.periods[1:]) * 1e3
+        """Tick period statistics in ms (mean, p99, max, overruns: periods over twice the
+        nominal) over the last PERIOD_WINDOW ticks; counts["overruns"] has all since start."""
+        p = self._periods[:min(self._n_periods, PERIOD_WINDOW)] * 1e3
         if len(p) == 0:
             return {"mean_ms": 0.0, "p99_ms": 0.0, "max_ms": 0.0, "overruns": 0}
         return {"mean_ms": float(p.mean()), "p99_ms": float(np.percentile(p, 99)),
-                "max_ms": float(p.max()), "overruns": self.counts["overruns"]}
+                "max_ms": float(p.max()), "overruns": int(np.count_nonzero(p > 2e3 * self.dt))}
 
     # --- parameters and diagnostics -------------------------------------------------
 

@@ -15,7 +15,8 @@ import yaml
 from .ros_run import params_for, start_nodes, stop_nodes
 from .scenarios import load_scenarios
 
-REALTIME_S = 10.0
+REALTIME_S = 10.0  # the plant's statistics cover its last 10 000 ticks
+WARMUP_S = 3.0  # past DDS discovery, which costs the first second a few late ticks
 
 
 def lockstep_inprocess(duration: float) -> float:
@@ -78,7 +79,7 @@ def lockstep_multiprocess() -> float:
                 m = re.search(r"real-time factor ([0-9.]+)", log.read_text())
                 if m:
                     return float(m.group(1))
-                if procs[-1].poll() is not None:
+                if procs[-1].poll() is not None:  # the plant
                     raise RuntimeError(f"plant_node exited: {log.read_text()[-2000:]}")
                 time.sleep(0.2)
             raise TimeoutError("the lockstep run did not finish")
@@ -87,7 +88,8 @@ def lockstep_multiprocess() -> float:
 
 
 def realtime_periods() -> dict[str, float]:
-    """Tick period statistics of the real-time plant over REALTIME_S with the controller."""
+    """Tick period statistics of the real-time plant over REALTIME_S with the controller,
+    after WARMUP_S."""
     import rclpy
     from rclpy.context import Context
 
@@ -100,7 +102,7 @@ def realtime_periods() -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix="eha_bench_") as tmp:
         path = Path(tmp) / "params.yaml"
         path.write_text(yaml.safe_dump(doc))
-        procs = start_nodes(path, _env(), Path(tmp))
+        procs = start_nodes(path, _env(), Path(tmp), names=("controller_node", "plant_node"))
         ctx = Context()
         rclpy.init(context=ctx)
         ex = make_executor(ctx)
@@ -114,7 +116,7 @@ def realtime_periods() -> dict[str, float]:
                 st = probe.status.get("eha_plant: status")
                 if st and first is None:
                     first = time.monotonic()
-                if first and time.monotonic() - first > REALTIME_S:
+                if first and time.monotonic() - first > REALTIME_S + WARMUP_S:
                     break
             st = probe.status["eha_plant: status"]
             return {"realtime_period_mean_ms": round(float(st["period_mean_ms"]), 4),

@@ -54,9 +54,10 @@ def params_for(s: Scenario, run: Run, params_file: Path | str | None = None) -> 
             "eha_load": {"ros__parameters": load}}
 
 
-def start_nodes(params_path: Path, env: dict, log_dir: Path) -> list[subprocess.Popen]:
+def start_nodes(params_path: Path, env: dict, log_dir: Path, names=NODES) -> list[subprocess.Popen]:
+    """Start the named node commands (the plant last: its first tick then finds the others)."""
     procs = []
-    for name in NODES[::-1]:  # the plant last: its first tick then finds the others
+    for name in sorted(names, key=lambda n: n == "plant_node"):
         log = open(log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
         procs.append(subprocess.Popen([executable(name), "--ros-args", "--params-file", str(params_path)],
                                       env=env, stdout=log, stderr=subprocess.STDOUT))
@@ -107,9 +108,9 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
                 ex.spin_once(timeout_sec=0.05)
                 if probe.complete(last_ns):
                     break
-                dead = [NODES[::-1][i] for i, p in enumerate(procs) if p.poll() is not None]
+                dead = [p.args[0] for p in procs if p.poll() is not None]
                 if dead:
-                    logs = {d: (Path(tmp) / f"{d}.log").read_text()[-2000:] for d in dead}
+                    logs = {d: (Path(tmp) / f"{Path(d).name}.log").read_text()[-2000:] for d in dead}
                     raise RuntimeError(f"node(s) {dead} exited early: {logs}")
             else:
                 raise TimeoutError(f"{s.name}/{run.name}: no end of run within {timeout} s")

@@ -10,21 +10,25 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
+from eha_msgs_py.node_main import make_executor
+
 
 def overrides(**values) -> list[Parameter]:
     return [Parameter(k.replace("__", "."), value=v) for k, v in values.items()]
 
 
 @contextmanager
-def ros_context():
+def ros_context(domain_id: int | None = None, events: bool = False):
+    """A context of its own (optionally on another DDS domain) and an executor for it."""
     ctx = Context()
-    rclpy.init(context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
+    rclpy.init(context=ctx, domain_id=domain_id)
+    ex = make_executor(ctx) if events else SingleThreadedExecutor(context=ctx)
     try:
         yield ctx, ex
     finally:
+        nodes = list(ex.get_nodes())  # before shutdown, which forgets them
         ex.shutdown()
-        for node in list(ex.get_nodes()):
+        for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=ctx)
 

@@ -1,5 +1,6 @@
 """The three nodes as OS processes from their installed commands, driven by a fourth node."""
 
+import os
 import signal
 import subprocess
 import time
@@ -14,13 +15,16 @@ from eha_sim.ros_run import executable
 from eha_sim.scenarios import evaluate, load_scenarios, run_scenario
 
 PARAMS = str(config_dir() / "eha.yaml")
+# a DDS domain of its own: the in-process tests' participants stay out of this one
+DOMAIN = int(os.environ["ROS_DOMAIN_ID"]) + 1
 
 
 def start(name, *overrides):
     args = [executable(name), "--ros-args", "--params-file", PARAMS]
     for o in overrides:
         args += ["-p", o]
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN)}
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
 
 
 def test_processes_follow_a_setpoint_from_another_node_and_reject_the_load(tmp_path):
@@ -30,7 +34,7 @@ def test_processes_follow_a_setpoint_from_another_node_and_reject_the_load(tmp_p
              start("load_node", "use_sim_time:=true"),
              start("plant_node", "stop_time:=4.0", "start_subscribers:=2")]
     try:
-        with ros_context() as (ctx, ex):
+        with ros_context(DOMAIN, events=True) as (ctx, ex):
             probe = StateProbe(context=ctx, pressures=False, voltage=False)
             ex.add_node(probe)
             pub = probe.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)

@@ -4,7 +4,7 @@ import signal
 import time
 
 from ros_helpers import ros_context
-from test_nodes_processes import start
+from test_nodes_processes import DOMAIN, start
 
 from eha_msgs_py import contract as c
 from eha_msgs_py.probe import DiagnosticsProbe
@@ -17,7 +17,7 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
              start("plant_node", "clock_mode:=realtime")]
     states = []
     try:
-        with ros_context() as (ctx, ex):
+        with ros_context(DOMAIN, events=True) as (ctx, ex):
             probe = DiagnosticsProbe(context=ctx)
             ex.add_node(probe)
             probe.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES,
