@@ -21,6 +21,7 @@ QoS) still connects, and the lockstep loop never waits for a dropped message.
 from __future__ import annotations
 
 import math
+from array import array
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
@@ -88,9 +89,10 @@ def joint_state_message(s: PlantState, stamp: Time, area: float, torque_constant
     js.header.stamp = stamp
     js.header.frame_id = FRAME_ID
     js.name = list(JOINTS)
-    js.position = [s.position, s.motor_angle]
-    js.velocity = [s.velocity, s.motor_speed]
-    js.effort = [area * (s.p1 - s.p2), torque_constant * s.current]
+    # array('d') skips the per-element checks of a list: this is on the lockstep critical path
+    js.position = array("d", (s.position, s.motor_angle))
+    js.velocity = array("d", (s.velocity, s.motor_speed))
+    js.effort = array("d", (area * (s.p1 - s.p2), torque_constant * s.current))
     return js
 
 
@@ -131,7 +133,7 @@ def voltage_message(voltage: float, stamp: Time) -> JointState:
     js.header.stamp = stamp
     js.header.frame_id = FRAME_ID
     js.name = [JOINTS[1]]
-    js.effort = [float(voltage)]
+    js.effort = array("d", (voltage,))
     return js
 
 

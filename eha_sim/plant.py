@@ -132,7 +132,7 @@ class EhaPlant:
     def state(self) -> PlantState:
         y = self._y
         return PlantState(self._t, *(float(v) for v in y[:S.ACC_OIL]),
-                          p_acc=self.p_acc(y[S.ACC_OIL]),
+                          p_acc=float(low_pressure_side(y[S.ACC_OIL], self._p)),
                           acc_oil_volume=float(y[S.ACC_OIL]))
 
     @property
