@@ -35,9 +35,20 @@ def run_node(factory, args=None) -> int:
         return 2
     executor = make_executor()
     executor.add_node(node)
+    failures: set[str] = set()
     try:
         while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except (KeyboardInterrupt, ExternalShutdownException):
+                raise
+            except Exception as exc:  # a callback failed: report it, keep the node up
+                if not rclpy.ok():
+                    break  # a callback cut short by the shutdown
+                kind = f"{type(exc).__name__}: {exc}"
+                if kind not in failures:
+                    failures.add(kind)
+                    node.get_logger().error(f"callback failed (logged once per kind): {kind}")
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -52,7 +52,7 @@ def test_processes_follow_a_setpoint_from_another_node_and_reject_the_load(tmp_p
         for p in procs:
             p.send_signal(signal.SIGINT)  # Ctrl-C
         codes = [p.wait(timeout=20) for p in procs]
-    assert codes == [0, 0, 0]  # each shut down cleanly
+    assert codes == [0, 0, 0], [p.stdout.read()[-3000:] for p in procs]  # clean shutdowns
     t, x = tr["t"], tr["position"]
     assert len(t) == 4001  # no state lost
     assert sent_at < 1.0

@@ -35,7 +35,7 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
         for p in procs:
             p.send_signal(signal.SIGINT)
         codes = [p.wait(timeout=20) for p in procs]
-    assert codes == [0, 0]
+    assert codes == [0, 0], [p.stdout.read()[-3000:] for p in procs]
     ticks = int(status["ticks"])
     assert ticks >= RUN_S * 1000 * 0.98               # the rate held for 10 s of wall time
     assert abs(float(status["period_mean_ms"]) - 1.0) < 0.02
