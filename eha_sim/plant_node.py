@@ -115,7 +115,7 @@ class PlantNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         self._check_subscribers()
         if self.lockstep:
-            self.started = False
+            self.started = self._seen_enough = False
             self.create_timer(self.cfg["republish_period"], self._republish)
             self._start_if_ready()
         else:
@@ -227,11 +227,16 @@ class PlantNode(Node):
         self._optional = [pub.get_subscription_count() > 0 for pub in self._pubs[1:]]
 
     def _start_if_ready(self) -> None:
-        """Publish tick 0 once enough subscribers (controller, recorders) are matched."""
-        if self._pubs[0].get_subscription_count() >= self.cfg["start_subscribers"]:
+        """Publish tick 0 once enough subscribers (controller, recorders) are known. The graph
+        knows a subscriber a little before its data path is matched: with start_subscribers,
+        the count must hold over one more republish period."""
+        need = self.cfg["start_subscribers"]
+        enough = self._pubs[0].get_subscription_count() >= need
+        if enough and (need == 0 or self._seen_enough):
             self.started = True
             self._last_progress = self._t_start = time.monotonic()
             self._publish_tick()
+        self._seen_enough = enough
 
     def _republish(self) -> None:
         self._check_subscribers()
