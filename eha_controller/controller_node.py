@@ -19,12 +19,13 @@ from eha_msgs_py.diagnostics import OK, WARN, diagnostic_array
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section, profile_from
 
-from .pid import GainError, PidConfig, PositionController
+from .pid import CONTROLLER_NODE_KEYS, GainError, PidConfig, PositionController
 
 
 def _law(values: dict) -> PidConfig:
+    """The control law's settings among the node's (flat, dotted) parameters."""
     return PidConfig.from_dict({k: v for k, v in values.items()
-                                if k != "rate" and not k.startswith("setpoint.")})
+                                if k.split(".")[0] not in CONTROLLER_NODE_KEYS})
 
 
 class ControllerNode(Node):
@@ -47,11 +48,12 @@ class ControllerNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
 
     def _apply(self, values: dict) -> None:
+        """Take the node's own settings (rate, scripted setpoint); nothing changes on error."""
         rate = values["rate"]
-        if not (isinstance(rate, (int, float)) and rate > 0):
+        if isinstance(rate, bool) or not (isinstance(rate, (int, float)) and rate > 0):
             raise ValueError(f"rate={rate!r}: must be > 0 Hz")
-        self.period = 1.0 / rate
-        self.setpoint_profile = profile_from(values, "setpoint")
+        profile = profile_from(values, "setpoint")
+        self.period, self.setpoint_profile = 1.0 / rate, profile
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         candidate = {**self.values, **{p.name: p.value for p in params}}

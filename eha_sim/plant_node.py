@@ -47,23 +47,29 @@ RT_PRIORITY = 50  # real time: SCHED_FIFO priority of the tick thread, where all
 MODELS = ("nonlinear", "linear")
 
 
+def _number(test):
+    return lambda x: isinstance(x, (int, float)) and not isinstance(x, bool) and test(x)
+
+
+_NODE_RULES = {
+    "rate": (_number(lambda x: x > 0), "> 0 Hz"),
+    "clock_mode": (lambda x: x in CLOCK_MODES, f"one of {CLOCK_MODES}"),
+    "real_time_factor": (_number(lambda x: x >= 0), ">= 0"),
+    "wait_for_load": (lambda x: isinstance(x, bool), "true or false"),
+    "stop_time": (_number(lambda x: x >= 0), ">= 0 s"),
+    "model": (lambda x: x in MODELS, f"one of {MODELS}"),
+    "initial_position": (_number(math.isfinite), "finite (m)"),
+    "republish_period": (_number(lambda x: x > 0), "> 0 s"),
+    "start_subscribers": (lambda x: type(x) is int and x >= 0, "an integer >= 0"),
+    "clock_divider": (lambda x: type(x) is int and x >= 1, "an integer >= 1"),
+}
+
+
 def _node_config(v: dict) -> dict:
     """Validated node keys of eha_plant (ValueError names the key, value and rule)."""
-    rules = {"rate": v["rate"] > 0, "real_time_factor": v["real_time_factor"] >= 0,
-             "stop_time": v["stop_time"] >= 0, "republish_period": v["republish_period"] > 0,
-             "clock_mode": v["clock_mode"] in CLOCK_MODES, "model": v["model"] in MODELS,
-             "wait_for_load": isinstance(v["wait_for_load"], bool),
-             "initial_position": math.isfinite(v["initial_position"]),
-             "start_subscribers": isinstance(v["start_subscribers"], int) and v["start_subscribers"] >= 0,
-             "clock_divider": isinstance(v["clock_divider"], int) and v["clock_divider"] >= 1}
-    allowed = {"rate": "> 0 Hz", "real_time_factor": ">= 0", "stop_time": ">= 0 s",
-               "republish_period": "> 0 s", "clock_mode": f"one of {CLOCK_MODES}",
-               "model": f"one of {MODELS}", "wait_for_load": "true or false",
-               "initial_position": "finite (m)", "start_subscribers": "an integer >= 0",
-               "clock_divider": "an integer >= 1"}
-    for key, ok in rules.items():
-        if not ok:
-            raise ValueError(f"{key}={v[key]!r}: must be {allowed[key]}")
+    for key, (ok, allowed) in _NODE_RULES.items():
+        if not ok(v[key]):
+            raise ValueError(f"{key}={v[key]!r}: must be {allowed}")
     return v
 
 

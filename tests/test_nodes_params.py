@@ -51,6 +51,10 @@ def test_bad_plant_or_load_value_stops_the_start_with_reason():
     with ros_context() as (ctx, _):
         with pytest.raises(ValueError, match=r"clock_mode='warp': must be one of"):
             PlantNode(context=ctx, parameter_overrides=overrides(clock_mode="warp"))
+        with pytest.raises(ValueError, match=r"rate='fast': must be > 0 Hz"):
+            PlantNode(context=ctx, parameter_overrides=overrides(rate="fast"))
+        with pytest.raises(ValueError, match=r"clock_divider=0: must be an integer >= 1"):
+            PlantNode(context=ctx, parameter_overrides=overrides(clock_divider=0))
         with pytest.raises(ValueError, match=r"bulk_modulus=-1.0: must be > 0"):
             PlantNode(context=ctx, parameter_overrides=overrides(bulk_modulus=-1.0))
         with pytest.raises(ValueError, match="profile kind='pulse'"):
