@@ -19,7 +19,7 @@ setup(
     python_requires=">=3.10",
     # rclpy and the message packages come from ROS 2 Jazzy (the system's, or the PyPI wheels
     # in requirements-ros.txt): they are not install requirements of the package.
-    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "numba"],
+    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "numba", "rosbags"],
     zip_safe=True,
     maintainer="EHA virtual actuator developers",
     maintainer_email="eha-dev@example.com",
@@ -32,6 +32,7 @@ setup(
             "plant_node = eha_sim.plant_node:main",
             "controller_node = eha_controller.controller_node:main",
             "load_node = eha_sim.load_node:main",
+            "bag_recorder = eha_sim.recorder_node:main",
         ],
     },
 )

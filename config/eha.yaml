@@ -91,3 +91,9 @@ eha_load:
     profile: {kind: step, start: 2.5, value: 1.0e+4, offset: 0.0, slope: 0.0, amplitude: 0.0, frequency: 0.0}
     rate: 1000.0                     # Hz: the plant's tick rate (lockstep), publishing rate (real time)
     lookahead: 0.05                  # s, lockstep: forces are announced this far ahead of /clock
+
+eha_bag_recorder:
+  ros__parameters:
+    output: ""                       # bag folder; "" = eha_<date>_<time> in the working folder
+    storage: mcap                    # mcap (the Jazzy default) | sqlite3
+    topics: [/eha/joint_states, /eha/chamber1_pressure, /eha/chamber2_pressure, /eha/accumulator_pressure, /eha/motor_current, /eha/position_command, /eha/voltage_command, /eha/external_force, /clock, /diagnostics]

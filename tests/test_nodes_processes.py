@@ -19,12 +19,14 @@ PARAMS = str(config_dir() / "eha.yaml")
 DOMAIN = int(os.environ["ROS_DOMAIN_ID"]) + 1
 
 
-def start(name, *overrides):
+def start(name, *overrides, log=None):
+    """A node process from its installed command; its output to a pipe, or to the file `log`."""
     args = [executable(name), "--ros-args", "--params-file", PARAMS]
     for o in overrides:
         args += ["-p", o]
     env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN)}
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    out = open(log, "w") if log else subprocess.PIPE  # noqa: SIM115 - lives as long as the process
+    return subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, text=True, env=env)
 
 
 def test_processes_follow_a_setpoint_from_another_node_and_reject_the_load(tmp_path):

@@ -1,0 +1,81 @@
+"""rosbag2 bags of the EHA topics, written and read with rosbags (no ROS needed).
+
+Bags are rosbag2 version 9 with the Jazzy typestore (type hashes and definitions as Jazzy's
+`ros2 bag` expects), MCAP by default (the Jazzy default) or sqlite3, and concrete QoS in
+metadata.yaml. The MCAP writer streams 1 MiB chunks to disk, so memory stays flat however long
+the recording.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+# What the nodes offer (eha_msgs_py.contract.QOS): reliable, keep last 100, volatile.
+OFFERED_QOS = Qos(QosHistory.KEEP_LAST, 100, QosReliability.RELIABLE, QosDurability.VOLATILE,
+                  QosTime(0, 0), QosTime(0, 0), QosLiveliness.AUTOMATIC, QosTime(0, 0), False)
+# Types whose serialized form starts with a time (a std_msgs/Header, or the Clock itself).
+STAMPED = {"sensor_msgs/msg/JointState", "sensor_msgs/msg/FluidPressure",
+           "geometry_msgs/msg/WrenchStamped", "rosgraph_msgs/msg/Clock",
+           "diagnostic_msgs/msg/DiagnosticArray"}
+
+
+class BagError(RuntimeError):
+    """A bag that cannot be written or read (with the path and the reason)."""
+
+
+def stamp_ns(data: bytes | memoryview) -> int:
+    """The leading time of a CDR-serialized stamped message (after the 4-byte encapsulation)."""
+    sec, nsec = struct.unpack_from("<iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+class BagWriter:
+    """Write serialized messages of named topics into a new bag at `path`."""
+
+    def __init__(self, path: Path | str, storage: str = "mcap") -> None:
+        if storage not in STORAGES:
+            raise BagError(f"storage={storage!r}: must be one of {sorted(STORAGES)}")
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f"{self.path}: exists already; a bag is never overwritten")
+        self._writer = Writer(self.path, version=9, storage_plugin=STORAGES[storage])
+        self._writer.open()
+        self._connections: dict[str, object] = {}
+        self.counts: dict[str, int] = {}
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        """msgtype as `pkg/msg/Name`."""
+        self._connections[topic] = self._writer.add_connection(
+            topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=[OFFERED_QOS])
+        self.counts[topic] = 0
+
+    def write(self, topic: str, t_ns: int, data: bytes | memoryview) -> None:
+        self._writer.write(self._connections[topic], t_ns, data)
+        self.counts[topic] += 1
+
+    def close(self) -> None:
+        """Finish the file and write metadata.yaml (a bag is readable only after this)."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+
+def read_messages(path: Path | str, topics=None) -> Iterator[tuple[str, int, object]]:
+    """(topic, timestamp ns, deserialized message) in time order; BagError if unreadable."""
+    try:
+        with Reader(Path(path)) as reader:
+            conns = [c for c in reader.connections if topics is None or c.topic in topics]
+            for conn, t_ns, data in reader.messages(connections=conns):
+                yield conn.topic, t_ns, TYPESTORE.deserialize_cdr(data, conn.msgtype)
+    except BagError:
+        raise
+    except Exception as exc:  # rosbags raises several types for a broken bag
+        raise BagError(f"{path}: not a readable rosbag2 bag ({type(exc).__name__}: {exc})") from None

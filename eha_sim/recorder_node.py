@@ -1,0 +1,68 @@
+"""ROS 2 node `eha_bag_recorder`: records topics into a rosbag2 bag (MCAP or sqlite3).
+
+Subscribes to the chosen topics (default: every topic of the contract) and writes the
+serialized messages as they arrive, without deserializing them. A message's timestamp is its
+header stamp (or, for /clock, its time): in lockstep that is the simulated tick; unstamped
+messages get the node's clock (simulated with use_sim_time). Ctrl-C or SIGTERM closes the bag.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+from eha_msgs_py import contract as c
+from eha_msgs_py.node_main import run_node
+from eha_msgs_py.node_params import declare_section
+
+from .bag import STAMPED, BagWriter, stamp_ns
+
+# Subscriber queue: a burst of ~1 s of a 1 kHz stream waits here instead of being dropped.
+RECORDER_QOS = QoSProfile(history=c.QOS.history, depth=1000, reliability=c.QOS.reliability,
+                          durability=c.QOS.durability)
+
+
+def msgtype_name(cls) -> str:
+    """`pkg/msg/Name` of a generated message class."""
+    return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
+
+
+class RecorderNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("eha_bag_recorder", **kwargs)
+        values = declare_section(self, "eha_bag_recorder")
+        topics = list(values["topics"]) or list(c.TYPES)
+        unknown = [t for t in topics if t not in c.TYPES]
+        if unknown:
+            raise ValueError(f"topics={unknown}: not topics of the contract; known: {sorted(c.TYPES)}")
+        out = values["output"] or f"eha_{time.strftime('%Y%m%d_%H%M%S')}"
+        self.writer = BagWriter(Path(out), values["storage"])
+        self.get_logger().info(f"recording {topics} into {self.writer.path} ({values['storage']})")
+        for topic in topics:
+            cls = c.TYPES[topic]
+            name = msgtype_name(cls)
+            self.writer.add_topic(topic, name)
+            stamped = name in STAMPED
+            self.create_subscription(cls, topic, lambda data, t=topic, s=stamped: self._on(t, s, data),
+                                     RECORDER_QOS, raw=True)
+
+    def _on(self, topic: str, stamped: bool, data: bytes) -> None:
+        t_ns = stamp_ns(data) if stamped else self.get_clock().now().nanoseconds
+        self.writer.write(topic, t_ns, data)
+
+    def destroy_node(self) -> None:
+        self.writer.close()
+        self.get_logger().info(f"bag closed: {self.writer.path} {self.writer.counts}")
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node(RecorderNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

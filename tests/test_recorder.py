@@ -1,0 +1,78 @@
+"""bag_recorder: the full contract at 1 kHz over the paper's scenario, nothing lost, a bag
+that ros2 bag and an independent MCAP reader accept, closed cleanly on SIGTERM."""
+
+import signal
+import time
+
+import pytest
+import yaml
+from test_nodes_processes import start
+
+from eha_sim.bag import read_messages
+
+DURATION = 5.0
+TICKS = round(DURATION * 1000) + 1
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rec") / "run"
+    plant_log = out.parent / "plant.log"
+    rec = start("bag_recorder", f"output:={out}", "use_sim_time:=true")
+    nodes = [start("controller_node", "use_sim_time:=true", "setpoint.kind:=step",
+                   "setpoint.value:=0.01"),
+             start("load_node", "use_sim_time:=true"),
+             # tick 0 waits for the controller and the recorder
+             start("plant_node", f"stop_time:={DURATION}", "start_subscribers:=2", log=plant_log)]
+    try:
+        deadline = time.monotonic() + 120
+        while "stop_time" not in plant_log.read_text() and time.monotonic() < deadline:
+            assert nodes[-1].poll() is None, plant_log.read_text()
+            time.sleep(0.2)
+        time.sleep(1.0)  # the last tick's messages reach the recorder
+    finally:
+        rec.send_signal(signal.SIGTERM)  # the way a supervisor stops it
+        rec_code = rec.wait(timeout=30)
+        for p in nodes:
+            p.send_signal(signal.SIGINT)
+        for p in nodes:
+            p.wait(timeout=30)
+    assert rec_code == 0, rec.stdout.read()
+    return out
+
+
+def test_nothing_lost_at_1khz(recording):
+    meta = yaml.safe_load((recording / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    for topic in ("/eha/joint_states", "/eha/chamber1_pressure", "/eha/chamber2_pressure",
+                  "/eha/accumulator_pressure", "/eha/motor_current", "/eha/voltage_command"):
+        assert counts[topic] == TICKS, (topic, counts[topic])
+    assert counts["/clock"] == TICKS // 10 + 1
+    assert counts["/eha/external_force"] >= DURATION / 0.05  # announced every /clock
+    assert meta["storage_identifier"] == "mcap" and meta["version"] == 9
+
+
+def test_timestamps_are_the_simulated_ticks(recording):
+    stamps = [t for _, t, _ in read_messages(recording, ["/eha/joint_states"])]
+    assert stamps == [k * 1_000_000 for k in range(TICKS)]
+    x = [m.position[0] for _, _, m in read_messages(recording, ["/eha/joint_states"])]
+    assert abs(x[2400] - 0.01) < 2e-4 and min(x[2500:]) < 0.0095
+
+
+def test_an_independent_mcap_reader_reads_it(recording):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(next(recording.glob("*.mcap")), "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        types = {ch.topic: summary.schemas[ch.schema_id].name for ch in summary.channels.values()}
+        assert types["/eha/joint_states"] == "sensor_msgs/msg/JointState"
+        assert types["/eha/external_force"] == "geometry_msgs/msg/WrenchStamped"
+        n, last = 0, None
+        for _, _channel, message, decoded in reader.iter_decoded_messages(topics=["/eha/joint_states"]):
+            n += 1
+            last = decoded
+            assert message.log_time == decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec
+    assert n == TICKS
+    assert list(last.name) == ["piston", "motor"] and abs(last.position[0] - 0.01) < 2e-4
