@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -40,13 +40,17 @@ def stamp_ns(data: bytes | memoryview) -> int:
 class BagWriter:
     """Write serialized messages of named topics into a new bag at `path`."""
 
-    def __init__(self, path: Path | str, storage: str = "mcap") -> None:
+    def __init__(self, path: Path | str, storage: str = "mcap", compress: bool = False) -> None:
+        """compress: zstd-compressed MCAP chunks (or sqlite3 messages)."""
         if storage not in STORAGES:
             raise BagError(f"storage={storage!r}: must be one of {sorted(STORAGES)}")
         self.path = Path(path)
         if self.path.exists():
             raise BagError(f"{self.path}: exists already; a bag is never overwritten")
         self._writer = Writer(self.path, version=9, storage_plugin=STORAGES[storage])
+        if compress:
+            mode = CompressionMode.STORAGE if storage == "mcap" else CompressionMode.MESSAGE
+            self._writer.set_compression(mode, CompressionFormat.ZSTD)
         self._writer.open()
         self._connections: dict[str, object] = {}
         self.counts: dict[str, int] = {}
@@ -66,6 +70,31 @@ class BagWriter:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+
+
+def read_raw(path: Path | str) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, msgtype, timestamp ns, serialized data) in time order; BagError if unreadable."""
+    try:
+        with Reader(Path(path)) as reader:
+            for conn, t_ns, data in reader.messages():
+                yield conn.topic, conn.msgtype, t_ns, data
+    except Exception as exc:  # rosbags raises several types for a broken bag
+        raise BagError(f"{path}: not a readable rosbag2 bag ({type(exc).__name__}: {exc})") from None
+
+
+def merge_bags(sources: dict[str, Path], dest: Path, compress: bool = True) -> dict[str, int]:
+    """One bag with the topics of each source bag under its prefix (`/run/eha/...`)."""
+    out = BagWriter(dest, compress=compress)
+    try:
+        for prefix, src in sources.items():
+            for topic, msgtype, t_ns, data in read_raw(src):
+                name = f"{prefix}{topic}"
+                if name not in out.counts:
+                    out.add_topic(name, msgtype)
+                out.write(name, t_ns, data)
+    finally:
+        out.close()
+    return out.counts
 
 
 def read_messages(path: Path | str, topics=None) -> Iterator[tuple[str, int, object]]:

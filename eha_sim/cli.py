@@ -2,6 +2,7 @@
 
     eha scenario [NAME ...|all]   run the paper's scenarios headless and print their metrics
     eha ros [NAME ...|all]        the same with the three nodes as processes over ROS 2 topics
+    eha bags                       record the reference bags (bags/) anew, over ROS
     eha bench                      speed and accuracy of the headless core (name=value lines)
 """
 
@@ -88,6 +89,15 @@ def cmd_ros(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def cmd_bags(args: argparse.Namespace) -> int:
+    from .reference_bags import make_reference_bags
+
+    for name, path in make_reference_bags(args.out).items():
+        size = sum(f.stat().st_size for f in path.iterdir())
+        print(f"{name}: {path} ({size / 1024:.0f} KiB)")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_bench
 
@@ -115,6 +125,9 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument("--params", help="ROS params file (default: config/eha.yaml)")
     ro.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
     ro.set_defaults(func=cmd_ros)
+    bg = sub.add_parser("bags", help="record the reference bags of config/bags.yaml anew")
+    bg.add_argument("--out", help="folder of the bags (default: the project's bags/)")
+    bg.set_defaults(func=cmd_bags)
     be = sub.add_parser("bench", help="speed and accuracy of the headless core")
     be.add_argument("--no-reference", action="store_true", help="skip the slow reference run")
     be.add_argument("--no-ros", action="store_true", help="only the headless core")

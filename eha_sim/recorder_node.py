@@ -40,7 +40,7 @@ class RecorderNode(Node):
         if unknown:
             raise ValueError(f"topics={unknown}: not topics of the contract; known: {sorted(c.TYPES)}")
         out = values["output"] or f"eha_{time.strftime('%Y%m%d_%H%M%S')}"
-        self.writer = BagWriter(Path(out), values["storage"])
+        self.writer = BagWriter(Path(out), values["storage"], values["compress"])
         self.get_logger().info(f"recording {topics} into {self.writer.path} ({values['storage']})")
         for topic in topics:
             cls = c.TYPES[topic]

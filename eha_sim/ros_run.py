@@ -27,6 +27,10 @@ from .params import config_dir, read_ros_params
 from .scenarios import Run, Scenario
 
 NODES = ("plant_node", "controller_node", "load_node")
+# What a scenario's bag holds: the state, the pressures, the commands and the load.
+RECORDED = ["/eha/joint_states", "/eha/chamber1_pressure", "/eha/chamber2_pressure",
+            "/eha/accumulator_pressure", "/eha/motor_current", "/eha/voltage_command",
+            "/eha/external_force"]
 
 
 def executable(name: str) -> str:
@@ -38,20 +42,26 @@ def executable(name: str) -> str:
     return found
 
 
-def params_for(s: Scenario, run: Run, params_file: Path | str | None = None) -> dict:
-    """The ROS params document of one run."""
+def params_for(s: Scenario, run: Run, params_file: Path | str | None = None,
+               record: Path | None = None) -> dict:
+    """The ROS params document of one run (with a bag recorder when `record` is a path)."""
     src = params_file or config_dir() / "eha.yaml"
     plant = read_ros_params(src, "eha_plant")
     plant.update({**s.plant, **run.plant, "stop_time": s.duration, "model": run.model,
                   "rate": 1.0 / s.control_period, "clock_mode": "lockstep",
-                  "start_subscribers": 2})  # the controller and this process's probe
+                  "start_subscribers": 3 if record else 2})  # controller, probe, recorder
     ctrl = read_ros_params(src, "eha_controller")
     ctrl.update({**s.controller, **run.controller, "rate": 1.0 / s.control_period,
                  "setpoint": asdict(s.setpoint), "use_sim_time": True})
     load = read_ros_params(src, "eha_load")
     load.update({"profile": asdict(s.load), "use_sim_time": True})
-    return {"eha_plant": {"ros__parameters": plant}, "eha_controller": {"ros__parameters": ctrl},
-            "eha_load": {"ros__parameters": load}}
+    doc = {"eha_plant": {"ros__parameters": plant}, "eha_controller": {"ros__parameters": ctrl},
+           "eha_load": {"ros__parameters": load}}
+    if record:
+        rec = read_ros_params(src, "eha_bag_recorder")
+        rec.update({"output": str(record), "topics": RECORDED, "compress": True, "use_sim_time": True})
+        doc["eha_bag_recorder"] = {"ros__parameters": rec}
+    return doc
 
 
 def start_nodes(params_path: Path, env: dict, log_dir: Path, names=NODES) -> list[subprocess.Popen]:
@@ -79,8 +89,10 @@ def stop_nodes(procs: list[subprocess.Popen], timeout: float = 5.0) -> list[int]
     return codes
 
 
-def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0) -> tuple[Trajectory, float]:
-    """(recorded trajectory, real-time factor) of one run with the nodes as processes.
+def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0,
+                 record: Path | None = None) -> tuple[Trajectory, float]:
+    """(recorded trajectory, real-time factor) of one run with the nodes as processes; with
+    `record`, a bag_recorder process records the run into a bag at that path.
 
     The real-time factor is simulated time over the wall time from the first state received
     to the last (node start-up excluded)."""
@@ -94,14 +106,15 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
     env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
     with tempfile.TemporaryDirectory(prefix="eha_ros_") as tmp:
         path = Path(tmp) / "params.yaml"
-        path.write_text(yaml.safe_dump(params_for(s, run, params_file)))
+        path.write_text(yaml.safe_dump(params_for(s, run, params_file, record)))
         ctx = Context()
         rclpy.init(context=ctx, domain_id=int(env.get("ROS_DOMAIN_ID", "0")))
         ex = make_executor(ctx)
         probe = StateProbe(context=ctx, pressures=s.kind == "pressure", voltage=False)
         ex.add_node(probe)
         last_ns = round(s.duration * 1e9)
-        procs = start_nodes(path, env, Path(tmp))
+        names = NODES + ("bag_recorder",) if record else NODES
+        procs = start_nodes(path, env, Path(tmp), names)
         try:
             deadline = time.monotonic() + timeout
             while time.monotonic() < deadline:
@@ -115,6 +128,8 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
             else:
                 raise TimeoutError(f"{s.name}/{run.name}: no end of run within {timeout} s")
             rtf = s.duration / (probe.last_wall - probe.first_wall)
+            if record:
+                time.sleep(0.5)  # the last tick's messages reach the recorder too
         finally:
             stop_nodes(procs)
             ex.shutdown()

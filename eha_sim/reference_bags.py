@@ -1,0 +1,93 @@
+"""Reference bags of the paper's scenarios (config/bags.yaml): made over ROS, read back."""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .bag import BagError, merge_bags, read_messages
+from .closed_loop import Trajectory
+from .params import config_dir
+from .scenarios import Scenario, load_scenarios
+
+_PRESSURES = {"/eha/chamber1_pressure": "p1", "/eha/chamber2_pressure": "p2",
+              "/eha/accumulator_pressure": "p_acc"}
+
+
+def bag_specs(path: Path | str | None = None) -> dict[str, dict]:
+    with Path(path or config_dir() / "bags.yaml").open() as fh:
+        return yaml.safe_load(fh)
+
+
+def bags_dir() -> Path:
+    return config_dir().parent / "bags"
+
+
+def make_reference_bags(out: Path | None = None, log=print) -> dict[str, Path]:
+    """Record every reference bag anew (replacing the old one); the paths by name."""
+    from .ros_run import run_over_ros
+
+    out = Path(out or bags_dir())
+    scenarios = load_scenarios()
+    made = {}
+    for name, spec in bag_specs().items():
+        s = scenarios[spec["scenario"]]
+        runs = {r.name: r for r in s.runs}
+        with tempfile.TemporaryDirectory(prefix="eha_bags_") as tmp:
+            recorded = {}
+            for run_name in spec["runs"]:
+                recorded[run_name] = Path(tmp) / run_name
+                _, rtf = run_over_ros(s, runs[run_name], record=recorded[run_name])
+                log(f"{name}: recorded {s.name}/{run_name} at {rtf:.2f}x real time")
+            dest = out / name
+            if dest.exists():
+                shutil.rmtree(dest)
+            if len(recorded) == 1:
+                shutil.move(str(next(iter(recorded.values()))), dest)
+            else:
+                merge_bags({f"/{r}": p for r, p in recorded.items()}, dest)
+        made[name] = dest
+    return made
+
+
+def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Trajectory]:
+    """The runs of a bag as Trajectories (by run name; "" for a bag of one run).
+
+    Columns: t, position, velocity, motor_angle, motor_speed from /eha/joint_states, the
+    pressures, voltage (the command answering each state), force (the load in force at each
+    tick) and, given the scenario, its setpoint."""
+    rows: dict[str, dict[int, dict[str, float]]] = {}
+    forces: dict[str, list[tuple[int, float]]] = {}
+    for topic, t_ns, msg in read_messages(path):
+        run, _, base = topic.rpartition("/eha/")
+        base = "/eha/" + base
+        row = rows.setdefault(run.strip("/"), {}).setdefault(t_ns, {})
+        if base == "/eha/joint_states":
+            row.update(position=msg.position[0], velocity=msg.velocity[0],
+                       motor_angle=msg.position[1], motor_speed=msg.velocity[1])
+        elif base in _PRESSURES:
+            row[_PRESSURES[base]] = msg.fluid_pressure
+        elif base == "/eha/voltage_command":
+            row["voltage"] = msg.effort[0]
+        elif base == "/eha/external_force":
+            forces.setdefault(run.strip("/"), []).append((t_ns, msg.wrench.force.x))
+    if not rows:
+        raise BagError(f"{path}: no EHA topics in this bag")
+    out = {}
+    for run, by_t in rows.items():
+        stamps = sorted(t for t, r in by_t.items() if "position" in r)
+        cols = set.intersection(*(set(by_t[t]) for t in stamps))
+        data = {"t": np.array(stamps, dtype=float) * 1e-9}
+        data.update({c: np.array([by_t[t][c] for t in stamps]) for c in cols})
+        announced = sorted(forces.get(run, []))
+        if announced:
+            at = np.searchsorted([a for a, _ in announced], stamps, side="right") - 1
+            data["force"] = np.where(at >= 0, np.array([f for _, f in announced])[np.maximum(at, 0)], 0.0)
+        if s is not None:
+            data["setpoint"] = np.array([s.setpoint(t) for t in data["t"]])
+        out[run] = Trajectory(data)
+    return out
