@@ -7,7 +7,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 57
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: venv demo test bench lint clean
+.PHONY: venv demo test bench lint bags report clean
 
 $(STAMP): setup.py setup.cfg requirements-ros.txt requirements-dev.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -17,9 +17,13 @@ $(STAMP): setup.py setup.cfg requirements-ros.txt requirements-dev.txt
 
 venv: $(STAMP)
 
+DEMO := build/demo
+
 demo: $(STAMP)
 	$(VENV)/bin/eha scenario all
-	$(VENV)/bin/eha ros all
+	$(VENV)/bin/eha ros all --record $(DEMO)/bags
+	$(VENV)/bin/eha report --bags $(DEMO)/bags --out $(DEMO)/figures
+	@echo "bags: $(DEMO)/bags   figures: $(DEMO)/figures"
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -27,6 +31,12 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/eha bench
+
+bags: $(STAMP)
+	$(VENV)/bin/eha bags
+
+report: $(STAMP)
+	$(VENV)/bin/eha report --out docs/figures
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

@@ -3,6 +3,7 @@
     eha scenario [NAME ...|all]   run the paper's scenarios headless and print their metrics
     eha ros [NAME ...|all]        the same with the three nodes as processes over ROS 2 topics
     eha bags                       record the reference bags (bags/) anew, over ROS
+    eha report                     the paper's figures (PNG) from the bags
     eha bench                      speed and accuracy of the headless core (name=value lines)
 """
 
@@ -10,11 +11,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
+from .bag import BagError
 from .params import ParameterError
 from .scenarios import claims, evaluate, load_scenarios, run_scenario
 
@@ -57,6 +61,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 
 def cmd_ros(args: argparse.Namespace) -> int:
+    from .reference_bags import run_bag_name
     from .ros_run import run_over_ros
     from .scenarios import MEASURES
 
@@ -75,7 +80,10 @@ def cmd_ros(args: argparse.Namespace) -> int:
         print(f"== {name} ({s.figure}) over ROS 2 topics, nodes as processes, lockstep")
         metrics = {}
         for run in s.runs:
-            tr, rtf = run_over_ros(s, run, args.params)
+            record = Path(args.record) / run_bag_name(name, run.name) if args.record else None
+            if record is not None and record.exists():
+                shutil.rmtree(record)
+            tr, rtf = run_over_ros(s, run, args.params, record=record)
             metrics[run.name] = MEASURES[s.kind](s, tr)
             ref = headless[run.name]
             k = np.rint(tr["t"] / s.control_period).astype(int)  # tick of each received sample
@@ -95,6 +103,14 @@ def cmd_bags(args: argparse.Namespace) -> int:
     for name, path in make_reference_bags(args.out).items():
         size = sum(f.stat().st_size for f in path.iterdir())
         print(f"{name}: {path} ({size / 1024:.0f} KiB)")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from .report import make_figures
+
+    for path in make_figures(args.out, args.bags):
+        print(path)
     return 0
 
 
@@ -124,10 +140,15 @@ def main(argv: list[str] | None = None) -> int:
     ro.add_argument("names", nargs="*", help="scenario names, or all (default: step_load)")
     ro.add_argument("--params", help="ROS params file (default: config/eha.yaml)")
     ro.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
+    ro.add_argument("--record", help="record each run into a bag in this folder")
     ro.set_defaults(func=cmd_ros)
     bg = sub.add_parser("bags", help="record the reference bags of config/bags.yaml anew")
     bg.add_argument("--out", help="folder of the bags (default: the project's bags/)")
     bg.set_defaults(func=cmd_bags)
+    rp = sub.add_parser("report", help="the paper's figures as PNG files, from the bags")
+    rp.add_argument("--bags", help="folder of the bags (default: the project's bags/)")
+    rp.add_argument("--out", default="docs/figures", help="folder of the PNG files")
+    rp.set_defaults(func=cmd_report)
     be = sub.add_parser("bench", help="speed and accuracy of the headless core")
     be.add_argument("--no-reference", action="store_true", help="skip the slow reference run")
     be.add_argument("--no-ros", action="store_true", help="only the headless core")
@@ -135,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return args.func(args)
-    except (ParameterError, ValueError, OSError) as exc:
+    except (ParameterError, ValueError, OSError, BagError) as exc:
         print(f"eha: {exc}", file=sys.stderr)
         return 2
 

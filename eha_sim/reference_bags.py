@@ -54,6 +54,25 @@ def make_reference_bags(out: Path | None = None, log=print) -> dict[str, Path]:
     return made
 
 
+def run_bag_name(scenario: str, run: str) -> str:
+    """Folder name of one recorded run (`eha ros --record DIR`)."""
+    return f"{scenario}__{run}"
+
+
+def load_run(folder: Path | str, scenario: str, run: str) -> Trajectory:
+    """One run from a folder of bags: a recording of `eha ros --record`, or the reference bags."""
+    folder = Path(folder)
+    s = load_scenarios()[scenario]
+    single = folder / run_bag_name(scenario, run)
+    if single.is_dir():
+        return trajectories(single, s)[""]
+    for name, spec in bag_specs().items():
+        if spec["scenario"] == scenario and run in spec["runs"]:
+            runs = trajectories(folder / name, s)
+            return runs["" if len(spec["runs"]) == 1 else run]
+    raise BagError(f"{folder}: no bag of {scenario}/{run}")
+
+
 def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Trajectory]:
     """The runs of a bag as Trajectories (by run name; "" for a bag of one run).
 
