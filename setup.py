@@ -33,6 +33,7 @@ setup(
             "controller_node = eha_controller.controller_node:main",
             "load_node = eha_sim.load_node:main",
             "bag_recorder = eha_sim.recorder_node:main",
+            "bag_player = eha_sim.player_node:main",
         ],
     },
 )

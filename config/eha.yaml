@@ -98,3 +98,13 @@ eha_bag_recorder:
     storage: mcap                    # mcap (the Jazzy default) | sqlite3
     compress: false                  # zstd chunks (MCAP) or messages (sqlite3)
     topics: [/eha/joint_states, /eha/chamber1_pressure, /eha/chamber2_pressure, /eha/accumulator_pressure, /eha/motor_current, /eha/position_command, /eha/voltage_command, /eha/external_force, /clock, /diagnostics]
+
+eha_bag_player:
+  ros__parameters:
+    bag: ""                          # bag folder to play
+    rate: 1.0                        # timing scale on the wall clock (ignored with use_sim_time)
+    clock: 0.0                       # Hz: publish /clock from the bag's time (0 = off), like --clock
+    topics: []                       # topics to play; [] = all
+    remap: []                        # ["/old:=/new", ...]
+    start_offset: 0.0                # s of the bag to skip
+    loop: false

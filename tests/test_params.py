@@ -25,7 +25,8 @@ def test_defaults_load_from_the_ros_params_file(params):
 
 def test_params_file_has_ros_layout():
     doc = yaml.safe_load((config_dir() / "eha.yaml").read_text())
-    assert set(doc) == {"eha_plant", "eha_controller", "eha_load", "eha_bag_recorder"}
+    assert set(doc) == {"eha_plant", "eha_controller", "eha_load", "eha_bag_recorder",
+                         "eha_bag_player"}
     assert all(set(v) == {"ros__parameters"} for v in doc.values())
 
 

@@ -1,0 +1,119 @@
+"""ROS 2 node `eha_bag_player`: publishes a bag's messages with their original timing.
+
+Like `ros2 bag play`: `rate` scales the timing, `clock` > 0 publishes /clock from the bag's
+time at that frequency (Hz), `topics` selects (empty: all), `remap` renames (`old:=new`),
+`start_offset` skips the first seconds, `loop` starts again at the end. Messages are
+published as they are stored (serialized), stamps untouched.
+
+Timing follows the node's clock: on the wall clock by default; with use_sim_time it follows
+the /clock of a running lockstep plant, so a recorded setpoint stream lands on the ticks it
+was recorded at (to the plant's /clock period). When the bag is played out (and loop is off)
+`finished` turns true and the node logs it.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from eha_msgs_py import contract as c
+from eha_msgs_py.node_main import run_node
+from eha_msgs_py.node_params import declare_section
+
+from .bag import BagError, read_raw
+
+
+def message_class(msgtype: str):
+    """The generated class of `pkg/msg/Name`."""
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def parse_remaps(remap: list[str]) -> dict[str, str]:
+    out = {}
+    for item in remap:
+        old, sep, new = item.partition(":=")
+        if not sep or not old.startswith("/") or not new.startswith("/"):
+            raise ValueError(f"remap={item!r}: must be /old:=/new")
+        out[old] = new
+    return out
+
+
+class PlayerNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("eha_bag_player", **kwargs)
+        v = declare_section(self, "eha_bag_player")
+        if not v["bag"]:
+            raise ValueError("bag='': give the bag folder to play (-p bag:=path)")
+        for key in ("rate", "clock", "start_offset"):
+            if isinstance(v[key], bool) or not isinstance(v[key], (int, float)) or v[key] < 0:
+                raise ValueError(f"{key}={v[key]!r}: must be a number >= 0")
+        if v["rate"] == 0:
+            raise ValueError("rate=0: must be > 0")
+        self.rate, self.loop = float(v["rate"]), bool(v["loop"])
+        remaps = parse_remaps(list(v["remap"]))
+        wanted = set(v["topics"])
+        messages = [m for m in read_raw(Path(v["bag"])) if not wanted or m[0] in wanted]
+        if not messages:
+            raise BagError(f"{v['bag']}: no messages on {sorted(wanted) or 'any topic'}")
+        t0 = messages[0][2] + round(v["start_offset"] * 1e9)
+        self.messages = [(remaps.get(t, t), data, ns - t0) for t, _, ns, data in messages if ns >= t0]
+        self._pubs = {}
+        for topic, msgtype, _, _ in messages:
+            name = remaps.get(topic, topic)
+            if name not in self._pubs:
+                self._pubs[name] = self.create_publisher(message_class(msgtype), name, c.QOS)
+        self._bag_t0 = t0
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._clock_pub = self.create_publisher(Clock, c.CLOCK, c.QOS) if v["clock"] else None
+        self._index = 0
+        self._start = None
+        self.finished = False
+        self.published = 0
+        self.create_timer(1e-3, self._play)
+        if self._clock_pub is not None:
+            self.create_timer(1.0 / v["clock"], self._publish_clock)
+
+    def _elapsed_ns(self) -> int:
+        """Bag time since t0 that is due now: on the simulated clock the bag's own times
+        (so messages land on the ticks they were recorded at), on the wall clock the time
+        since the first call, scaled by rate."""
+        now = self.get_clock().now().nanoseconds
+        if self.sim_time:
+            self._start = self._bag_t0
+            return now - self._bag_t0
+        if self._start is None:
+            self._start = now
+        return round((now - self._start) * self.rate)
+
+    def _play(self) -> None:
+        if self.finished:
+            return
+        due = self._elapsed_ns()
+        while self._index < len(self.messages) and self.messages[self._index][2] <= due:
+            topic, data, _ = self.messages[self._index]
+            self._pubs[topic].publish(data)
+            self.published += 1
+            self._index += 1
+        if self._index == len(self.messages):
+            if self.loop and not self.sim_time:
+                self._index, self._start = 0, None
+            else:
+                self.finished = True
+                self.get_logger().info(f"played {self.published} messages")
+
+    def _publish_clock(self) -> None:
+        if not self.finished and self._start is not None:
+            self._clock_pub.publish(Clock(clock=c.to_stamp((self._bag_t0 + self._elapsed_ns()) * 1e-9)))
+
+
+def main(args=None) -> int:
+    return run_node(PlayerNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

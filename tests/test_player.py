@@ -1,0 +1,97 @@
+"""bag_player: recorded plant states replayed into a controller give its recorded commands
+back (open-loop controller test); a recorded setpoint stream replayed into a live controller
+and plant reproduces the recorded run."""
+
+import numpy as np
+from ros_helpers import overrides, ros_context, spin_until
+from std_msgs.msg import Float64
+
+from eha_controller.controller_node import ControllerNode
+from eha_msgs_py import contract as c
+from eha_msgs_py.probe import StateProbe
+from eha_sim.bag import read_messages
+from eha_sim.load_node import LoadNode
+from eha_sim.plant_node import PlantNode
+from eha_sim.player_node import PlayerNode
+from eha_sim.recorder_node import RecorderNode
+from eha_sim.reference_bags import bags_dir
+
+
+def test_replayed_states_give_the_recorded_commands_back():
+    bag = bags_dir() / "step_load"
+    recorded = {t: m.effort[0] for _, t, m in read_messages(bag, ["/eha/voltage_command"])}
+    with ros_context(events=True) as (ctx, ex):
+        probe = StateProbe(context=ctx, pressures=False)  # keeps the controller's answers
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
+            setpoint__kind="step", setpoint__value=0.01))
+        for n in (probe, ctrl):
+            ex.add_node(n)
+        player = PlayerNode(context=ctx, parameter_overrides=overrides(
+            bag=str(bag), topics=[c.JOINT_STATES], rate=4.0))
+        ex.add_node(player)
+        spin_until(ex, lambda: player.finished, 60)
+        spin_until(ex, lambda: len([s for s in probe.samples.values() if "voltage" in s]) >= 5001, 10)
+    answers = {t: s["voltage"] for t, s in probe.samples.items() if "voltage" in s}
+    assert len(answers) == len(recorded) == 5001
+    assert sorted(answers) == sorted(recorded)
+    assert all(answers[t] == recorded[t] for t in recorded)  # bit for bit
+
+
+def test_replayed_setpoints_reproduce_the_recorded_run(tmp_path):
+    steps = [(0.0, 0.0), (0.2, 0.005), (0.7, 0.008)]  # (s, m): the scripted operator
+    duration = 1.2
+    bag = tmp_path / "original"
+
+    def run(record: bool, player_bag=None):
+        with ros_context(events=True) as (ctx, ex):
+            probe = StateProbe(context=ctx, pressures=False, voltage=False)
+            ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(use_sim_time=True))
+            nodes = [probe, ctrl]
+            if record:
+                rec = RecorderNode(context=ctx, parameter_overrides=overrides(
+                    use_sim_time=True, output=str(bag), topics=[c.POSITION_COMMAND, c.JOINT_STATES]))
+                op = rclpy_node(ctx)
+                pub = op.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
+                sent = []
+
+                def operate():
+                    t = op.get_clock().now().nanoseconds * 1e-9
+                    for t_s, x in steps:
+                        if t >= t_s and (t_s, x) not in sent:
+                            sent.append((t_s, x))
+                            pub.publish(Float64(data=x))
+
+                op.create_timer(1e-3, operate)
+                nodes += [rec, op]
+            else:
+                nodes.append(PlayerNode(context=ctx, parameter_overrides=overrides(
+                    use_sim_time=True, bag=str(player_bag), topics=[c.POSITION_COMMAND])))
+            load = LoadNode(context=ctx, parameter_overrides=overrides(use_sim_time=True,
+                                                                       profile__kind="off"))
+            nodes.append(load)
+            for n in nodes:
+                ex.add_node(n)
+            plant = PlantNode(context=ctx, parameter_overrides=overrides(
+                stop_time=duration, start_subscribers=3 if record else 2, clock_divider=1))
+            ex.add_node(plant)
+            spin_until(ex, lambda: probe.complete(round(duration * 1e9)), 120)
+            return probe.trajectory()
+
+    original = run(record=True)
+    commands = [m.data for _, _, m in read_messages(bag, [c.POSITION_COMMAND])]
+    assert commands == [x for _, x in steps]
+    replayed = run(record=False, player_bag=bag)
+    x0, x1 = original["position"], replayed["position"]
+    assert len(x0) == len(x1) == round(duration * 1000) + 1
+    # the setpoints land within a tick or two of their recorded ticks: the runs agree within
+    # 0.1 mm during the steps and within 5 um once settled
+    assert np.abs(x0 - x1).max() < 1e-4
+    settled = (original["t"] > 0.6) & (original["t"] < 0.7) | (original["t"] > 1.15)
+    assert np.abs(x0 - x1)[settled].max() < 5e-6
+    assert abs(x1[-1] - 0.008) < 2e-4
+
+
+def rclpy_node(ctx):
+    from rclpy.node import Node
+
+    return Node("operator", context=ctx, parameter_overrides=overrides(use_sim_time=True))
