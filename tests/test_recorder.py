@@ -76,3 +76,24 @@ def test_an_independent_mcap_reader_reads_it(recording):
             assert message.log_time == decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec
     assert n == TICKS
     assert list(last.name) == ["piston", "motor"] and abs(last.position[0] - 0.01) < 2e-4
+
+
+def test_sigterm_mid_run_leaves_a_readable_bag(tmp_path):
+    out = tmp_path / "cut"
+    rec = start("bag_recorder", f"output:={out}", "use_sim_time:=true",
+                "topics:=['/eha/joint_states']")
+    nodes = [start("controller_node", "use_sim_time:=true"),
+             start("plant_node", "wait_for_load:=false", "start_subscribers:=2",
+                   "real_time_factor:=1.0")]
+    try:
+        time.sleep(4.0)  # discovery, then about 2 s of a run that would go on for ever
+        rec.send_signal(signal.SIGTERM)
+        assert rec.wait(timeout=30) == 0
+    finally:
+        for p in nodes:
+            p.send_signal(signal.SIGINT)
+        for p in nodes:
+            p.wait(timeout=30)
+    stamps = sorted({t for _, t, _ in read_messages(out)})  # a tick sent again counts once
+    assert len(stamps) > 500
+    assert stamps == [k * 1_000_000 for k in range(len(stamps))]  # a gap-free prefix

@@ -1,0 +1,50 @@
+"""Bags written with rosbags: both storages, streamed to disk, refused overwrite, clear errors."""
+
+import resource
+import struct
+
+import pytest
+
+from eha_sim.bag import BagError, BagWriter, read_messages, read_raw, stamp_ns
+
+
+def clock_cdr(ns: int) -> bytes:
+    return b"\x00\x01\x00\x00" + struct.pack("<iI", ns // 10**9, ns % 10**9)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_both_storages_round_trip(tmp_path, storage):
+    w = BagWriter(tmp_path / "b", storage)
+    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    for k in range(100):
+        w.write("/clock", k * 10**6, clock_cdr(k * 10**6))
+    w.close()
+    got = list(read_messages(tmp_path / "b"))
+    assert [t for _, t, _ in got] == [k * 10**6 for k in range(100)]
+    assert got[42][2].clock.nanosec == 42 * 10**6
+    assert stamp_ns(next(read_raw(tmp_path / "b"))[3]) == 0
+
+
+def test_memory_stays_flat_over_a_long_recording(tmp_path):
+    """300 000 messages (~40 MB, a 1 kHz contract for minutes) with a few MB of memory."""
+    w = BagWriter(tmp_path / "long")
+    w.add_topic("/eha/joint_states", "sensor_msgs/msg/JointState")
+    payload = bytes(120)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    for k in range(300_000):
+        w.write("/eha/joint_states", k * 10**6, payload)
+    grown_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before
+    w.close()
+    size = sum(f.stat().st_size for f in (tmp_path / "long").iterdir())
+    assert size > 300_000 * 120
+    assert grown_kb < 20_000  # far below the 40 MB written: chunks go to disk as they fill
+
+
+def test_a_bag_is_never_overwritten_and_bad_input_is_explained(tmp_path):
+    (tmp_path / "x").mkdir()
+    with pytest.raises(BagError, match="exists already"):
+        BagWriter(tmp_path / "x")
+    with pytest.raises(BagError, match="storage='tape'"):
+        BagWriter(tmp_path / "y", "tape")
+    with pytest.raises(BagError, match="not a readable rosbag2 bag"):
+        list(read_messages(tmp_path / "missing"))
