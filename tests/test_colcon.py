@@ -10,7 +10,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).with_name("colcon")
-EXES = ("plant_node", "controller_node", "load_node", "eha")
+EXES = ("plant_node", "controller_node", "load_node", "bag_recorder", "bag_player", "eha")
 
 
 @pytest.fixture(scope="module")

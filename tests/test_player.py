@@ -2,6 +2,8 @@
 back (open-loop controller test); a recorded setpoint stream replayed into a live controller
 and plant reproduces the recorded run."""
 
+import struct
+
 import numpy as np
 from ros_helpers import overrides, ros_context, spin_until
 from std_msgs.msg import Float64
@@ -95,3 +97,33 @@ def rclpy_node(ctx):
     from rclpy.node import Node
 
     return Node("operator", context=ctx, parameter_overrides=overrides(use_sim_time=True))
+
+
+def test_player_options_remap_offset_clock_and_loop(tmp_path):
+    """Remapping, start offset, /clock from the bag's time and loop, on a 1 s bag at 100 Hz."""
+    from eha_sim.bag import BagWriter
+
+    bag = tmp_path / "cmds"
+    w = BagWriter(bag)
+    w.add_topic(c.POSITION_COMMAND, "std_msgs/msg/Float64")
+    for k in range(100):  # 0.00, 0.01, ... 0.99 s; data = k
+        w.write(c.POSITION_COMMAND, 5 * 10**9 + k * 10**7, b"\x00\x01\x00\x00" + struct.pack("<d", k))
+    w.close()
+    with ros_context(events=True) as (ctx, ex):
+        from rclpy.node import Node
+        from rosgraph_msgs.msg import Clock
+
+        sink = Node("sink", context=ctx)
+        got, clocks = [], []
+        sink.create_subscription(Float64, "/other/cmd", lambda m: got.append(m.data), c.QOS)
+        sink.create_subscription(Clock, c.CLOCK, lambda m: clocks.append(c.stamp_ns(m.clock)), c.QOS)
+        ex.add_node(sink)
+        player = PlayerNode(context=ctx, parameter_overrides=overrides(
+            bag=str(bag), remap=[f"{c.POSITION_COMMAND}:=/other/cmd"], start_offset=0.5,
+            clock=50.0, loop=True, rate=2.0))
+        spin_until(ex, lambda: sink.count_publishers("/other/cmd") == 1, 10)
+        ex.add_node(player)
+        spin_until(ex, lambda: len(got) >= 120, 30)  # past the end: it looped
+    assert got[:50] == [float(k) for k in range(50, 100)]  # the first 0.5 s skipped
+    assert got[50:70] == [float(k) for k in range(50, 70)]  # and again from the offset
+    assert clocks and min(clocks) >= 5_500_000_000 and max(clocks) < 6_000_000_000 + 10**8

@@ -78,7 +78,8 @@ def test_an_independent_mcap_reader_reads_it(recording):
     assert list(last.name) == ["piston", "motor"] and abs(last.position[0] - 0.01) < 2e-4
 
 
-def test_sigterm_mid_run_leaves_a_readable_bag(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "Ctrl-C"])
+def test_a_stop_mid_run_leaves_a_readable_bag(tmp_path, sig):
     out = tmp_path / "cut"
     rec = start("bag_recorder", f"output:={out}", "use_sim_time:=true",
                 "topics:=['/eha/joint_states']")
@@ -87,7 +88,7 @@ def test_sigterm_mid_run_leaves_a_readable_bag(tmp_path):
                    "real_time_factor:=1.0")]
     try:
         time.sleep(4.0)  # discovery, then about 2 s of a run that would go on for ever
-        rec.send_signal(signal.SIGTERM)
+        rec.send_signal(sig)
         assert rec.wait(timeout=30) == 0
     finally:
         for p in nodes:
