@@ -62,6 +62,8 @@ eha_plant:
     cavitation_pressure: 1.0e5       # Pa; below it the oil's bulk modulus falls to 0 at vapour pressure
     end_stop_stiffness: 1.0e8        # N/m
     end_stop_damping: 5.0e4          # N s/m, about 0.6 of critical with the moving mass
+    relief_pressure: 2.8e+7          # Pa: line -> accumulator relief valves (28 MPa class)
+    relief_flow_gain: 2.5e-10        # m^3/(s Pa): the pump's full flow at 1 MPa above it
 
 eha_controller:
   ros__parameters:

@@ -3,10 +3,34 @@
 The model is written once, as plain Python on floats and small numpy arrays. numba compiles it
 (cached on disk) and makes one control tick about two orders of magnitude cheaper; without
 numba, or with NUMBA_DISABLE_JIT=1, the same code runs as it is (see the benchmark).
+
+numba checks a cached function against its own source file only, but the integrator inlines
+the whole model: a change to a sub-model would leave a stale integrator in the cache. So the
+cache lives in a folder named after a hash of all the model's sources.
 """
 
+import hashlib
+import os
+from pathlib import Path
+
+_HERE = Path(__file__).resolve().parent
+_SOURCES = ("_jit.py", "params.py", "motor.py", "pump.py", "refeeding.py", "jack.py",
+            "friction.py", "model.py", "integrator.py")
+
+
+def _cache_dir() -> Path:
+    digest = hashlib.sha256()
+    for name in _SOURCES:
+        digest.update((_HERE / name).read_bytes())
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "eha" / "numba" / digest.hexdigest()[:16]
+
+
 try:
+    import numba
     from numba import njit as _njit
+
+    numba.config.CACHE_DIR = str(_cache_dir())
 
     def jit(fn):
         return _njit(cache=True, fastmath=False)(fn)

@@ -62,6 +62,7 @@ VOLTAGE_SATURATED = 2
 END_STOP = 4
 CAVITATION = 8
 CHECK_VALVE_OPEN = 16
+RELIEF_OPEN = 32
 
 
 @jit
@@ -82,6 +83,8 @@ def conditions(y, u, p, table) -> int:
     q_c1, q_c2, _ = refeeding_flows(y[S.P1], y[S.P2], p_ac, 0.0, p, table)
     if q_c1 > 0.0 or q_c2 > 0.0:
         flags |= CHECK_VALVE_OPEN
+    if max(y[S.P1], y[S.P2]) > p[P.P_RELIEF]:
+        flags |= RELIEF_OPEN
     return flags
 
 

@@ -82,6 +82,8 @@ class EhaParams:
     cavitation_pressure: float = _f("Pa", "positive", "below it gas comes out of the oil")
     end_stop_stiffness: float = _f("N/m", "positive", "contact stiffness at the stroke ends")
     end_stop_damping: float = _f("N s/m", "nonnegative", "contact damping at the stroke ends")
+    relief_pressure: float = _f("Pa", "positive", "the relief valves open above it")
+    relief_flow_gain: float = _f("m^3/(s Pa)", "nonnegative", "relief flow per Pa above it")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -210,6 +212,8 @@ class P(IntEnum):
     P_CAV = 30
     K_STOP = 31
     C_STOP = 32
+    P_RELIEF = 33
+    K_RELIEF = 34
 
 
 def pack(p: EhaParams) -> tuple[np.ndarray, np.ndarray]:
@@ -248,6 +252,8 @@ def pack(p: EhaParams) -> tuple[np.ndarray, np.ndarray]:
     a[P.P_CAV] = p.cavitation_pressure
     a[P.K_STOP] = p.end_stop_stiffness
     a[P.C_STOP] = p.end_stop_damping
+    a[P.P_RELIEF] = p.relief_pressure
+    a[P.K_RELIEF] = p.relief_flow_gain
     table = np.array([p.check_valve_pressure, p.check_valve_flow], dtype=float)
     return a, table
 

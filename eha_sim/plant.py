@@ -27,6 +27,7 @@ CONDITION_NAMES = {
     model.END_STOP: "end_stop",
     model.CAVITATION: "cavitation",
     model.CHECK_VALVE_OPEN: "check_valve_open",
+    model.RELIEF_OPEN: "relief_open",
 }
 
 

@@ -32,10 +32,19 @@ def check_valve_flow(dp: float, table) -> float:
 
 
 @jit
+def relief_flow(pressure: float, p) -> float:
+    """Flow of a line's relief valve to the accumulator (or case): K (P - P_relief) above it.
+    Not in the paper; it bounds the pressure a stalled pump can build."""
+    return p[P.K_RELIEF] * max(pressure - p[P.P_RELIEF], 0.0)
+
+
+@jit
 def refeeding_flows(p1: float, p2: float, p_ac: float, q_el: float, p, table):
-    """(Q_c1, Q_c2, Q_ac) of eq. (4); without the circuit the case drains at constant P_ac."""
+    """(Q_c1, Q_c2, Q_ac) of eq. (4), the check-valve flows counted net of the relief flows
+    (into the lines); without the circuit the case drains at constant P_ac."""
+    q_r1, q_r2 = relief_flow(p1, p), relief_flow(p2, p)
     if p[P.REFEED] == 0.0:
-        return 0.0, 0.0, q_el
-    q_c1 = check_valve_flow(p_ac - p1, table)
-    q_c2 = check_valve_flow(p_ac - p2, table)
+        return -q_r1, -q_r2, q_el + q_r1 + q_r2
+    q_c1 = check_valve_flow(p_ac - p1, table) - q_r1
+    q_c2 = check_valve_flow(p_ac - p2, table) - q_r2
     return q_c1, q_c2, q_el - q_c1 - q_c2

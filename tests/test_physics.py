@@ -81,13 +81,14 @@ def test_current_protection_caps_the_current(params):
     """Full voltage into a held piston: current reaches I_max but never exceeds it (Fig. 2)."""
     x0 = m.initial_state(pack(params)[0], position=params.stroke / 2)
     plant = EhaPlant(params, x0)
-    peak = 0.0
+    peak, seen = 0.0, False
     for _ in range(300):
         plant.step(1e-3, 270.0, 0.0)
         peak = max(peak, abs(plant.state.current))
+        seen |= "current_limited" in plant.conditions
     assert peak <= params.current_limit * (1 + 1e-6)
     assert peak > 0.99 * params.current_limit
-    assert "current_limited" in plant.conditions
+    assert seen  # (until the relief valve opens and the stall torque falls below the limit)
 
 
 def test_conservation_of_oil_in_the_closed_circuit(params):
@@ -102,7 +103,7 @@ def test_conservation_of_oil_in_the_closed_circuit(params):
     for _ in range(500):
         y = np.array([rng.uniform(-60, 60), rng.uniform(-1200, 1200), 0.0,
                       rng.uniform(-0.05, 0.05), rng.uniform(-0.3, 0.3),
-                      rng.uniform(2e5, 2e7), rng.uniform(2e5, 2e7), rng.uniform(-5e-5, 5e-5)])
+                      rng.uniform(2e5, 4e7), rng.uniform(2e5, 4e7), rng.uniform(-5e-5, 5e-5)])
         u = np.array([rng.uniform(-270, 270), rng.uniform(-2e4, 2e4)])
         m.rhs(y, u, p, table, dydt)
         v1 = params.chamber1_volume + params.piston_area * y[S.POSITION]
@@ -112,7 +113,7 @@ def test_conservation_of_oil_in_the_closed_circuit(params):
         scale = abs(v1 / b * dydt[S.P1]) + abs(dydt[S.ACC_OIL]) + 1e-12
         assert abs(balance) <= 1e-9 * scale
         open_seen += m.conditions(y, u, p, table) & m.CHECK_VALVE_OPEN > 0
-    assert open_seen > 10  # the check valves were exercised
+    assert open_seen > 10  # the check valves were exercised (the relief valves above 28 MPa)
 
 
 def test_friction_curves_at_known_points(params):
@@ -238,3 +239,19 @@ def test_integrator_step_size_is_independent_of_the_tick(params):
             b.step(2.5e-4, u, 0.0)
     assert a.state.position == pytest.approx(b.state.position, abs=1e-8)
     assert a.state.p1 == pytest.approx(b.state.p1, rel=1e-6)
+
+
+def test_relief_valves_bound_the_stall_pressure(params):
+    """Full voltage into the end stop: without relief the stall would reach ~64 MPa."""
+    plant = EhaPlant(params)
+    peak = 0.0
+    for _ in range(800):
+        plant.step(1e-3, 270.0, 0.0)
+        peak = max(peak, plant.state.p1)
+    s = plant.state
+    assert "relief_open" in plant.conditions and "end_stop" in plant.conditions
+    assert params.relief_pressure < s.p1 < params.relief_pressure + 2e6
+    assert peak < params.relief_pressure + 3e6
+    # the pump's flow now goes through the relief valve at the relief pressure
+    q_relief = params.relief_flow_gain * (s.p1 - params.relief_pressure)
+    assert q_relief == pytest.approx(params.pump_displacement * s.motor_speed, rel=0.05)
