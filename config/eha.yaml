@@ -13,6 +13,7 @@ eha_plant:
     initial_position: 0.0            # m
     republish_period: 0.25           # s (wall): lockstep re-sends a tick nobody answered
     clock_divider: 10                # lockstep: /clock every N ticks (100 Hz); every state is stamped
+    command_timeout: 0.5             # s (wall) without a voltage command: watchdog (0 = off)
     start_subscribers: 0             # lockstep: tick 0 waits for this many /eha/joint_states subscribers
     # Motor, eq. (1); current protection of Fig. 2
     supply_voltage: 270.0            # V, paper

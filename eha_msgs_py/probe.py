@@ -8,6 +8,7 @@ import numpy as np
 from rclpy.node import Node
 
 from eha_msgs_py import contract as c
+from eha_msgs_py.diagnostics import LEVEL_NAMES
 from eha_sim.closed_loop import Trajectory
 
 
@@ -68,3 +69,5 @@ class DiagnosticsProbe(Node):
     def _on_diag(self, msg) -> None:
         for st in msg.status:
             self.status[st.name] = {kv.key: kv.value for kv in st.values}
+            self.status[st.name].update(level=LEVEL_NAMES.get(st.level, str(st.level)),
+                                        message=st.message)

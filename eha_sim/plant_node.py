@@ -62,7 +62,10 @@ _NODE_RULES = {
     "republish_period": (_number(lambda x: x > 0), "> 0 s"),
     "start_subscribers": (lambda x: type(x) is int and x >= 0, "an integer >= 0"),
     "clock_divider": (lambda x: type(x) is int and x >= 1, "an integer >= 1"),
+    "command_timeout": (_number(lambda x: x >= 0), ">= 0 s (0 = off)"),
 }
+# Conditions reported as WARN on /diagnostics (the others are normal operation).
+WARN_CONDITIONS = {"end_stop", "cavitation", "relief_open"}
 
 
 def _node_config(v: dict) -> dict:
@@ -110,14 +113,15 @@ class PlantNode(Node):
         self.counts = {"voltage": 0, "force": 0, "rejected": 0, "stale": 0, "overruns": 0}
         self._periods = np.zeros(PERIOD_WINDOW)  # real time: ring of the last tick periods (s)
         self._n_periods = 0
-        self.stopped = False
+        self.stopped = self.failed = False
         self._warned: set[str] = set()
         self._got_voltage = False
         self._forces: list[tuple[int, float]] = []  # lockstep: announced (tick ns, force)
         self._force_until = -1  # lockstep: the announcement reaches this tick (ns)
         self._optional = [True] * 4  # the pressure and current topics have subscribers
-        self._last_progress = time.monotonic()
+        self._last_progress = self._last_command = time.monotonic()
         self._t_start = time.monotonic()
+        self.watchdog = False  # no voltage command for longer than command_timeout
         self.create_timer(1.0, self._publish_diagnostics)
         self._check_subscribers()
         if self.lockstep:
@@ -149,6 +153,10 @@ class PlantNode(Node):
             return
         self.counts["voltage"] += 1
         self.voltage = u
+        self._last_command = time.monotonic()
+        if self.watchdog:
+            self.watchdog = False
+            self.get_logger().info("voltage commands are back: watchdog released")
         if self.lockstep:
             self._got_voltage = True
             self._try_step()
@@ -198,11 +206,21 @@ class PlantNode(Node):
         self._last_progress = time.monotonic()
         self._publish_tick()
 
-    def _step(self) -> bool:
+    def _check_watchdog(self, now: float) -> None:
+        """Real time: no command for command_timeout -> the safe state (0 V: the shorted
+        winding brakes the motor). Lockstep: time stops instead (the plant waits)."""
+        timeout = self.cfg["command_timeout"]
+        if timeout and not self.watchdog and now - self._last_command > timeout:
+            self.watchdog = True
+            self.get_logger().error(
+                f"no voltage command for {timeout} s: safe state (0 V, motor braked by its "
+                "shorted winding) until commands return")
+
+    def _step(self, voltage: float | None = None) -> bool:
         try:
-            self.plant.step(self.dt, self.voltage, self.force)
+            self.plant.step(self.dt, self.voltage if voltage is None else voltage, self.force)
         except IntegrationError as exc:
-            self.stopped = True
+            self.stopped = self.failed = True
             self.get_logger().error(f"plant stopped: {exc}")
             return False
         self.tick += 1
@@ -285,7 +303,8 @@ class PlantNode(Node):
             last = now
             if now - next_t > 10 * self.dt:  # hopelessly behind: resynchronise, do not burst
                 next_t = now
-            if not self._step():
+            self._check_watchdog(now)
+            if not self._step(0.0 if self.watchdog else self.voltage):
                 break
             self._publish_state(self.get_clock().now().to_msg())
 
@@ -308,13 +327,19 @@ class PlantNode(Node):
 
     def _publish_diagnostics(self) -> None:
         conditions = sorted(self.plant.conditions)
-        level = OK
-        message = "running" if not self.stopped else "stopped"
-        if self.counts["overruns"] or self.counts["rejected"]:
-            level = WARN
-        if self.stopped and self.cfg["stop_time"] == 0:
+        level, message = OK, "running" if not self.stopped else "stopped at stop_time"
+        warn = sorted(WARN_CONDITIONS & set(conditions))
+        if warn or self.counts["rejected"] or (not self.lockstep and self.period_stats()["overruns"]):
+            level, message = WARN, "running; " + (", ".join(warn) or "inputs rejected or late ticks")
+        if self.lockstep and self.started and not self.stopped and \
+                time.monotonic() - self._last_progress > max(self.cfg["command_timeout"], 1.0):
+            level, message = ERROR, "waiting for the controller: simulated time stops"
+        if self.watchdog:
+            level, message = ERROR, "watchdog: no voltage command; safe state (0 V, motor braked)"
+        if self.failed:
             level, message = ERROR, "stopped: integration failed"
         values = {"clock_mode": self.cfg["clock_mode"], "sim_time_s": f"{self.plant.time:.6f}",
+                  "watchdog": "active" if self.watchdog else "ok",
                   "ticks": self.tick, "conditions": ",".join(conditions) or "none",
                   "unknown_parameters": ",".join(self.unknown_parameters) or "none",
                   **{f"{k}_count": v for k, v in self.counts.items()}}
