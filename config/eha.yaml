@@ -14,6 +14,7 @@ eha_plant:
     republish_period: 0.25           # s (wall): lockstep re-sends a tick nobody answered
     clock_divider: 10                # lockstep: /clock every N ticks (100 Hz); every state is stamped
     command_timeout: 0.5             # s (wall) without a voltage command: watchdog (0 = off)
+    max_external_force: 1.0e+5       # N: a larger external force is clamped (and counted); 10x the paper's load
     start_subscribers: 0             # lockstep: tick 0 waits for this many /eha/joint_states subscribers
     # Motor, eq. (1); current protection of Fig. 2
     supply_voltage: 270.0            # V, paper
@@ -69,6 +70,7 @@ eha_plant:
 eha_controller:
   ros__parameters:
     rate: 1000.0                     # Hz, the control period of the first tick
+    position_limit: 0.05             # m: setpoints beyond +/- this (the stroke end) are clamped
     # A scripted setpoint evaluated on the tick's stamp (lands on the same tick every run);
     # with kind "off" the controller follows /eha/position_command.
     setpoint: {kind: "off", start: 0.0, value: 0.0, offset: 0.0, slope: 0.0, amplitude: 0.0, frequency: 0.0}

@@ -43,15 +43,17 @@ class ControllerNode(Node):
         self.command: float | None = None
         self._last_ns: int | None = None
         self._last_msg = None
-        self.counts = {"states": 0, "commands": 0, "rejected": 0, "repeated": 0}
+        self.counts = {"states": 0, "commands": 0, "rejected": 0, "clamped": 0, "repeated": 0}
         self._warned: set[str] = set()
         self.create_timer(1.0, self._publish_diagnostics)
 
     def _apply(self, values: dict) -> None:
         """Take the node's own settings (rate, scripted setpoint); nothing changes on error."""
+        for key in ("rate", "position_limit"):
+            v = values[key]
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and v > 0):
+                raise ValueError(f"{key}={v!r}: must be > 0 ({'Hz' if key == 'rate' else 'm'})")
         rate = values["rate"]
-        if isinstance(rate, bool) or not (isinstance(rate, (int, float)) and rate > 0):
-            raise ValueError(f"rate={rate!r}: must be > 0 Hz")
         profile = profile_from(values, "setpoint")
         self.period, self.setpoint_profile = 1.0 / rate, profile
 
@@ -77,7 +79,12 @@ class ControllerNode(Node):
             self._warn_once("command", f"non-finite position command refused: {msg.data!r}")
             return
         self.counts["commands"] += 1
-        self.command = msg.data
+        limit = self.values["position_limit"]
+        if abs(msg.data) > limit:
+            self.counts["clamped"] += 1
+            self._warn_once("clamp", f"position command {msg.data!r} m clamped to the stroke "
+                            f"end +/-{limit} m")
+        self.command = min(max(msg.data, -limit), limit)
 
     def _on_state(self, js) -> None:
         ns = c.stamp_ns(js.header.stamp)

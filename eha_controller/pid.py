@@ -13,7 +13,7 @@ from eha_sim.params import check_keys
 
 MODES = ("fixed", "gain_variable")
 # Keys of the eha_controller section that configure the node, not the control law.
-CONTROLLER_NODE_KEYS = ("rate", "setpoint")
+CONTROLLER_NODE_KEYS = ("rate", "setpoint", "position_limit")
 TERMS = frozenset("pid")
 
 

@@ -22,7 +22,7 @@ FRICTION_MODELS = ("viscous", "stribeck_sign", "stribeck_tanh")
 # Keys of the eha_plant section that configure the node, not the model.
 PLANT_NODE_KEYS = ("rate", "clock_mode", "real_time_factor", "wait_for_load", "stop_time", "model",
                    "initial_position", "republish_period", "start_subscribers",
-                   "clock_divider", "command_timeout")
+                   "clock_divider", "command_timeout", "max_external_force")
 
 
 class ParameterError(ValueError):

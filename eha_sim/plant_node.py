@@ -44,6 +44,7 @@ CLOCK_MODES = ("lockstep", "realtime")
 SPIN_S = 2e-4  # real time: busy-wait this long before each tick's deadline
 PERIOD_WINDOW = 10_000  # real time: tick periods kept for the statistics
 RT_PRIORITY = 50  # real time: SCHED_FIFO priority of the tick thread, where allowed
+RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
 MODELS = ("nonlinear", "linear")
 
 
@@ -63,6 +64,7 @@ _NODE_RULES = {
     "start_subscribers": (lambda x: type(x) is int and x >= 0, "an integer >= 0"),
     "clock_divider": (lambda x: type(x) is int and x >= 1, "an integer >= 1"),
     "command_timeout": (_number(lambda x: x >= 0), ">= 0 s (0 = off)"),
+    "max_external_force": (_number(lambda x: x > 0), "> 0 N"),
 }
 # Conditions reported as WARN on /diagnostics (the others are normal operation).
 WARN_CONDITIONS = {"end_stop", "cavitation", "relief_open"}
@@ -110,7 +112,8 @@ class PlantNode(Node):
         self.voltage = 0.0
         self.force = 0.0
         self.tick = 0
-        self.counts = {"voltage": 0, "force": 0, "rejected": 0, "stale": 0, "overruns": 0}
+        self.counts = {"voltage": 0, "force": 0, "rejected": 0, "clamped": 0, "stale": 0,
+                       "overruns": 0, "retried_ticks": 0}
         self._periods = np.zeros(PERIOD_WINDOW)  # real time: ring of the last tick periods (s)
         self._n_periods = 0
         self.stopped = self.failed = False
@@ -168,6 +171,11 @@ class PlantNode(Node):
             self._warn_once("force", f"non-finite external force refused: {f!r}")
             return
         self.counts["force"] += 1
+        limit = self.cfg["max_external_force"]
+        if abs(f) > limit:
+            self.counts["clamped"] += 1
+            self._warn_once("force_clamp", f"external force {f!r} N clamped to +/-{limit} N")
+            f = math.copysign(limit, f)
         if not self.lockstep:
             self.force = f
             return
@@ -217,12 +225,21 @@ class PlantNode(Node):
                 "shorted winding) until commands return")
 
     def _step(self, voltage: float | None = None) -> bool:
+        """One tick; if the integrator fails, the tick again in RETRY_SPLIT parts, and only if
+        that fails too the plant stops (state kept, ERROR on /diagnostics)."""
+        u = self.voltage if voltage is None else voltage
         try:
-            self.plant.step(self.dt, self.voltage if voltage is None else voltage, self.force)
+            self.plant.step(self.dt, u, self.force)
         except IntegrationError as exc:
-            self.stopped = self.failed = True
-            self.get_logger().error(f"plant stopped: {exc}")
-            return False
+            self.counts["retried_ticks"] += 1
+            self._warn_once("retry", f"{exc}; retrying the tick in {RETRY_SPLIT} parts")
+            try:
+                for _ in range(RETRY_SPLIT):
+                    self.plant.step(self.dt / RETRY_SPLIT, u, self.force)
+            except IntegrationError as exc2:
+                self.stopped = self.failed = True
+                self.get_logger().error(f"plant stopped: {exc2}")
+                return False
         self.tick += 1
         stop = self.cfg["stop_time"]
         if stop > 0 and self.tick * self.dt >= stop - 1e-9:

@@ -1,0 +1,111 @@
+"""Bad input: refused or clamped as documented, counted, never integrated into the state."""
+
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import WrenchStamped
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from rclpy.node import Node
+from ros_helpers import overrides, ros_context, spin_until
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+import eha_sim.plant
+from eha_controller.controller_node import ControllerNode
+from eha_msgs_py import contract as c
+from eha_sim.load_node import LoadNode
+from eha_sim.plant import IntegrationError
+from eha_sim.plant_node import PlantNode
+
+floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                   st.sampled_from([0.0, 1e300, -1e300, 1e-300, 0.01, -0.3]))
+names = st.lists(st.sampled_from(["piston", "motor", "rod", ""]), max_size=3)
+joint_states = st.builds(lambda n, p, v, e: (n, p, v, e), names, st.lists(floats, max_size=3),
+                         st.lists(floats, max_size=3), st.lists(floats, max_size=3))
+
+
+def test_setpoint_beyond_the_stroke_and_huge_force_are_clamped():
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx)
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(start_subscribers=5))
+        src = Node("src", context=ctx)
+        for n in (ctrl, plant, src):
+            ex.add_node(n)
+        cmd = src.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
+        force = src.create_publisher(WrenchStamped, c.EXTERNAL_FORCE, c.QOS)
+        spin_until(ex, lambda: cmd.get_subscription_count() and force.get_subscription_count(), 10)
+        cmd.publish(Float64(data=0.2))
+        force.publish(c.force_message(-1e12, c.to_stamp(0.0)))
+        spin_until(ex, lambda: ctrl.counts["clamped"] and plant.counts["clamped"], 10)
+        assert ctrl.command == 0.05
+        assert plant._forces[-1][1] == -1e5
+
+
+def test_a_failed_tick_is_retried_in_parts(monkeypatch):
+    """The integrator gives up on whole ticks for a while (injected); the plant retries each
+    in parts and goes on as if nothing happened."""
+    real = eha_sim.plant.EhaPlant._advance
+
+    def flaky(self, dt):
+        if 0.1 <= self._t < 0.11 and dt > 5e-4:
+            raise IntegrationError(f"injected failure over dt={dt} s at t={self._t} s")
+        real(self, dt)
+
+    monkeypatch.setattr(eha_sim.plant.EhaPlant, "_advance", flaky)
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
+            use_sim_time=True, setpoint__kind="step", setpoint__value=0.01))
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(
+            wait_for_load=False, stop_time=0.3))
+        for n in (ctrl, plant):
+            ex.add_node(n)
+        spin_until(ex, lambda: plant.stopped, 60)
+    assert plant.counts["retried_ticks"] == 10 and not plant.failed
+    assert plant.tick == 300
+    assert abs(plant.plant.state.position - 0.01) < 1e-3
+
+
+@pytest.fixture(scope="module")
+def live_loop():
+    """A lockstep loop (plant, controller, load) and a node to throw messages from."""
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(use_sim_time=True))
+        load = LoadNode(context=ctx, parameter_overrides=overrides(use_sim_time=True))
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(start_subscribers=1))
+        src = Node("chaos", context=ctx)
+        for n in (ctrl, load, plant, src):
+            ex.add_node(n)
+        pubs = {t: src.create_publisher(c.TYPES[t], t, c.QOS)
+                for t in (c.POSITION_COMMAND, c.VOLTAGE_COMMAND, c.EXTERNAL_FORCE, c.JOINT_STATES)}
+        spin_until(ex, lambda: plant.tick > 50, 30)
+        yield ex, plant, ctrl, pubs
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(sp=floats, volt=joint_states, force=floats, js=joint_states)
+def test_random_messages_never_break_the_plant(live_loop, sp, volt, force, js):
+    ex, plant, ctrl, pubs = live_loop
+    pubs[c.POSITION_COMMAND].publish(Float64(data=sp))
+    n, _, _, e = volt
+    pubs[c.VOLTAGE_COMMAND].publish(JointState(name=n, effort=e))
+    w = c.force_message(0.0, c.to_stamp(plant.tick * plant.dt))
+    w.wrench.force.x = force
+    pubs[c.EXTERNAL_FORCE].publish(w)
+    n, p, v, e = js
+    pubs[c.JOINT_STATES].publish(JointState(name=n, position=p, velocity=v, effort=e))
+    tick = plant.tick
+    spin_until(ex, lambda: plant.tick > tick + 5, 10)  # the loop goes on
+    s, params = plant.plant.state, plant.params
+    y = plant.plant.y
+    assert np.all(np.isfinite(y))
+    f_max = plant.cfg["max_external_force"]
+    # inside the stroke but for the stops' give under the largest force
+    assert abs(s.position) < params.stroke / 2 + 2 * f_max / params.end_stop_stiffness + 1e-3
+    assert min(s.p1, s.p2) >= params.vapour_pressure - 1.0
+    # no more than the relief valves or the largest load can make
+    assert max(s.p1, s.p2) < max(params.relief_pressure, f_max / params.piston_area) + 1e7
+    assert abs(s.current) <= params.current_limit * (1 + 1e-6)
+    assert math.isfinite(plant.force) and abs(plant.force) <= f_max
+    assert not plant.failed
