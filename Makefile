@@ -7,7 +7,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 57
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 
-.PHONY: venv demo test bench lint bags report clean
+.PHONY: venv demo test bench soak lint bags report clean
 
 $(STAMP): setup.py setup.cfg requirements-ros.txt requirements-dev.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -31,6 +31,9 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/eha bench
+
+soak: $(STAMP)
+	$(VENV)/bin/eha soak
 
 bags: $(STAMP)
 	$(VENV)/bin/eha bags

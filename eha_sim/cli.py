@@ -4,6 +4,7 @@
     eha ros [NAME ...|all]        the same with the three nodes as processes over ROS 2 topics
     eha bags                       record the reference bags (bags/) anew, over ROS
     eha report                     the paper's figures (PNG) from the bags
+    eha soak [--seconds S]         random inputs and a killed controller, real time, across processes
     eha bench                      speed and accuracy of the headless core (name=value lines)
 """
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import time
@@ -114,6 +116,15 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_soak(args: argparse.Namespace) -> int:
+    from .soak import run_soak
+
+    out = run_soak(args.seconds)
+    for key, value in out.items():
+        print(f"{key}={value}", flush=True)
+    return 0 if out["soak_nonfinite_states"] == 0 and out["soak_plant_alive"] else 1
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from .bench import run_bench
 
@@ -149,6 +160,10 @@ def main(argv: list[str] | None = None) -> int:
     rp.add_argument("--bags", help="folder of the bags (default: the project's bags/)")
     rp.add_argument("--out", default="docs/figures", help="folder of the PNG files")
     rp.set_defaults(func=cmd_report)
+    so = sub.add_parser("soak", help="real-time loop with random inputs and injected faults")
+    so.add_argument("--seconds", type=float, default=float(os.environ.get("SOAK_SECONDS", 180)),
+                    help="length of the run (default: $SOAK_SECONDS or 180)")
+    so.set_defaults(func=cmd_soak)
     be = sub.add_parser("bench", help="speed and accuracy of the headless core")
     be.add_argument("--no-reference", action="store_true", help="skip the slow reference run")
     be.add_argument("--no-ros", action="store_true", help="only the headless core")
