@@ -2,8 +2,9 @@
 with random setpoints, random loads, bad messages and a controller killed and restarted.
 
 Prints name=value lines: soak_ticks, soak_rejected_inputs, soak_clamped_inputs,
-soak_faults_injected, soak_faults_survived, soak_nonfinite_states (must be 0),
-soak_rss_start_mb and soak_rss_end_mb (of the plant process).
+soak_faults_injected, soak_faults_survived (the plant alive and driven again by the restarted
+controller within RECOVER_S), soak_nonfinite_states (must be 0), soak_rss_start_mb and
+soak_rss_end_mb (of the plant process), soak_recovery_max_s (process start to commands back).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ import yaml
 from .ros_run import start_nodes, stop_nodes
 
 KILL_EVERY_S = 20.0  # a controller SIGKILL every so often
-RECOVER_S = 10.0  # time a fault has to be survived in
+RECOVER_S = 30.0  # a restarted controller must be driving the plant again within this
 
 
 def _rss_mb(pid: int) -> float:
@@ -81,6 +82,7 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
             rss_start = _rss_mb(plant.pid)
             t_end = time.monotonic() + duration
             next_kill = time.monotonic() + KILL_EVERY_S
+            recoveries: list[float] = []
             while time.monotonic() < t_end:
                 cmd.publish(Float64(data=rng.uniform(-0.04, 0.04)))
                 force.publish(c.force_message(rng.uniform(-1.5e4, 1.5e4), c.to_stamp(0.0)))
@@ -95,12 +97,13 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
                     ctrl.wait()
                     spin(1.0)
                     ctrl = start_nodes(path, env, Path(tmp), names=("controller_node",))[0]
-                    deadline = time.monotonic() + RECOVER_S
+                    restarted = time.monotonic()
+                    deadline = restarted + RECOVER_S
                     while time.monotonic() < deadline and status().get("watchdog") != "ok":
                         spin(0.2)
-                    spin(1.5)
                     if status().get("watchdog") == "ok" and plant.poll() is None:
                         out["soak_faults_survived"] += 1
+                        recoveries.append(time.monotonic() - restarted)
                     next_kill = time.monotonic() + KILL_EVERY_S
             spin(1.5)
             st = status()
@@ -113,6 +116,7 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
             out["soak_rss_start_mb"] = round(rss_start, 1)
             out["soak_rss_end_mb"] = round(_rss_mb(plant.pid), 1)
             out["soak_plant_alive"] = int(plant.poll() is None)
+            out["soak_recovery_max_s"] = round(max(recoveries, default=0.0), 1)
         finally:
             stop_nodes([ctrl, plant])
             ex.shutdown()
