@@ -18,6 +18,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosbags (bag files without rosbag2) is on PyPI only: pip install rosbags -->
 
   <test_depend>python3-pytest</test_depend>
