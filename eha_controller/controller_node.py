@@ -17,7 +17,7 @@ from rclpy.node import Node
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import OK, WARN, diagnostic_array
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import declare_section, profile_from
+from eha_msgs_py.node_params import declare_section, profile_from, warn_once
 
 from .pid import CONTROLLER_NODE_KEYS, GainError, PidConfig, PositionController
 
@@ -44,7 +44,6 @@ class ControllerNode(Node):
         self._last_ns: int | None = None
         self._last_msg = None
         self.counts = {"states": 0, "commands": 0, "rejected": 0, "clamped": 0, "repeated": 0}
-        self._warned: set[str] = set()
         self.create_timer(1.0, self._publish_diagnostics)
 
     def _apply(self, values: dict) -> None:
@@ -58,7 +57,10 @@ class ControllerNode(Node):
         self.period, self.setpoint_profile = 1.0 / rate, profile
 
     def _on_set_parameters(self, params) -> SetParametersResult:
-        candidate = {**self.values, **{p.name: p.value for p in params}}
+        ours = {p.name: p.value for p in params if p.name in self.values}  # not use_sim_time
+        if not ours:
+            return SetParametersResult(successful=True)
+        candidate = {**self.values, **ours}
         try:
             law = _law(candidate)
             self._apply(candidate)
@@ -68,36 +70,36 @@ class ControllerNode(Node):
         self.controller.config = law  # the integral and filter states carry on
         return SetParametersResult(successful=True)
 
-    def _warn_once(self, key: str, text: str) -> None:
-        if key not in self._warned:
-            self._warned.add(key)
-            self.get_logger().warning(text + " (logged once; counted on /diagnostics)")
-
     def _on_command(self, msg) -> None:
         if not math.isfinite(msg.data):
             self.counts["rejected"] += 1
-            self._warn_once("command", f"non-finite position command refused: {msg.data!r}")
+            warn_once(self, "command", f"non-finite position command refused: {msg.data!r}")
             return
         self.counts["commands"] += 1
         limit = self.values["position_limit"]
         if abs(msg.data) > limit:
             self.counts["clamped"] += 1
-            self._warn_once("clamp", f"position command {msg.data!r} m clamped to the stroke "
+            warn_once(self, "clamp", f"position command {msg.data!r} m clamped to the stroke "
                             f"end +/-{limit} m")
         self.command = min(max(msg.data, -limit), limit)
 
     def _on_state(self, js) -> None:
         ns = c.stamp_ns(js.header.stamp)
-        if self._last_ns is not None and ns <= self._last_ns:
-            if ns == self._last_ns and self._last_msg is not None:
+        if self._last_ns is not None and ns == self._last_ns:
+            if self._last_msg is not None:
                 self.counts["repeated"] += 1
                 self._pub.publish(self._last_msg)
             return
+        if self._last_ns is not None and ns < self._last_ns:
+            # time went back: a plant restarted (DDS keeps one publisher's order)
+            self.get_logger().info(f"state time went back to {ns * 1e-9:.3f} s: a new run")
+            self.controller.reset()
+            self._last_ns = None
         try:
             x, v = c.piston_measurement(js)
         except c.MessageError as exc:
             self.counts["rejected"] += 1
-            self._warn_once("state", f"joint state refused: {exc}")
+            warn_once(self, "state", f"joint state refused: {exc}")
             return
         dt = self.period if self._last_ns is None else (ns - self._last_ns) * 1e-9
         t = ns * 1e-9

@@ -6,7 +6,7 @@ Pure Python, no ROS: the controller node and the headless loop call the same `up
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 from eha_sim.params import check_keys
@@ -42,13 +42,14 @@ class PidConfig:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise GainError(f"mode={self.mode!r}: must be one of {MODES}")
-        for key in ("kp", "ki", "kd", "derivative_filter_time", "gain_k1", "gain_t"):
+        for key in ("kp", "ki", "kd", "derivative_filter_time", "gain_k1", "gain_t", "output_limit"):
             v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise GainError(f"{key}={v!r}: must be a finite number >= 0")
-        if not (math.isfinite(self.output_limit) and self.output_limit > 0):
+        if not self.output_limit > 0:
             raise GainError(f"output_limit={self.output_limit!r}: must be a finite number > 0 V")
-        if not self.scaled_terms or not set(self.scaled_terms) <= TERMS:
+        if not isinstance(self.scaled_terms, str) or not self.scaled_terms or \
+                not set(self.scaled_terms) <= TERMS:
             raise GainError(f"scaled_terms={self.scaled_terms!r}: must be letters from 'pid'")
 
     @classmethod
@@ -56,12 +57,6 @@ class PidConfig:
         """Build from a key -> value mapping; unknown or missing keys are errors."""
         check_keys(values, cls.__dataclass_fields__, "controller", GainError)
         return cls(**values)
-
-    def with_(self, **changes: Any) -> PidConfig:
-        return replace(self, **changes)
-
-    def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def gain_factor(velocity: float, k1: float, t: float) -> float:

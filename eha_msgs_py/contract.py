@@ -12,7 +12,7 @@ Only common_interfaces types are used, so rqt, PlotJuggler and Foxglove show the
 | /eha/voltage_command | sensor_msgs/JointState | controller -> plant | joint `motor`, effort = winding voltage command, V; stamped with the state it answers |
 | /eha/external_force | geometry_msgs/WrenchStamped | load -> plant | force.x = F_ex of eq. (8), N; positive pushes the piston towards -x |
 | /clock | rosgraph_msgs/Clock | plant -> all | simulated time (lockstep mode) |
-| /diagnostics | diagnostic_msgs/DiagnosticArray | all | about 1 Hz |
+| /diagnostics | diagnostic_msgs/DiagnosticArray | plant, controller | about 1 Hz |
 
 All topics are reliable with a history of 100: a best-effort subscriber (rqt, a sensor-data
 QoS) still connects, and the lockstep loop never waits for a dropped message.

@@ -9,7 +9,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 
-from eha_sim.params import ParameterError
+from eha_sim.bag import BagError
 
 
 def make_executor(context=None):
@@ -29,7 +29,7 @@ def run_node(factory, args=None) -> int:
     rclpy.init(args=args if args is not None else sys.argv)
     try:
         node = factory()
-    except (ParameterError, ValueError, KeyError) as exc:
+    except (ValueError, KeyError, TypeError, BagError) as exc:  # ParameterError is a ValueError
         print(f"cannot start: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2

@@ -59,3 +59,12 @@ def split(values: dict[str, Any], keys) -> tuple[dict[str, Any], dict[str, Any]]
     keys = set(keys)
     return ({k: v for k, v in values.items() if k in keys},
             {k: v for k, v in values.items() if k not in keys})
+
+
+def warn_once(node: Node, key: str, text: str) -> None:
+    """Log `text` as a warning the first time `key` comes up on this node (bad input is
+    counted on /diagnostics; the log says it once, not once per message)."""
+    warned = node.__dict__.setdefault("_eha_warned", set())
+    if key not in warned:
+        warned.add(key)
+        node.get_logger().warning(text + " (logged once; counted on /diagnostics)")

@@ -122,7 +122,9 @@ def cmd_soak(args: argparse.Namespace) -> int:
     out = run_soak(args.seconds)
     for key, value in out.items():
         print(f"{key}={value}", flush=True)
-    return 0 if out["soak_nonfinite_states"] == 0 and out["soak_plant_alive"] else 1
+    ok = (out["soak_nonfinite_states"] == 0 and out["soak_plant_alive"]
+          and out["soak_faults_survived"] == out["soak_faults_injected"])
+    return 0 if ok else 1
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

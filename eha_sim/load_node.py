@@ -37,6 +37,7 @@ class LoadNode(Node):
         self.published = 0
         self._announced_ns: int | None = None  # lockstep: last tick announced
         self._announced_f = 0.0
+        self._last_clock_ns = 0
         if self.get_parameter("use_sim_time").value:
             self.create_subscription(c.TYPES[c.CLOCK], c.CLOCK, self._on_clock, c.QOS)
         else:
@@ -62,6 +63,9 @@ class LoadNode(Node):
     def _on_clock(self, msg) -> None:
         """Announce the force for the ticks up to /clock + lookahead (changes and the last)."""
         now = c.stamp_ns(msg.clock)
+        if self._announced_ns is not None and now < self._last_clock_ns:
+            self._announced_ns = None  # time went back: a plant restarted; announce anew
+        self._last_clock_ns = now
         horizon = now + round(self.values["lookahead"] * 1e9)
         j = now if self._announced_ns is None else self._announced_ns + self.period_ns
         first = self._announced_ns is None

@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 FRICTION_MODELS = ("viscous", "stribeck_sign", "stribeck_tanh")
+PLANT_MODELS = ("nonlinear", "linear")  # the paper's model, or the conventional linear one
 # Keys of the eha_plant section that configure the node, not the model.
 PLANT_NODE_KEYS = ("rate", "clock_mode", "real_time_factor", "wait_for_load", "stop_time", "model",
                    "initial_position", "republish_period", "start_subscribers",

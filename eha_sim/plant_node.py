@@ -33,11 +33,11 @@ from rosgraph_msgs.msg import Clock
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_array
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import declare_section, split
+from eha_msgs_py.node_params import declare_section, split, warn_once
 
 from .linear_model import LinearEhaPlant
 from .model import initial_state
-from .params import PLANT_NODE_KEYS, EhaParams, pack
+from .params import PLANT_MODELS, PLANT_NODE_KEYS, EhaParams, pack
 from .plant import EhaPlant, IntegrationError
 
 CLOCK_MODES = ("lockstep", "realtime")
@@ -45,7 +45,7 @@ SPIN_S = 2e-4  # real time: busy-wait this long before each tick's deadline
 PERIOD_WINDOW = 10_000  # real time: tick periods kept for the statistics
 RT_PRIORITY = 50  # real time: SCHED_FIFO priority of the tick thread, where allowed
 RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
-MODELS = ("nonlinear", "linear")
+FORCE_HORIZON_NS = 1_000_000_000  # lockstep: forces announced further ahead are refused
 
 
 def _number(test):
@@ -58,7 +58,7 @@ _NODE_RULES = {
     "real_time_factor": (_number(lambda x: x >= 0), ">= 0"),
     "wait_for_load": (lambda x: isinstance(x, bool), "true or false"),
     "stop_time": (_number(lambda x: x >= 0), ">= 0 s"),
-    "model": (lambda x: x in MODELS, f"one of {MODELS}"),
+    "model": (lambda x: x in PLANT_MODELS, f"one of {PLANT_MODELS}"),
     "initial_position": (_number(math.isfinite), "finite (m)"),
     "republish_period": (_number(lambda x: x > 0), "> 0 s"),
     "start_subscribers": (lambda x: type(x) is int and x >= 0, "an integer >= 0"),
@@ -117,7 +117,6 @@ class PlantNode(Node):
         self._periods = np.zeros(PERIOD_WINDOW)  # real time: ring of the last tick periods (s)
         self._n_periods = 0
         self.stopped = self.failed = False
-        self._warned: set[str] = set()
         self._got_voltage = False
         self._forces: list[tuple[int, float]] = []  # lockstep: announced (tick ns, force)
         self._force_until = -1  # lockstep: the announcement reaches this tick (ns)
@@ -139,17 +138,12 @@ class PlantNode(Node):
 
     # --- inputs ---------------------------------------------------------------------
 
-    def _warn_once(self, key: str, text: str) -> None:
-        if key not in self._warned:
-            self._warned.add(key)
-            self.get_logger().warning(text + " (logged once; counted on /diagnostics)")
-
     def _on_voltage(self, msg) -> None:
         try:
             u = c.voltage_of(msg)
         except c.MessageError as exc:
             self.counts["rejected"] += 1
-            self._warn_once("voltage", f"voltage command refused: {exc}")
+            warn_once(self, "voltage", f"voltage command refused: {exc}")
             return
         if self.lockstep and c.stamp_ns(msg.header.stamp) != self._tick_ns():
             self.counts["stale"] += 1
@@ -168,13 +162,13 @@ class PlantNode(Node):
         f = msg.wrench.force.x
         if not math.isfinite(f):
             self.counts["rejected"] += 1
-            self._warn_once("force", f"non-finite external force refused: {f!r}")
+            warn_once(self, "force", f"non-finite external force refused: {f!r}")
             return
         self.counts["force"] += 1
         limit = self.cfg["max_external_force"]
         if abs(f) > limit:
             self.counts["clamped"] += 1
-            self._warn_once("force_clamp", f"external force {f!r} N clamped to +/-{limit} N")
+            warn_once(self, "force_clamp", f"external force {f!r} N clamped to +/-{limit} N")
             f = math.copysign(limit, f)
         if not self.lockstep:
             self.force = f
@@ -182,6 +176,12 @@ class PlantNode(Node):
         ns = c.stamp_ns(msg.header.stamp)
         if ns < self._tick_ns():
             self.counts["stale"] += 1
+            return
+        if ns > self._tick_ns() + FORCE_HORIZON_NS:
+            self.counts["rejected"] += 1
+            warn_once(self, "force_future", f"external force stamped {ns * 1e-9:.3f} s, more than "
+                      f"{FORCE_HORIZON_NS * 1e-9} s ahead of the plant's tick, refused (a load "
+                      "node without use_sim_time?)")
             return
         self._forces.append((ns, f))
         self._force_until = max(self._force_until, ns)
@@ -232,7 +232,7 @@ class PlantNode(Node):
             self.plant.step(self.dt, u, self.force)
         except IntegrationError as exc:
             self.counts["retried_ticks"] += 1
-            self._warn_once("retry", f"{exc}; retrying the tick in {RETRY_SPLIT} parts")
+            warn_once(self, "retry", f"{exc}; retrying the tick in {RETRY_SPLIT} parts")
             try:
                 for _ in range(RETRY_SPLIT):
                     self.plant.step(self.dt / RETRY_SPLIT, u, self.force)
@@ -290,13 +290,20 @@ class PlantNode(Node):
             (c.VOLTAGE_COMMAND, self._got_voltage, True),
             (c.EXTERNAL_FORCE, self._force_until >= self._tick_ns(), self.cfg["wait_for_load"]))
             if needed and not got]
-        self._warn_once("waiting", f"tick {self.tick} waits for {missing} (start the controller "
+        warn_once(self, "waiting", f"tick {self.tick} waits for {missing} (start the controller "
                         "and the load node, or set wait_for_load:=false)")
         self._publish_state(c.to_stamp(self._tick_time()), clock=True)
 
     # --- real time ------------------------------------------------------------------
 
     def _realtime_loop(self) -> None:
+        try:
+            self._realtime_ticks()
+        except Exception as exc:  # the tick thread must not end silently
+            self.stopped = self.failed = True
+            self.get_logger().error(f"real-time loop stopped: {type(exc).__name__}: {exc}")
+
+    def _realtime_ticks(self) -> None:
         # The executor's thread must hand the GIL back within a fraction of a tick (Python's
         # default switch interval is 5 ms), and sleep() alone wakes up late by ~0.1 ms: sleep
         # to SPIN_S before the deadline, then spin.
@@ -320,7 +327,7 @@ class PlantNode(Node):
             last = now
             if now - next_t > 10 * self.dt:  # hopelessly behind: resynchronise, do not burst
                 next_t = now
-            self._check_watchdog(now)
+            self._check_watchdog(time.monotonic())
             if not self._step(0.0 if self.watchdog else self.voltage):
                 break
             self._publish_state(self.get_clock().now().to_msg())

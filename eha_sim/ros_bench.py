@@ -3,16 +3,14 @@ tick period of the real-time mode (printed by `eha bench` as name=value lines)."
 
 from __future__ import annotations
 
-import os
 import re
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import yaml
 
-from .ros_run import params_for, start_nodes, stop_nodes
+from .ros_run import node_env, params_for, start_nodes, stop_nodes
 from .scenarios import load_scenarios
 
 REALTIME_S = 10.0  # the plant's statistics cover its last 10 000 ticks
@@ -56,12 +54,6 @@ def lockstep_inprocess(duration: float) -> float:
         rclpy.try_shutdown(context=ctx)
 
 
-def _env() -> dict:
-    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
-    return env
-
-
 def lockstep_multiprocess() -> float:
     """Real-time factor of the step-and-load scenario, three node processes (as the plant
     reports it at stop_time: tick 0 to the last tick, start-up excluded)."""
@@ -71,7 +63,7 @@ def lockstep_multiprocess() -> float:
     with tempfile.TemporaryDirectory(prefix="eha_bench_") as tmp:
         path = Path(tmp) / "params.yaml"
         path.write_text(yaml.safe_dump(doc))
-        procs = start_nodes(path, _env(), Path(tmp))
+        procs = start_nodes(path, node_env(), Path(tmp))
         try:
             log = Path(tmp) / "plant_node.log"
             deadline = time.monotonic() + 600
@@ -102,7 +94,7 @@ def realtime_periods() -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix="eha_bench_") as tmp:
         path = Path(tmp) / "params.yaml"
         path.write_text(yaml.safe_dump(doc))
-        procs = start_nodes(path, _env(), Path(tmp), names=("controller_node", "plant_node"))
+        procs = start_nodes(path, node_env(), Path(tmp), names=("controller_node", "plant_node"))
         ctx = Context()
         rclpy.init(context=ctx)
         ex = make_executor(ctx)

@@ -33,6 +33,13 @@ RECORDED = ["/eha/joint_states", "/eha/chamber1_pressure", "/eha/chamber2_pressu
             "/eha/external_force"]
 
 
+def node_env() -> dict:
+    """The environment of a node process: DDS on this host, the ament prefix set."""
+    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    return env
+
+
 def executable(name: str) -> str:
     """An installed node command: beside this Python (a venv), else on PATH."""
     here = Path(sys.executable).with_name(name)
@@ -102,8 +109,7 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
     from eha_msgs_py.node_main import make_executor
     from eha_msgs_py.probe import StateProbe
 
-    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    env = node_env()
     with tempfile.TemporaryDirectory(prefix="eha_ros_") as tmp:
         path = Path(tmp) / "params.yaml"
         path.write_text(yaml.safe_dump(params_for(s, run, params_file, record)))

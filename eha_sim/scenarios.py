@@ -18,12 +18,11 @@ from eha_controller.pid import CONTROLLER_NODE_KEYS
 
 from .closed_loop import Trajectory, run_closed_loop
 from .linear_model import LinearEhaPlant
-from .params import config_dir, load_params, read_ros_params
+from .params import PLANT_MODELS, config_dir, load_params, read_ros_params
 from .plant import EhaPlant
 from .profiles import Profile
 
 KINDS = ("step_load", "pressure", "low_velocity", "tracking")
-MODELS = ("nonlinear", "linear")
 
 
 @dataclass(frozen=True)
@@ -57,8 +56,9 @@ class Scenario:
         if not (self.duration > 0 and self.control_period > 0):
             raise ValueError(f"scenario {self.name}: duration and control_period must be > 0 s")
         for run in self.runs:
-            if run.model not in MODELS:
-                raise ValueError(f"scenario {self.name}, run {run.name}: model must be one of {MODELS}")
+            if run.model not in PLANT_MODELS:
+                raise ValueError(
+                    f"scenario {self.name}, run {run.name}: model must be one of {PLANT_MODELS}")
 
 
 def load_scenarios(path: Path | str | None = None) -> dict[str, Scenario]:
@@ -124,7 +124,8 @@ def step_load_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
     step, t_load = s.setpoint.value, s.load.start
     band = s.metrics["settle_band"] * abs(step)
     pre = t < t_load
-    rise = t[np.argmax(x >= 0.9 * step)] - t[np.argmax(x >= 0.1 * step)]
+    reached = x >= 0.9 * step
+    rise = t[np.argmax(reached)] - t[np.argmax(x >= 0.1 * step)] if reached.any() else float("inf")
     post = ~pre
     err = x - sp
     return {

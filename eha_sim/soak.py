@@ -10,17 +10,15 @@ soak_rss_end_mb (of the plant process), soak_recovery_max_s (process start to co
 from __future__ import annotations
 
 import math
-import os
 import random
 import signal
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import yaml
 
-from .ros_run import start_nodes, stop_nodes
+from .ros_run import node_env, start_nodes, stop_nodes
 
 KILL_EVERY_S = 20.0  # a controller SIGKILL every so often
 RECOVER_S = 30.0  # a restarted controller must be driving the plant again within this
@@ -44,8 +42,7 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
     from eha_msgs_py.probe import DiagnosticsProbe
 
     rng = random.Random(seed)
-    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    env.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+    env = node_env()
     doc = {"eha_plant": {"ros__parameters": {"clock_mode": "realtime", "command_timeout": 0.3}},
            "eha_controller": {"ros__parameters": {}}}
     out = {"soak_ticks": 0, "soak_rejected_inputs": 0, "soak_clamped_inputs": 0,
@@ -95,7 +92,8 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
                     out["soak_faults_injected"] += 1
                     ctrl.send_signal(signal.SIGKILL)
                     ctrl.wait()
-                    spin(1.0)
+                    spin(1.5)  # past command_timeout and one diagnostics period
+                    probe.status.pop("eha_plant: status", None)  # only fresh reports count
                     ctrl = start_nodes(path, env, Path(tmp), names=("controller_node",))[0]
                     restarted = time.monotonic()
                     deadline = restarted + RECOVER_S

@@ -84,8 +84,9 @@ def live_loop():
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(sp=floats, volt=joint_states, force=floats, js=joint_states)
-def test_random_messages_never_break_the_plant(live_loop, sp, volt, force, js):
+@given(sp=floats, volt=joint_states, force=floats, js=joint_states,
+       stamp=st.integers(min_value=0, max_value=10**10))
+def test_random_messages_never_break_the_plant(live_loop, sp, volt, force, js, stamp):
     ex, plant, ctrl, pubs = live_loop
     pubs[c.POSITION_COMMAND].publish(Float64(data=sp))
     n, _, _, e = volt
@@ -94,15 +95,18 @@ def test_random_messages_never_break_the_plant(live_loop, sp, volt, force, js):
     w.wrench.force.x = force
     pubs[c.EXTERNAL_FORCE].publish(w)
     n, p, v, e = js
-    pubs[c.JOINT_STATES].publish(JointState(name=n, position=p, velocity=v, effort=e))
+    junk = JointState(name=n, position=p, velocity=v, effort=e)
+    junk.header.stamp = c.to_stamp(stamp * 1e-9)  # the controller takes it as a new state
+    pubs[c.JOINT_STATES].publish(junk)
     tick = plant.tick
     spin_until(ex, lambda: plant.tick > tick + 5, 10)  # the loop goes on
     s, params = plant.plant.state, plant.params
     y = plant.plant.y
     assert np.all(np.isfinite(y))
     f_max = plant.cfg["max_external_force"]
-    # inside the stroke but for the stops' give under the largest force
-    assert abs(s.position) < params.stroke / 2 + 2 * f_max / params.end_stop_stiffness + 1e-3
+    # inside the stroke but for the stops' give under the largest load plus the relief force
+    give = (f_max + params.relief_pressure * params.piston_area) / params.end_stop_stiffness
+    assert abs(s.position) < params.stroke / 2 + 4 * give
     assert min(s.p1, s.p2) >= params.vapour_pressure - 1.0
     # no more than the relief valves or the largest load can make
     assert max(s.p1, s.p2) < max(params.relief_pressure, f_max / params.piston_area) + 1e7

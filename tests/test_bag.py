@@ -1,11 +1,19 @@
 """Bags written with rosbags: both storages, streamed to disk, refused overwrite, clear errors."""
 
-import resource
 import struct
+from pathlib import Path
 
 import pytest
 
 from eha_sim.bag import BagError, BagWriter, read_messages, read_raw, stamp_ns
+
+
+def rss_kb() -> int:
+    """Resident memory of this process now (not the lifetime peak)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise RuntimeError("no VmRSS")
 
 
 def clock_cdr(ns: int) -> bytes:
@@ -30,10 +38,10 @@ def test_memory_stays_flat_over_a_long_recording(tmp_path):
     w = BagWriter(tmp_path / "long")
     w.add_topic("/eha/joint_states", "sensor_msgs/msg/JointState")
     payload = bytes(120)
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    before = rss_kb()
     for k in range(300_000):
         w.write("/eha/joint_states", k * 10**6, payload)
-    grown_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before
+    grown_kb = rss_kb() - before
     w.close()
     size = sum(f.stat().st_size for f in (tmp_path / "long").iterdir())
     assert size > 300_000 * 120

@@ -6,7 +6,7 @@ import subprocess
 import time
 
 import numpy as np
-from ros_helpers import ros_context
+from ros_helpers import ros_context, spin_until
 
 from eha_msgs_py import contract as c
 from eha_msgs_py.probe import StateProbe
@@ -33,20 +33,19 @@ def test_processes_follow_a_setpoint_from_another_node_and_reject_the_load(tmp_p
     from std_msgs.msg import Float64
 
     procs = [start("controller_node", "use_sim_time:=true"),
-             start("load_node", "use_sim_time:=true"),
-             start("plant_node", "stop_time:=4.0", "start_subscribers:=2")]
+             start("load_node", "use_sim_time:=true")]
     try:
         with ros_context(DOMAIN, events=True) as (ctx, ex):
             probe = StateProbe(context=ctx, pressures=False, voltage=False)
             ex.add_node(probe)
             pub = probe.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
             deadline = time.monotonic() + 120
-            sent_at = None
+            spin_until(ex, lambda: pub.get_subscription_count() > 0, 60)
+            spin_until(ex, lambda: True, 0.5)  # the data path too, not only the graph
+            pub.publish(Float64(data=0.01))  # the step, from this fourth node
+            procs.append(start("plant_node", "stop_time:=4.0", "start_subscribers:=2"))
             while not probe.complete(round(4.0e9)) and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.05)
-                if probe.samples and pub.get_subscription_count() > 0 and sent_at is None:
-                    pub.publish(Float64(data=0.01))  # the step, from this fourth node
-                    sent_at = max(probe.samples) * 1e-9
                 assert all(p.poll() is None for p in procs), [p.stdout.read() for p in procs]
             assert probe.complete(round(4.0e9)), "the run did not finish"
             tr = probe.trajectory()
@@ -57,8 +56,7 @@ def test_processes_follow_a_setpoint_from_another_node_and_reject_the_load(tmp_p
     assert codes == [0, 0, 0], [p.stdout.read()[-3000:] for p in procs]  # clean shutdowns
     t, x = tr["t"], tr["position"]
     assert len(t) == 4001  # no state lost
-    assert sent_at < 1.0
-    hold = (t > sent_at + 0.5) & (t < 2.5)
+    hold = (t > 0.5) & (t < 2.5)
     assert np.all(np.abs(x[hold] - 0.01) < 2e-4)             # reaches and holds 10 mm
     s = load_scenarios()["step_load"]
     ref = evaluate(s, run_scenario(s))["nonlinear"]

@@ -44,9 +44,13 @@ def recording(tmp_path_factory):
 def test_nothing_lost_at_1khz(recording):
     meta = yaml.safe_load((recording / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in meta["topics_with_message_count"]}
+    # every tick once (a tick nobody answered in time is sent again, and recorded again)
     for topic in ("/eha/joint_states", "/eha/chamber1_pressure", "/eha/chamber2_pressure",
-                  "/eha/accumulator_pressure", "/eha/motor_current", "/eha/voltage_command"):
-        assert counts[topic] == TICKS, (topic, counts[topic])
+                  "/eha/accumulator_pressure", "/eha/voltage_command"):
+        stamps = {t for _, t, _ in read_messages(recording, [topic])}
+        assert stamps == {k * 1_000_000 for k in range(TICKS)}, topic
+        assert TICKS <= counts[topic] <= TICKS + 5, (topic, counts[topic])
+    assert TICKS <= counts["/eha/motor_current"] <= TICKS + 5
     assert counts["/clock"] == TICKS // 10 + 1
     assert counts["/eha/external_force"] >= DURATION / 0.05  # announced every /clock
     assert meta["storage_identifier"] == "mcap" and meta["version"] == 9
@@ -54,9 +58,11 @@ def test_nothing_lost_at_1khz(recording):
 
 def test_timestamps_are_the_simulated_ticks(recording):
     stamps = [t for _, t, _ in read_messages(recording, ["/eha/joint_states"])]
-    assert stamps == [k * 1_000_000 for k in range(TICKS)]
-    x = [m.position[0] for _, _, m in read_messages(recording, ["/eha/joint_states"])]
-    assert abs(x[2400] - 0.01) < 2e-4 and min(x[2500:]) < 0.0095
+    assert sorted(set(stamps)) == [k * 1_000_000 for k in range(TICKS)]
+    assert stamps == sorted(stamps)  # in time order
+    x = {t: m.position[0] for _, t, m in read_messages(recording, ["/eha/joint_states"])}
+    assert abs(x[2_400_000_000] - 0.01) < 2e-4
+    assert min(v for t, v in x.items() if t >= 2_500_000_000) < 0.0095
 
 
 def test_an_independent_mcap_reader_reads_it(recording):
@@ -74,7 +80,7 @@ def test_an_independent_mcap_reader_reads_it(recording):
             n += 1
             last = decoded
             assert message.log_time == decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec
-    assert n == TICKS
+    assert TICKS <= n <= TICKS + 5
     assert list(last.name) == ["piston", "motor"] and abs(last.position[0] - 0.01) < 2e-4
 
 
