@@ -1,0 +1,75 @@
+"""A 10 kHz setpoint flood from another process stalls neither the plant's tick nor grows
+the controller's memory."""
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from ros_helpers import ros_context
+from test_nodes_processes import DOMAIN, start
+
+from eha_msgs_py.probe import DiagnosticsProbe
+
+FLOOD_S = 6.0
+FLOODER = f"""
+import os, time, rclpy
+from std_msgs.msg import Float64
+from eha_msgs_py import contract as c
+rclpy.init(domain_id={DOMAIN})
+n = rclpy.create_node("flooder")
+pub = n.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
+time.sleep(1.0)
+sent, t0 = 0, time.perf_counter()
+while time.perf_counter() - t0 < {FLOOD_S}:
+    pub.publish(Float64(data=0.005 if sent % 2 else 0.004))
+    sent += 1
+    while time.perf_counter() - t0 < sent * 1e-4:
+        pass
+print(sent / (time.perf_counter() - t0))
+"""
+
+
+def rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError("no VmRSS")
+
+
+def test_setpoint_flood_at_10khz():
+    plant = start("plant_node", "clock_mode:=realtime")
+    ctrl = start("controller_node")
+    try:
+        with ros_context(DOMAIN, events=True) as (ctx, ex):
+            probe = DiagnosticsProbe(context=ctx)
+            ex.add_node(probe)
+
+            def spin(seconds):
+                end = time.monotonic() + seconds
+                while time.monotonic() < end:
+                    ex.spin_once(timeout_sec=0.05)
+
+            spin(4.0)
+            rss0 = rss_mb(ctrl.pid)
+            ticks0 = int(probe.status["eha_plant: status"]["ticks"])
+            t0 = time.monotonic()
+            flooder = subprocess.Popen([sys.executable, "-c", FLOODER], stdout=subprocess.PIPE,
+                                       text=True)
+            rate = float(flooder.communicate(timeout=60)[0].strip().splitlines()[-1])
+            spin(1.2)
+            elapsed = time.monotonic() - t0
+            st = probe.status["eha_plant: status"]
+            ctrl_st = probe.status["eha_controller: status"]
+            rss1 = rss_mb(ctrl.pid)
+    finally:
+        for p in (ctrl, plant):
+            p.send_signal(signal.SIGINT)
+        for p in (ctrl, plant):
+            p.wait(timeout=20)
+    assert rate > 8000  # it was a flood
+    assert int(ctrl_st["commands_count"]) > 0.5 * rate * FLOOD_S  # and the controller took it
+    ticks = int(st["ticks"]) - ticks0
+    assert ticks > 0.95 * 1000 * (elapsed - 1.2)  # the plant kept its 1 kHz through it
+    assert rss1 - rss0 < 20  # MB
