@@ -13,8 +13,9 @@ from eha_sim.bag import BagError
 
 
 def make_executor(context=None):
-    """rclpy's EventsExecutor (a ROS 2 round trip between two processes in ~0.3 ms instead of
-    ~0.5 ms with the SingleThreadedExecutor); EHA_EXECUTOR=single selects the latter."""
+    """rclpy's EventsExecutor (the lockstep loop across processes is faster with it: `eha
+    bench` prints events_over_single_executor); EHA_EXECUTOR=single selects the
+    SingleThreadedExecutor."""
     if os.environ.get("EHA_EXECUTOR", "events") == "single":
         return SingleThreadedExecutor(context=context)
     return EventsExecutor(context=context)

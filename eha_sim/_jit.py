@@ -35,10 +35,7 @@ try:
     def jit(fn):
         return _njit(cache=True, fastmath=False)(fn)
 
-    HAVE_NUMBA = True
 except ImportError:  # pragma: no cover - numba is an install requirement
 
     def jit(fn):
         return fn
-
-    HAVE_NUMBA = False

@@ -35,13 +35,20 @@ def _fmt(key: str, value: float) -> str:
     return f"{key} = {value:.4g}"
 
 
-def cmd_scenario(args: argparse.Namespace) -> int:
-    scenarios = load_scenarios(args.scenarios)
-    names = list(scenarios) if args.names in ([], ["all"]) else [n.replace("-", "_") for n in args.names]
+def _select(scenarios: dict, names: list[str], default: list[str]) -> list[str]:
+    """Scenario names asked for (dashes allowed; `all`); ValueError naming the unknown ones."""
+    names = [n.replace("-", "_") for n in (names or default)]
+    if names == ["all"]:
+        return list(scenarios)
     unknown = [n for n in names if n not in scenarios]
     if unknown:
-        print(f"unknown scenario(s) {unknown}; known: {list(scenarios)}", file=sys.stderr)
-        return 2
+        raise ValueError(f"unknown scenario(s) {unknown}; known: {list(scenarios)}")
+    return names
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    scenarios = load_scenarios(args.scenarios)
+    names = _select(scenarios, args.names, ["all"])
     report, failed = {}, 0
     for name in names:
         s = scenarios[name]
@@ -68,13 +75,7 @@ def cmd_ros(args: argparse.Namespace) -> int:
     from .scenarios import MEASURES
 
     scenarios = load_scenarios(args.scenarios)
-    names = [n.replace("-", "_") for n in (args.names or ["step_load"])]
-    if names == ["all"]:
-        names = list(scenarios)
-    unknown = [n for n in names if n not in scenarios]
-    if unknown:
-        print(f"unknown scenario(s) {unknown}; known: {list(scenarios)}", file=sys.stderr)
-        return 2
+    names = _select(scenarios, args.names, ["step_load"])
     failed = 0
     for name in names:
         s = scenarios[name]

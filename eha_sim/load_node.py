@@ -34,7 +34,6 @@ class LoadNode(Node):
         self.period_ns = round(1e9 / rate)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pub = self.create_publisher(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, c.QOS)
-        self.published = 0
         self._announced_ns: int | None = None  # lockstep: last tick announced
         self._announced_f = 0.0
         self._last_clock_ns = 0
@@ -58,7 +57,6 @@ class LoadNode(Node):
 
     def _publish(self, t: float, stamp) -> None:
         self._pub.publish(c.force_message(self.profile(t), stamp))
-        self.published += 1
 
     def _on_clock(self, msg) -> None:
         """Announce the force for the ticks up to /clock + lookahead (changes and the last)."""
@@ -73,7 +71,6 @@ class LoadNode(Node):
             f = self.profile(j * 1e-9)
             if first or f != self._announced_f or j + self.period_ns > horizon:
                 self._pub.publish(c.force_message(f, c.to_stamp(j * 1e-9)))
-                self.published += 1
                 first = False
             self._announced_ns, self._announced_f = j, f
             j += self.period_ns

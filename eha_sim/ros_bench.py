@@ -54,16 +54,17 @@ def lockstep_inprocess(duration: float) -> float:
         rclpy.try_shutdown(context=ctx)
 
 
-def lockstep_multiprocess() -> float:
-    """Real-time factor of the step-and-load scenario, three node processes (as the plant
-    reports it at stop_time: tick 0 to the last tick, start-up excluded)."""
+def lockstep_multiprocess(executor: str = "events") -> float:
+    """Real-time factor of the step-and-load scenario, three node processes spinning the
+    given executor (EHA_EXECUTOR), as the plant reports it at stop_time (tick 0 to the last
+    tick, start-up excluded)."""
     s = load_scenarios()["step_load"]
     doc = params_for(s, s.runs[0])
     doc["eha_plant"]["ros__parameters"]["start_subscribers"] = 1  # the controller only
     with tempfile.TemporaryDirectory(prefix="eha_bench_") as tmp:
         path = Path(tmp) / "params.yaml"
         path.write_text(yaml.safe_dump(doc))
-        procs = start_nodes(path, node_env(), Path(tmp))
+        procs = start_nodes(path, {**node_env(), "EHA_EXECUTOR": executor}, Path(tmp))
         try:
             log = Path(tmp) / "plant_node.log"
             deadline = time.monotonic() + 600
@@ -124,6 +125,9 @@ def realtime_periods() -> dict[str, float]:
 
 
 def run_ros_bench() -> dict[str, float]:
+    events, single = lockstep_multiprocess("events"), lockstep_multiprocess("single")
     return {"lockstep_rtf_inprocess": round(lockstep_inprocess(5.0), 2),
-            "lockstep_rtf_multiprocess": round(lockstep_multiprocess(), 2),
+            "lockstep_rtf_multiprocess": round(events, 2),
+            "lockstep_rtf_multiprocess_single_executor": round(single, 2),
+            "events_over_single_executor": round(events / single, 2),
             **realtime_periods()}
