@@ -51,7 +51,11 @@ def test_setpoint_flood_at_10khz():
                 while time.monotonic() < end:
                     ex.spin_once(timeout_sec=0.05)
 
-            spin(4.0)
+            deadline = time.monotonic() + 60  # start-up and discovery, then a status of each
+            while not {"eha_plant: status", "eha_controller: status"} <= set(probe.status) \
+                    and time.monotonic() < deadline:
+                spin(0.2)
+            spin(1.0)
             rss0 = rss_mb(ctrl.pid)
             ticks0 = int(probe.status["eha_plant: status"]["ticks"])
             t0 = time.monotonic()
