@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import sys
 
@@ -10,6 +11,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 
 from eha_sim.bag import BagError
+
+SHUTDOWN_LIMIT_S = 10.0  # a teardown that takes longer prints every thread's stack and exits 1
 
 
 def make_executor(context=None):
@@ -26,6 +29,9 @@ def run_node(factory, args=None) -> int:
 
     A node that cannot start (a bad parameter) prints why and exits with status 2. The loop
     spins once at a time: the EventsExecutor's own spin() does not return on every error.
+    The teardown is bounded by SHUTDOWN_LIMIT_S, up to the interpreter's exit: a node that
+    hangs there (in DDS, in a callback) says where on stderr and ends instead of blocking a
+    supervisor's Ctrl-C for ever.
     """
     rclpy.init(args=args if args is not None else sys.argv)
     try:
@@ -53,6 +59,7 @@ def run_node(factory, args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        faulthandler.dump_traceback_later(SHUTDOWN_LIMIT_S, exit=True)
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

@@ -1,14 +1,13 @@
 """A 10 kHz setpoint flood from another process stalls neither the plant's tick nor grows
 the controller's memory."""
 
-import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 from ros_helpers import ros_context
-from test_nodes_processes import DOMAIN, start
+from test_nodes_processes import DOMAIN, start, stop
 
 from eha_msgs_py.probe import DiagnosticsProbe
 
@@ -68,10 +67,7 @@ def test_setpoint_flood_at_10khz():
             ctrl_st = probe.status["eha_controller: status"]
             rss1 = rss_mb(ctrl.pid)
     finally:
-        for p in (ctrl, plant):
-            p.send_signal(signal.SIGINT)
-        for p in (ctrl, plant):
-            p.wait(timeout=20)
+        stop(ctrl, plant)
     assert rate > 8000  # it was a flood
     assert int(ctrl_st["commands_count"]) > 0.5 * rate * FLOOD_S  # and the controller took it
     ticks = int(st["ticks"]) - ticks0

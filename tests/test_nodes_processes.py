@@ -3,6 +3,7 @@
 import os
 import signal
 import subprocess
+import tempfile
 import time
 
 import numpy as np
@@ -20,13 +21,40 @@ DOMAIN = int(os.environ["ROS_DOMAIN_ID"]) + 1
 
 
 def start(name, *overrides, log=None):
-    """A node process from its installed command; its output to a pipe, or to the file `log`."""
+    """A node process from its installed command; its output to the file `log`, else to a
+    temporary file (never an unread pipe: a full pipe blocks the node). `output(p)` reads it."""
     args = [executable(name), "--ros-args", "--params-file", PARAMS]
     for o in overrides:
         args += ["-p", o]
     env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN)}
-    out = open(log, "w") if log else subprocess.PIPE  # noqa: SIM115 - lives as long as the process
-    return subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, text=True, env=env)
+    out = open(log, "w+") if log else tempfile.TemporaryFile("w+")  # noqa: SIM115 - lives with the process
+    p = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, text=True, env=env)
+    p.log = out
+    return p
+
+
+def stop(*procs, sig=signal.SIGINT, timeout=20.0) -> list[int | None]:
+    """Stop the processes with `sig` (Ctrl-C by default) and return their exit codes; one that
+    has not ended within `timeout` is killed and its code is None."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(sig)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(timeout=timeout))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+            codes.append(None)
+    return codes
+
+
+def output(p, tail=3000) -> str:
+    """The end of what process `p` printed."""
+    p.log.flush()
+    p.log.seek(0)
+    return p.log.read()[-tail:]
 
 
 def test_processes_follow_a_setpoint_from_another_node_and_reject_the_load(tmp_path):
@@ -46,14 +74,12 @@ def test_processes_follow_a_setpoint_from_another_node_and_reject_the_load(tmp_p
             procs.append(start("plant_node", "stop_time:=4.0", "start_subscribers:=2"))
             while not probe.complete(round(4.0e9)) and time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.05)
-                assert all(p.poll() is None for p in procs), [p.stdout.read() for p in procs]
+                assert all(p.poll() is None for p in procs), [output(p) for p in procs]
             assert probe.complete(round(4.0e9)), "the run did not finish"
             tr = probe.trajectory()
     finally:
-        for p in procs:
-            p.send_signal(signal.SIGINT)  # Ctrl-C
-        codes = [p.wait(timeout=20) for p in procs]
-    assert codes == [0, 0, 0], [p.stdout.read()[-3000:] for p in procs]  # clean shutdowns
+        codes = stop(*procs)
+    assert codes == [0, 0, 0], [output(p) for p in procs]  # clean shutdowns
     t, x = tr["t"], tr["position"]
     assert len(t) == 4001  # no state lost
     hold = (t > 0.5) & (t < 2.5)

@@ -1,10 +1,9 @@
 """Real-time mode: the plant holds its rate on the wall clock with the controller in the loop."""
 
-import signal
 import time
 
 from ros_helpers import ros_context
-from test_nodes_processes import DOMAIN, start
+from test_nodes_processes import DOMAIN, output, start, stop
 
 from eha_msgs_py import contract as c
 from eha_msgs_py.probe import DiagnosticsProbe
@@ -32,10 +31,8 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
                     break
             status = probe.status["eha_plant: status"]
     finally:
-        for p in procs:
-            p.send_signal(signal.SIGINT)
-        codes = [p.wait(timeout=20) for p in procs]
-    assert codes == [0, 0], [p.stdout.read()[-3000:] for p in procs]
+        codes = stop(*procs)
+    assert codes == [0, 0], [output(p) for p in procs]
     ticks = int(status["ticks"])
     assert ticks >= RUN_S * 1000 * 0.98               # the rate held for 10 s of wall time
     assert abs(float(status["period_mean_ms"]) - 1.0) < 0.02

@@ -6,7 +6,7 @@ import time
 
 import pytest
 import yaml
-from test_nodes_processes import start
+from test_nodes_processes import output, start, stop
 
 from eha_sim.bag import read_messages
 
@@ -31,13 +31,9 @@ def recording(tmp_path_factory):
             time.sleep(0.2)
         time.sleep(1.0)  # the last tick's messages reach the recorder
     finally:
-        rec.send_signal(signal.SIGTERM)  # the way a supervisor stops it
-        rec_code = rec.wait(timeout=30)
-        for p in nodes:
-            p.send_signal(signal.SIGINT)
-        for p in nodes:
-            p.wait(timeout=30)
-    assert rec_code == 0, rec.stdout.read()
+        rec_code = stop(rec, sig=signal.SIGTERM)[0]  # the way a supervisor stops it
+        stop(*nodes)
+    assert rec_code == 0, output(rec)
     return out
 
 
@@ -51,7 +47,10 @@ def test_nothing_lost_at_1khz(recording):
         assert stamps == {k * 1_000_000 for k in range(TICKS)}, topic
         assert TICKS <= counts[topic] <= TICKS + 5, (topic, counts[topic])
     assert TICKS <= counts["/eha/motor_current"] <= TICKS + 5
-    assert counts["/clock"] == TICKS // 10 + 1
+    clock = {t for _, t, _ in read_messages(recording, ["/clock"])}
+    every_10th = {k * 10_000_000 for k in range(TICKS // 10 + 1)}
+    assert every_10th <= clock and len(clock - every_10th) <= 5  # + a tick sent again
+    assert TICKS // 10 + 1 <= counts["/clock"] <= TICKS // 10 + 6  # + ticks sent again
     assert counts["/eha/external_force"] >= DURATION / 0.05  # announced every /clock
     assert meta["storage_identifier"] == "mcap" and meta["version"] == 9
 
@@ -94,13 +93,9 @@ def test_a_stop_mid_run_leaves_a_readable_bag(tmp_path, sig):
                    "real_time_factor:=1.0")]
     try:
         time.sleep(4.0)  # discovery, then about 2 s of a run that would go on for ever
-        rec.send_signal(sig)
-        assert rec.wait(timeout=30) == 0
+        assert stop(rec, sig=sig) == [0], output(rec)
     finally:
-        for p in nodes:
-            p.send_signal(signal.SIGINT)
-        for p in nodes:
-            p.wait(timeout=30)
+        stop(rec, *nodes)
     stamps = sorted({t for _, t, _ in read_messages(out)})  # a tick sent again counts once
     assert len(stamps) > 500
     assert stamps == [k * 1_000_000 for k in range(len(stamps))]  # a gap-free prefix

@@ -5,7 +5,7 @@ import signal
 import time
 
 from ros_helpers import ros_context
-from test_nodes_processes import DOMAIN, start
+from test_nodes_processes import DOMAIN, output, start, stop
 
 from eha_msgs_py import contract as c
 from eha_msgs_py.probe import DiagnosticsProbe
@@ -54,8 +54,5 @@ def test_realtime_plant_survives_a_killed_controller():
             assert st["watchdog"] == "ok" and st["level"] != "ERROR", st
             assert abs(x[-1][0] - 0.005) < 1e-4  # at the setpoint again
     finally:
-        for p in (ctrl, plant):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        assert plant.wait(timeout=20) == 0
-        ctrl.wait(timeout=20)
+        codes = stop(plant, ctrl)
+    assert codes[0] == 0, output(plant)
