@@ -45,7 +45,9 @@ def declare_section(node: Node, section: str) -> dict[str, Any]:
             f"unknown parameter(s) {unknown} for {node.get_name()} (ignored); "
             f"known: {sorted(defaults)}")
     node.unknown_parameters = unknown
-    return {k: node.get_parameter(k).value for k in defaults}
+    values = {k: node.get_parameter(k).value for k in defaults}
+    # an empty list has no ROS type: rclpy gives None for `topics: []`
+    return {k: [] if v is None and defaults[k] == [] else v for k, v in values.items()}
 
 
 def profile_from(values: dict[str, Any], prefix: str) -> Profile:

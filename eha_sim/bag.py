@@ -3,7 +3,8 @@
 Bags are rosbag2 version 9 with the Jazzy typestore (type hashes and definitions as Jazzy's
 `ros2 bag` expects), MCAP by default (the Jazzy default) or sqlite3, and concrete QoS in
 metadata.yaml. The MCAP writer streams 1 MiB chunks to disk, so memory stays flat however long
-the recording.
+the recording; each finished chunk is flushed, so a killed recorder loses only the chunk it
+was filling (`eha recover` makes a readable bag of the rest).
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ class BagWriter:
         self._writer.open()
         self._connections: dict[str, object] = {}
         self.counts: dict[str, int] = {}
+        self._chunks = 0  # MCAP chunks finished so far
 
     def add_topic(self, topic: str, msgtype: str) -> None:
         """msgtype as `pkg/msg/Name`."""
@@ -64,12 +66,25 @@ class BagWriter:
     def write(self, topic: str, t_ns: int, data: bytes | memoryview) -> None:
         self._writer.write(self._connections[topic], t_ns, data)
         self.counts[topic] += 1
+        chunks = getattr(self._writer.storage, "chunks", ())  # the MCAP storage's chunk list
+        if len(chunks) != self._chunks:  # a chunk was finished: to disk now, not at close
+            self._chunks = len(chunks)
+            self._writer.storage.bio.flush()
 
     def close(self) -> None:
         """Finish the file and write metadata.yaml (a bag is readable only after this)."""
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+
+
+def _unreadable(path: Path | str, exc: Exception) -> BagError:
+    path = Path(path)
+    hint = ""
+    if path.is_dir() and not (path / "metadata.yaml").exists() and any(path.glob("*.mcap")):
+        hint = ("; it has no metadata.yaml: the recording was cut off (a killed recorder?), "
+                f"`eha recover {path}` writes its complete chunks into a new bag")
+    return BagError(f"{path}: not a readable rosbag2 bag ({type(exc).__name__}: {exc}){hint}")
 
 
 def read_raw(path: Path | str) -> Iterator[tuple[str, str, int, bytes]]:
@@ -79,7 +94,7 @@ def read_raw(path: Path | str) -> Iterator[tuple[str, str, int, bytes]]:
             for conn, t_ns, data in reader.messages():
                 yield conn.topic, conn.msgtype, t_ns, data
     except Exception as exc:  # rosbags raises several types for a broken bag
-        raise BagError(f"{path}: not a readable rosbag2 bag ({type(exc).__name__}: {exc})") from None
+        raise _unreadable(path, exc) from None
 
 
 def merge_bags(sources: dict[str, Path], dest: Path, compress: bool = True) -> dict[str, int]:
@@ -107,4 +122,4 @@ def read_messages(path: Path | str, topics=None) -> Iterator[tuple[str, int, obj
     except BagError:
         raise
     except Exception as exc:  # rosbags raises several types for a broken bag
-        raise BagError(f"{path}: not a readable rosbag2 bag ({type(exc).__name__}: {exc})") from None
+        raise _unreadable(path, exc) from None

@@ -109,6 +109,15 @@ def cmd_bags(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_recover(args: argparse.Namespace) -> int:
+    from .bag_recovery import recover
+
+    dest, counts, torn = recover(args.bag, args.out)
+    print(f"{dest}: {sum(counts.values())} messages {counts}; {torn} bytes of the torn last "
+          "chunk dropped")
+    return 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from .report import make_figures
 
@@ -159,6 +168,10 @@ def main(argv: list[str] | None = None) -> int:
     bg = sub.add_parser("bags", help="record the reference bags of config/bags.yaml anew")
     bg.add_argument("--out", help="folder of the bags (default: the project's bags/)")
     bg.set_defaults(func=cmd_bags)
+    rc = sub.add_parser("recover", help="a readable bag from one whose recorder was killed")
+    rc.add_argument("bag", help="the bag folder (or its .mcap file)")
+    rc.add_argument("--out", help="the new bag (default: <bag>_recovered)")
+    rc.set_defaults(func=cmd_recover)
     rp = sub.add_parser("report", help="the paper's figures as PNG files, from the bags")
     rp.add_argument("--bags", help="folder of the bags (default: the project's bags/)")
     rp.add_argument("--out", default="docs/figures", help="folder of the PNG files")

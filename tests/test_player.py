@@ -127,3 +127,33 @@ def test_player_options_remap_offset_clock_and_loop(tmp_path):
     assert got[:50] == [float(k) for k in range(50, 100)]  # the first 0.5 s skipped
     assert got[50:70] == [float(k) for k in range(50, 70)]  # and again from the offset
     assert clocks and min(clocks) >= 5_500_000_000 and max(clocks) < 6_000_000_000 + 10**8
+
+
+def test_the_player_command_with_the_params_file_plays_a_bag(tmp_path):
+    """As a user starts it: the installed command, config/eha.yaml and the bag (`topics: []`
+    and `remap: []` of the file mean all topics, unchanged)."""
+    from test_nodes_processes import DOMAIN, output, start, stop
+
+    from eha_sim.bag import BagWriter
+
+    bag = tmp_path / "cmds"
+    w = BagWriter(bag)
+    w.add_topic(c.POSITION_COMMAND, "std_msgs/msg/Float64")
+    for k in range(50):
+        w.write(c.POSITION_COMMAND, k * 10**7, b"\x00\x01\x00\x00" + struct.pack("<d", k))
+    w.close()
+    with ros_context(DOMAIN) as (ctx, ex):
+        from rclpy.node import Node
+
+        sink = Node("sink", context=ctx)
+        got = []
+        sink.create_subscription(Float64, c.POSITION_COMMAND, lambda m: got.append(m.data), c.QOS)
+        ex.add_node(sink)
+        p = start("bag_player", f"bag:={bag}", "loop:=true")
+        try:
+            spin_until(ex, lambda: len(got) >= 60 or p.poll() is not None, 30)
+        finally:
+            codes = stop(p)
+    assert codes == [0], output(p)
+    k0 = got.index(0.0)  # joined mid-bag, then it looped
+    assert got[k0:k0 + 50] == [float(k) for k in range(50)]

@@ -8,16 +8,17 @@ import pytest
 import yaml
 from test_nodes_processes import output, start, stop
 
-from eha_sim.bag import read_messages
+from eha_sim.bag import BagError, read_messages
+from eha_sim.bag_recovery import recover, scan
 
 DURATION = 5.0
 TICKS = round(DURATION * 1000) + 1
 
 
-@pytest.fixture(scope="module")
-def recording(tmp_path_factory):
-    out = tmp_path_factory.mktemp("rec") / "run"
-    plant_log = out.parent / "plant.log"
+def record_run(out, sig):
+    """The paper's step and load over DURATION s, recorded; the recorder is stopped with `sig`
+    once the run is over. Returns the recorder's exit code."""
+    plant_log = out.parent / f"{out.name}_plant.log"
     rec = start("bag_recorder", f"output:={out}", "use_sim_time:=true")
     nodes = [start("controller_node", "use_sim_time:=true", "setpoint.kind:=step",
                    "setpoint.value:=0.01"),
@@ -31,9 +32,17 @@ def recording(tmp_path_factory):
             time.sleep(0.2)
         time.sleep(1.0)  # the last tick's messages reach the recorder
     finally:
-        rec_code = stop(rec, sig=signal.SIGTERM)[0]  # the way a supervisor stops it
+        rec_code = stop(rec, sig=sig)[0]
         stop(*nodes)
-    assert rec_code == 0, output(rec)
+    if sig != signal.SIGKILL:
+        assert rec_code == 0, output(rec)
+    return rec_code
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rec") / "run"
+    record_run(out, signal.SIGTERM)  # the way a supervisor stops it
     return out
 
 
@@ -99,3 +108,21 @@ def test_a_stop_mid_run_leaves_a_readable_bag(tmp_path, sig):
     stamps = sorted({t for _, t, _ in read_messages(out)})  # a tick sent again counts once
     assert len(stamps) > 500
     assert stamps == [k * 1_000_000 for k in range(len(stamps))]  # a gap-free prefix
+
+
+def test_a_sigkilled_recorder_loses_at_most_the_last_chunk(tmp_path):
+    out = tmp_path / "killed"
+    assert record_run(out, signal.SIGKILL) == -signal.SIGKILL
+    assert not (out / "metadata.yaml").exists()  # the recorder had no chance to finish it
+    with pytest.raises(BagError, match="eha recover"):  # the reader says what to do
+        next(read_messages(out))
+    _, messages, torn = scan(out)
+    assert torn < 2**20  # at most a torn last chunk on disk
+    dest, counts, _ = recover(out)
+    stamps = sorted({t for _, t, _ in read_messages(dest, ["/eha/joint_states"])})
+    assert stamps == [k * 1_000_000 for k in range(len(stamps))]  # a gap-free prefix
+    assert sum(counts.values()) == len(messages)
+    # every tick reached the recorder; only those in the chunk it was filling (< 1 MiB) are lost
+    per_tick = sum(len(d) + 31 for _, _, d in messages) / len(stamps)  # record bytes per tick
+    assert TICKS - len(stamps) <= 2**20 / per_tick + 1
+    assert len(stamps) > TICKS // 2
