@@ -113,3 +113,4 @@ eha_bag_player:
     remap: []                        # ["/old:=/new", ...]
     start_offset: 0.0                # s of the bag to skip
     loop: false
+    wait_for_subscribers: 0          # start playing once each played topic has this many subscribers

@@ -15,7 +15,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from eha_msgs_py import contract as c
-from eha_msgs_py.diagnostics import OK, WARN, diagnostic_array
+from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section, profile_from, warn_once
 
@@ -36,7 +36,6 @@ class ControllerNode(Node):
         self.controller = PositionController(_law(self.values))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pub = self.create_publisher(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND, c.QOS)
-        self._diag_pub = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS, c.QOS)
         self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_state, c.QOS)
         self.create_subscription(c.TYPES[c.POSITION_COMMAND], c.POSITION_COMMAND, self._on_command,
                                  c.QOS)
@@ -44,7 +43,7 @@ class ControllerNode(Node):
         self._last_ns: int | None = None
         self._last_msg = None
         self.counts = {"states": 0, "commands": 0, "rejected": 0, "clamped": 0, "repeated": 0}
-        self.create_timer(1.0, self._publish_diagnostics)
+        publish_status(self, self.status)
 
     def _apply(self, values: dict) -> None:
         """Take the node's own settings (rate, scripted setpoint); nothing changes on error."""
@@ -115,15 +114,14 @@ class ControllerNode(Node):
         self.counts["states"] += 1
         self._pub.publish(self._last_msg)
 
-    def _publish_diagnostics(self) -> None:
+    def status(self) -> Status:
         level = WARN if self.counts["rejected"] else OK
         values = {"mode": self.controller.config.mode, "kv": f"{self.controller.kv:.3f}",
                   "setpoint": self.setpoint_profile.kind if self.setpoint_profile.kind != "off"
                   else f"topic {self.command}",
                   "unknown_parameters": ",".join(self.unknown_parameters) or "none",
                   **{f"{k}_count": v for k, v in self.counts.items()}}
-        self._diag_pub.publish(diagnostic_array(self.get_clock().now().to_msg(), self.get_name(),
-                                                level, "running", values))
+        return level, "running", values
 
 
 def main(args=None) -> int:

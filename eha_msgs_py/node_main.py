@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import faulthandler
+import gc
 import os
 import sys
 
@@ -40,6 +41,10 @@ def run_node(factory, args=None) -> int:
         print(f"cannot start: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    # the start-up heap (modules, the compiled model) is left out of later collections: a
+    # full collection over it stalls the process for tens of ms, tens of 1 kHz ticks
+    gc.collect()
+    gc.freeze()
     executor = make_executor()
     executor.add_node(node)
     failures: set[str] = set()

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 
 from eha_sim.params import config_dir, read_ros_params
@@ -48,6 +48,16 @@ def declare_section(node: Node, section: str) -> dict[str, Any]:
     values = {k: node.get_parameter(k).value for k in defaults}
     # an empty list has no ROS type: rclpy gives None for `topics: []`
     return {k: [] if v is None and defaults[k] == [] else v for k, v in values.items()}
+
+
+def refuse_changes(node: Node) -> None:
+    """Refuse every parameter change while `node` runs: it reads its parameters at start."""
+    def refuse(params) -> SetParametersResult:
+        return SetParametersResult(successful=False, reason=(
+            f"{[p.name for p in params]}: the parameters of {node.get_name()} are fixed while "
+            "it runs; restart the node"))
+
+    node.add_on_set_parameters_callback(refuse)
 
 
 def profile_from(values: dict[str, Any], prefix: str) -> Profile:

@@ -17,6 +17,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from eha_msgs_py import contract as c
+from eha_msgs_py.diagnostics import OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section, profile_from
 
@@ -37,6 +38,9 @@ class LoadNode(Node):
         self._announced_ns: int | None = None  # lockstep: last tick announced
         self._announced_f = 0.0
         self._last_clock_ns = 0
+        self.counts = {"published": 0, "clock": 0, "restarts": 0}
+        self.force = self.profile(0.0)  # the last force sent (N)
+        publish_status(self, self.status)
         if self.get_parameter("use_sim_time").value:
             self.create_subscription(c.TYPES[c.CLOCK], c.CLOCK, self._on_clock, c.QOS)
         else:
@@ -55,14 +59,28 @@ class LoadNode(Node):
         self.values, self.profile = candidate, profile
         return SetParametersResult(successful=True)
 
-    def _publish(self, t: float, stamp) -> None:
-        self._pub.publish(c.force_message(self.profile(t), stamp))
+    def _publish(self, f: float, stamp) -> None:
+        self._pub.publish(c.force_message(f, stamp))
+        self.force = f
+        self.counts["published"] += 1
+
+    def status(self) -> Status:
+        sim = self.get_parameter("use_sim_time").value
+        waiting = sim and not self.counts["clock"]
+        values = {"profile": self.profile.kind, "force_N": f"{self.force:.1f}",
+                  "announced_until_s": "n/a" if self._announced_ns is None or not sim
+                  else f"{self._announced_ns * 1e-9:.3f}",
+                  "unknown_parameters": ",".join(self.unknown_parameters) or "none",
+                  **{f"{k}_count": v for k, v in self.counts.items()}}
+        return OK, "waiting for /clock from the plant" if waiting else "running", values
 
     def _on_clock(self, msg) -> None:
         """Announce the force for the ticks up to /clock + lookahead (changes and the last)."""
         now = c.stamp_ns(msg.clock)
+        self.counts["clock"] += 1
         if self._announced_ns is not None and now < self._last_clock_ns:
             self._announced_ns = None  # time went back: a plant restarted; announce anew
+            self.counts["restarts"] += 1
         self._last_clock_ns = now
         horizon = now + round(self.values["lookahead"] * 1e9)
         j = now if self._announced_ns is None else self._announced_ns + self.period_ns
@@ -70,14 +88,14 @@ class LoadNode(Node):
         while j <= horizon:
             f = self.profile(j * 1e-9)
             if first or f != self._announced_f or j + self.period_ns > horizon:
-                self._pub.publish(c.force_message(f, c.to_stamp(j * 1e-9)))
+                self._publish(f, c.to_stamp(j * 1e-9))
                 first = False
             self._announced_ns, self._announced_f = j, f
             j += self.period_ns
 
     def _on_timer(self) -> None:
         now = self.get_clock().now()
-        self._publish((now - self._t0).nanoseconds * 1e-9, now.to_msg())
+        self._publish(self.profile((now - self._t0).nanoseconds * 1e-9), now.to_msg())
 
 
 def main(args=None) -> int:

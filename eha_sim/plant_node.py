@@ -26,14 +26,13 @@ import threading
 import time
 
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from eha_msgs_py import contract as c
-from eha_msgs_py.diagnostics import ERROR, OK, WARN, diagnostic_array
+from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import declare_section, split, warn_once
+from eha_msgs_py.node_params import declare_section, refuse_changes, split, warn_once
 
 from .linear_model import LinearEhaPlant
 from .model import initial_state
@@ -99,13 +98,12 @@ class PlantNode(Node):
         self.plant = cls(self.params, y0)
         self.dt = 1.0 / self.cfg["rate"]
         self.lockstep = self.cfg["clock_mode"] == "lockstep"
-        self.add_on_set_parameters_callback(self._refuse_changes)
+        refuse_changes(self)
 
         self._pubs = [self.create_publisher(c.TYPES[t], t, c.QOS) for t in
                       (c.JOINT_STATES, c.CHAMBER1_PRESSURE, c.CHAMBER2_PRESSURE,
                        c.ACCUMULATOR_PRESSURE, c.MOTOR_CURRENT)]
         self._clock_pub = self.create_publisher(Clock, c.CLOCK, c.QOS) if self.lockstep else None
-        self._diag_pub = self.create_publisher(c.DiagnosticArray, c.DIAGNOSTICS, c.QOS)
         self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND, self._on_voltage, c.QOS)
         self.create_subscription(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, self._on_force, c.QOS)
 
@@ -124,7 +122,8 @@ class PlantNode(Node):
         self._last_progress = self._last_command = time.monotonic()
         self._t_start = time.monotonic()
         self.watchdog = False  # no voltage command for longer than command_timeout
-        self.create_timer(1.0, self._publish_diagnostics)
+        publish_status(self, self.status, lambda: c.to_stamp(self._tick_time()) if self.lockstep
+                       else self.get_clock().now().to_msg())
         self._check_subscribers()
         if self.lockstep:
             self.started = self._seen_enough = False
@@ -343,13 +342,7 @@ class PlantNode(Node):
 
     # --- parameters and diagnostics -------------------------------------------------
 
-    def _refuse_changes(self, params) -> SetParametersResult:
-        names = [p.name for p in params]
-        return SetParametersResult(
-            successful=False,
-            reason=f"{names}: the plant's parameters are fixed while it runs; restart the node")
-
-    def _publish_diagnostics(self) -> None:
+    def status(self) -> Status:
         conditions = sorted(self.plant.conditions)
         level, message = OK, "running" if not self.stopped else "stopped at stop_time"
         warn = sorted(WARN_CONDITIONS & set(conditions))
@@ -369,8 +362,7 @@ class PlantNode(Node):
                   **{f"{k}_count": v for k, v in self.counts.items()}}
         if not self.lockstep:
             values.update({f"period_{k}": v for k, v in self.period_stats().items()})
-        stamp = c.to_stamp(self._tick_time()) if self.lockstep else self.get_clock().now().to_msg()
-        self._diag_pub.publish(diagnostic_array(stamp, self.get_name(), level, message, values))
+        return level, message, values
 
     def destroy_node(self) -> None:
         if not self.lockstep:

@@ -15,16 +15,20 @@ from __future__ import annotations
 
 import importlib
 import sys
+import time
 from pathlib import Path
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from eha_msgs_py import contract as c
+from eha_msgs_py.diagnostics import OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import declare_section
+from eha_msgs_py.node_params import declare_section, refuse_changes
 
 from .bag import BagError, read_raw
+
+START_HOLD_S = 0.25  # wait_for_subscribers: the count must hold this long before playing
 
 
 def message_class(msgtype: str):
@@ -54,7 +58,10 @@ class PlayerNode(Node):
                 raise ValueError(f"{key}={v[key]!r}: must be a number >= 0")
         if v["rate"] == 0:
             raise ValueError("rate=0: must be > 0")
-        self.rate, self.loop = float(v["rate"]), bool(v["loop"])
+        self.rate, self.loop, self.bag = float(v["rate"]), bool(v["loop"]), str(v["bag"])
+        self.need = v["wait_for_subscribers"]
+        if isinstance(self.need, bool) or not isinstance(self.need, int) or self.need < 0:
+            raise ValueError(f"wait_for_subscribers={self.need!r}: must be an integer >= 0")
         remaps = parse_remaps(list(v["remap"]))
         wanted = set(v["topics"])
         messages = [m for m in read_raw(Path(v["bag"])) if not wanted or m[0] in wanted]
@@ -73,7 +80,10 @@ class PlayerNode(Node):
         self._index = 0
         self._start = None
         self.finished = False
-        self.published = 0
+        self.published = self.loops = 0
+        self._seen_enough: float | None = None  # wall time the subscribers were first enough
+        publish_status(self, self.status)
+        refuse_changes(self)
         self.create_timer(1e-3, self._play)
         if self._clock_pub is not None:
             self.create_timer(1.0 / v["clock"], self._publish_clock)
@@ -90,8 +100,20 @@ class PlayerNode(Node):
             self._start = now
         return round((now - self._start) * self.rate)
 
+    def _subscribed(self) -> bool:
+        """Every played topic has `wait_for_subscribers` subscribers, and has had them for
+        START_HOLD_S: the graph knows a subscriber a little before its data path matches."""
+        if not self.need:
+            return True
+        now = time.monotonic()
+        if not all(p.get_subscription_count() >= self.need for p in self._pubs.values()):
+            self._seen_enough = None
+        elif self._seen_enough is None:
+            self._seen_enough = now
+        return self._seen_enough is not None and now - self._seen_enough >= START_HOLD_S
+
     def _play(self) -> None:
-        if self.finished:
+        if self.finished or (self._start is None and not self._subscribed()):
             return
         due = self._elapsed_ns()
         while self._index < len(self.messages) and self.messages[self._index][2] <= due:
@@ -102,9 +124,18 @@ class PlayerNode(Node):
         if self._index == len(self.messages):
             if self.loop and not self.sim_time:
                 self._index, self._start = 0, None
+                self.loops += 1
             else:
                 self.finished = True
                 self.get_logger().info(f"played {self.published} messages")
+
+    def status(self) -> Status:
+        at = self.messages[self._index - 1][2] * 1e-9 if self._index else 0.0
+        message = "finished" if self.finished else "playing" if self._start is not None \
+            else f"waiting for {self.need} subscriber(s) on each topic"
+        return OK, message, {
+            "bag": self.bag, "published_count": self.published, "bag_messages": len(self.messages),
+            "bag_time_s": f"{at:.3f}", "loops": self.loops}
 
     def _publish_clock(self) -> None:
         if not self.finished and self._start is not None:

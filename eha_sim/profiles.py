@@ -40,6 +40,8 @@ class Profile:
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"profile {key}={v!r}: must be a finite number")
+        if self.frequency < 0:
+            raise ValueError(f"profile frequency={self.frequency!r}: must be >= 0 Hz")
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> Profile:

@@ -16,8 +16,9 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from eha_msgs_py import contract as c
+from eha_msgs_py.diagnostics import ERROR, OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import declare_section
+from eha_msgs_py.node_params import declare_section, refuse_changes, warn_once
 
 from .bag import STAMPED, BagWriter, stamp_ns
 
@@ -49,10 +50,27 @@ class RecorderNode(Node):
             stamped = name in STAMPED
             self.create_subscription(cls, topic, lambda data, t=topic, s=stamped: self._on(t, s, data),
                                      RECORDER_QOS, raw=True)
+        self.write_errors, self.last_error = 0, ""
+        publish_status(self, self.status)
+        refuse_changes(self)
 
     def _on(self, topic: str, stamped: bool, data: bytes) -> None:
         t_ns = stamp_ns(data) if stamped else self.get_clock().now().nanoseconds
-        self.writer.write(topic, t_ns, data)
+        try:
+            self.writer.write(topic, t_ns, data)
+        except OSError as exc:  # a full or vanished disk: the message is lost, and said so
+            self.write_errors += 1
+            self.last_error = str(exc)
+            warn_once(self, "write", f"cannot write to {self.writer.path}: {exc}")
+
+    def status(self) -> Status:
+        level, message = (ERROR, f"write errors: {self.last_error}") if self.write_errors \
+            else (OK, "recording")
+        mcap = list(self.writer.path.glob("*.mcap"))
+        return level, message, {
+            "output": str(self.writer.path), "written_count": sum(self.writer.counts.values()),
+            "write_errors": self.write_errors, "topics": len(self.writer.counts),
+            "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
 
     def destroy_node(self) -> None:
         self.writer.close()

@@ -124,10 +124,45 @@ def realtime_periods() -> dict[str, float]:
             rclpy.try_shutdown(context=ctx)
 
 
+BARE_LOOP = """
+import os, sys, time
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+except OSError:
+    pass
+dt, n, late, last = 1e-3, int(sys.argv[1]), 0, None
+next_t = time.perf_counter()
+for _ in range(n):
+    next_t += dt
+    delay = next_t - time.perf_counter() - 2e-4
+    if delay > 0:
+        time.sleep(delay)
+    while time.perf_counter() < next_t:
+        pass
+    now = time.perf_counter()
+    late += last is not None and now - last > 2 * dt
+    last = now
+print(late)
+"""
+
+
+def bare_loop_overruns(seconds: float = REALTIME_S) -> int:
+    """Overruns (periods over 2 ms) of a bare 1 kHz Python loop, no ROS, the plant's tick
+    timing (sleep, then spin to the deadline, SCHED_FIFO where allowed), in a process of its
+    own: what the machine itself allows, the floor under realtime_overruns."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", BARE_LOOP, str(round(seconds * 1000))],
+                         capture_output=True, text=True, check=True, timeout=seconds + 30)
+    return int(out.stdout)
+
+
 def run_ros_bench() -> dict[str, float]:
     events, single = lockstep_multiprocess("events"), lockstep_multiprocess("single")
     return {"lockstep_rtf_inprocess": round(lockstep_inprocess(5.0), 2),
             "lockstep_rtf_multiprocess": round(events, 2),
             "lockstep_rtf_multiprocess_single_executor": round(single, 2),
             "events_over_single_executor": round(events / single, 2),
-            **realtime_periods()}
+            **realtime_periods(),
+            "bare_loop_overruns": bare_loop_overruns()}

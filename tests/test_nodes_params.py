@@ -80,3 +80,40 @@ def test_switch_between_fixed_and_gain_variable_while_running():
         spin_until(ex, lambda: plant.tick >= 540, 60)
         assert ctrl.controller.kv == 1.0
         assert plant.counts["rejected"] == 0
+
+
+def test_bad_load_value_is_refused_with_reason_and_old_value_kept():
+    with ros_context() as (ctx, _):
+        load = LoadNode(context=ctx)
+        old = load.profile
+        for name, value, reason in (("profile.frequency", -1.0, "frequency=-1.0: must be >= 0 Hz"),
+                                    ("profile.value", "big", "value='big': must be a finite number"),
+                                    ("profile.kind", "pulse", "kind='pulse'"),
+                                    ("rate", 500.0, "fixed while the node runs")):
+            res = load.set_parameters([Parameter(name, value=value)])[0]
+            assert not res.successful and reason in res.reason, res.reason
+            assert load.profile == old
+        assert load.get_parameter("profile.frequency").value == 0.0
+        res = load.set_parameters([Parameter("profile.value", value=5.0e3)])[0]
+        assert res.successful and load.profile(3.0) == 5.0e3
+
+
+def test_recorder_and_player_settings_are_fixed_while_they_run(tmp_path):
+    from test_bag import clock_cdr
+
+    from eha_sim.bag import BagWriter
+    from eha_sim.player_node import PlayerNode
+    from eha_sim.recorder_node import RecorderNode
+
+    w = BagWriter(tmp_path / "b")
+    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    w.write("/clock", 0, clock_cdr(0))
+    w.close()
+    with ros_context() as (ctx, _):
+        rec = RecorderNode(context=ctx, parameter_overrides=overrides(output=str(tmp_path / "r")))
+        player = PlayerNode(context=ctx, parameter_overrides=overrides(bag=str(tmp_path / "b")))
+        for node, name, value in ((rec, "topics", ["/clock"]), (player, "rate", 2.0)):
+            old = node.get_parameter(name).value
+            res = node.set_parameters([Parameter(name, value=value)])[0]
+            assert not res.successful and "restart the node" in res.reason
+            assert node.get_parameter(name).value == old

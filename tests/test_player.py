@@ -2,6 +2,7 @@
 back (open-loop controller test); a recorded setpoint stream replayed into a live controller
 and plant reproduces the recorded run."""
 
+import gc
 import struct
 
 import numpy as np
@@ -20,6 +21,11 @@ from eha_sim.reference_bags import bags_dir
 
 
 def test_replayed_states_give_the_recorded_commands_back():
+    """All in this process, on one executor at 4x: a full collection over the test process's
+    heap would stall it for ~50 ms (200 states, more than a subscriber's queue holds). The
+    nodes' own processes freeze their start-up heap the same way (run_node)."""
+    gc.collect()
+    gc.freeze()
     bag = bags_dir() / "step_load"
     recorded = {t: m.effort[0] for _, t, m in read_messages(bag, ["/eha/voltage_command"])}
     with ros_context(events=True) as (ctx, ex):
@@ -29,7 +35,7 @@ def test_replayed_states_give_the_recorded_commands_back():
         for n in (probe, ctrl):
             ex.add_node(n)
         player = PlayerNode(context=ctx, parameter_overrides=overrides(
-            bag=str(bag), topics=[c.JOINT_STATES], rate=4.0))
+            bag=str(bag), topics=[c.JOINT_STATES], rate=4.0, wait_for_subscribers=2))
         ex.add_node(player)
         spin_until(ex, lambda: player.finished, 60)
         spin_until(ex, lambda: len([s for s in probe.samples.values() if "voltage" in s]) >= 5001, 10)
@@ -151,7 +157,8 @@ def test_the_player_command_with_the_params_file_plays_a_bag(tmp_path):
         ex.add_node(sink)
         p = start("bag_player", f"bag:={bag}", "loop:=true")
         try:
-            spin_until(ex, lambda: len(got) >= 60 or p.poll() is not None, 30)
+            spin_until(ex, lambda: p.poll() is not None or (
+                0.0 in got and len(got) - got.index(0.0) >= 50), 30)
         finally:
             codes = stop(p)
     assert codes == [0], output(p)

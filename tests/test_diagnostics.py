@@ -1,0 +1,106 @@
+"""/diagnostics: every node reports about once a second; the plant at its physical limits says
+which, with a level and finite values."""
+
+import math
+
+from ros_helpers import overrides, ros_context, spin_until
+from test_bag import clock_cdr
+
+from eha_controller.controller_node import ControllerNode
+from eha_msgs_py.diagnostics import ERROR, OK, WARN
+from eha_msgs_py.probe import DiagnosticsProbe
+from eha_sim.bag import BagWriter
+from eha_sim.load_node import LoadNode
+from eha_sim.plant_node import PlantNode
+from eha_sim.player_node import PlayerNode
+from eha_sim.recorder_node import RecorderNode
+
+NODES = ("eha_plant", "eha_controller", "eha_load", "eha_bag_recorder", "eha_bag_player")
+
+
+def test_every_node_reports_on_diagnostics(tmp_path):
+    bag = tmp_path / "clock"
+    w = BagWriter(bag)
+    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    for k in range(100):
+        w.write("/clock", k * 10**7, clock_cdr(k * 10**7))
+    w.close()
+    with ros_context(events=True) as (ctx, ex):
+        probe = DiagnosticsProbe(context=ctx)
+        ex.add_node(probe)
+        sim = overrides(use_sim_time=True)
+        nodes = [ControllerNode(context=ctx, parameter_overrides=sim),
+                 LoadNode(context=ctx, parameter_overrides=sim),
+                 RecorderNode(context=ctx, parameter_overrides=overrides(
+                     use_sim_time=True, output=str(tmp_path / "rec"), topics=["/eha/joint_states"])),
+                 PlayerNode(context=ctx, parameter_overrides=overrides(
+                     bag=str(bag), remap=["/clock:=/played_clock"])),
+                 PlantNode(context=ctx, parameter_overrides=overrides(
+                     start_subscribers=2, stop_time=3.0))]
+        for n in nodes:
+            ex.add_node(n)
+        status = probe.status
+        spin_until(ex, lambda: all(f"{n}: status" in status for n in NODES)
+                   and int(status["eha_bag_recorder: status"]["written_count"]) > 0, 10)
+        spin_until(ex, lambda: nodes[-1].stopped, 60)
+        spin_until(ex, lambda: status["eha_plant: status"]["message"] == "stopped at stop_time", 3)
+    plant, load = status["eha_plant: status"], status["eha_load: status"]
+    assert plant["level"] == "OK" and plant["ticks"] == "3000" and plant["watchdog"] == "ok"
+    assert load["profile"] == "step" and int(load["clock_count"]) > 0
+    assert int(load["published_count"]) >= int(load["clock_count"])  # one force per /clock or more
+    rec = status["eha_bag_recorder: status"]
+    assert rec["level"] == "OK" and rec["write_errors"] == "0" and int(rec["bytes_on_disk"]) >= 0
+    player = status["eha_bag_player: status"]
+    assert player["bag"] == str(bag) and int(player["bag_messages"]) == 100
+    ctrl = status["eha_controller: status"]
+    assert ctrl["level"] == "OK" and int(ctrl["states_count"]) > 0
+
+
+def test_the_recorder_reports_a_failing_disk(tmp_path):
+    with ros_context() as (ctx, _):
+        rec = RecorderNode(context=ctx, parameter_overrides=overrides(output=str(tmp_path / "r")))
+
+        def full(*_):
+            raise OSError(28, "No space left on device")
+
+        rec.writer.write = full
+        rec._on("/clock", True, clock_cdr(0))  # the message is lost, the node goes on
+        level, message, values = rec.status()
+        rec.writer.write = lambda *_: None  # let the bag close
+    assert level == ERROR and "No space left" in message and values["write_errors"] == 1
+
+
+def plant_at(ctx, volts: float, force: float, ticks: int, **extra) -> PlantNode:
+    node = PlantNode(context=ctx, parameter_overrides=overrides(start_subscribers=1, **extra))
+    node.force = force
+    for _ in range(ticks):
+        assert node._step(volts)
+    return node
+
+
+def test_limits_are_reported_with_a_level_and_values():
+    with ros_context() as (ctx, _):
+        # full voltage from rest: the current protection of Fig. 2 (normal, so level OK)
+        start = plant_at(ctx, 270.0, 0.0, 3)
+        # then into the end stop: the relief valve opens
+        stall = plant_at(ctx, 270.0, 0.0, 800)
+        # 100 kN (the clamp) against full voltage: far beyond the stall force, the piston is
+        # pushed back into the other end stop
+        pulled = plant_at(ctx, 270.0, 1.0e5, 800)
+        # the paper's 10 kN step applied at once, no refeeding: the low side cavitates
+        cav = plant_at(ctx, 0.0, 1.0e4, 5, refeeding=False)
+        checks = [(start, {"current_limited"}, OK), (stall, {"end_stop", "relief_open"}, WARN),
+                  (pulled, {"end_stop"}, WARN), (cav, {"cavitation"}, WARN)]
+        for node, expected, expected_level in checks:
+            level, message, values = node.status()
+            active = set(values["conditions"].split(","))
+            assert expected <= active, (expected, active)
+            assert level == expected_level
+            assert level == OK or all(w in message for w in expected)
+            s = node.plant.state
+            assert all(math.isfinite(v) for v in (s.position, s.p1, s.p2, s.p_acc, s.current))
+            p = node.params  # inside the stroke, but for the end stops' give under the largest force
+            f_max = node.cfg["max_external_force"]
+            give = (f_max + p.relief_pressure * p.piston_area) / p.end_stop_stiffness
+            assert abs(s.position) < p.stroke / 2 + give
+            assert min(s.p1, s.p2) >= p.vapour_pressure - 1.0  # never below vapour pressure
