@@ -12,7 +12,7 @@ Only common_interfaces types are used, so rqt, PlotJuggler and Foxglove show the
 | /eha/voltage_command | sensor_msgs/JointState | controller -> plant | joint `motor`, effort = winding voltage command, V; stamped with the state it answers |
 | /eha/external_force | geometry_msgs/WrenchStamped | load -> plant | force.x = F_ex of eq. (8), N; positive pushes the piston towards -x |
 | /clock | rosgraph_msgs/Clock | plant -> all | simulated time (lockstep mode) |
-| /diagnostics | diagnostic_msgs/DiagnosticArray | plant, controller | about 1 Hz |
+| /diagnostics | diagnostic_msgs/DiagnosticArray | every node | about 1 Hz |
 
 All topics are reliable with a history of 100: a best-effort subscriber (rqt, a sensor-data
 QoS) still connects, and the lockstep loop never waits for a dropped message.
@@ -67,6 +67,10 @@ TYPES = {
 # 1 kHz stream still gets every sample.
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.VOLATILE)
+# Subscribers that keep everything (recorder, probes): ~1 s of a 1 kHz stream waits in the
+# queue through a stall (a full collection, a slow disk) instead of being dropped.
+QOS_KEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
 class MessageError(ValueError):

@@ -21,16 +21,16 @@ class StateProbe(Node):
         self.samples: dict[int, dict[str, float]] = {}
         self.first_wall: float | None = None  # perf_counter at the first and latest state
         self.last_wall: float | None = None
-        self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_js, c.QOS)
+        self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_js, c.QOS_KEEP)
         for topic, key in ((c.CHAMBER1_PRESSURE, "p1"), (c.CHAMBER2_PRESSURE, "p2"),
                            (c.ACCUMULATOR_PRESSURE, "p_acc")) if pressures else ():
             self.create_subscription(c.TYPES[topic], topic,
                                      lambda m, k=key: self._put(m.header.stamp, k, m.fluid_pressure),
-                                     c.QOS)
+                                     c.QOS_KEEP)
         if voltage:
             self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND,
                                      lambda m: self._put(m.header.stamp, "voltage", c.voltage_of(m)),
-                                     c.QOS)
+                                     c.QOS_KEEP)
         self.wanted = {"position"} | ({"p_acc"} if pressures else set()) | (
             {"voltage"} if voltage else set())
 
@@ -50,8 +50,9 @@ class StateProbe(Node):
         s.update(position=x, velocity=v, motor_angle=m.position[1], motor_speed=m.velocity[1])
 
     def trajectory(self) -> Trajectory:
-        """The complete samples in stamp order as a Trajectory (columns that arrived)."""
-        keys = sorted(self.samples)
+        """The complete samples (see `complete`) in stamp order as a Trajectory, with the
+        columns every one of them has."""
+        keys = sorted(k for k in self.samples if self.wanted <= set(self.samples[k]))
         cols = set.intersection(*(set(self.samples[k]) for k in keys)) if keys else set()
         data = {"t": np.array(keys, dtype=float) * 1e-9}
         data.update({col: np.array([self.samples[k][col] for k in keys]) for col in cols})
@@ -64,7 +65,7 @@ class DiagnosticsProbe(Node):
     def __init__(self, name: str = "eha_diagnostics_probe", **kwargs) -> None:
         super().__init__(name, **kwargs)
         self.status: dict[str, dict[str, str]] = {}
-        self.create_subscription(c.TYPES[c.DIAGNOSTICS], c.DIAGNOSTICS, self._on_diag, c.QOS)
+        self.create_subscription(c.TYPES[c.DIAGNOSTICS], c.DIAGNOSTICS, self._on_diag, c.QOS_KEEP)
 
     def _on_diag(self, msg) -> None:
         for st in msg.status:

@@ -278,6 +278,13 @@ class PlantNode(Node):
             self._publish_tick()
         self._seen_enough = enough
 
+    def _missing(self) -> list[str]:
+        """Lockstep: the inputs the current tick still waits for."""
+        return [name for name, got, needed in (
+            (c.VOLTAGE_COMMAND, self._got_voltage, True),
+            (c.EXTERNAL_FORCE, self._force_until >= self._tick_ns(), self.cfg["wait_for_load"]))
+            if needed and not got]
+
     def _republish(self) -> None:
         self._check_subscribers()
         if not self.started:
@@ -285,12 +292,8 @@ class PlantNode(Node):
             return
         if self.stopped or time.monotonic() - self._last_progress <= self.cfg["republish_period"]:
             return
-        missing = [name for name, got, needed in (
-            (c.VOLTAGE_COMMAND, self._got_voltage, True),
-            (c.EXTERNAL_FORCE, self._force_until >= self._tick_ns(), self.cfg["wait_for_load"]))
-            if needed and not got]
-        warn_once(self, "waiting", f"tick {self.tick} waits for {missing} (start the controller "
-                        "and the load node, or set wait_for_load:=false)")
+        warn_once(self, "waiting", f"tick {self.tick} waits for {self._missing()} (start the "
+                        "controller and the load node, or set wait_for_load:=false)")
         self._publish_state(c.to_stamp(self._tick_time()), clock=True)
 
     # --- real time ------------------------------------------------------------------
@@ -350,7 +353,7 @@ class PlantNode(Node):
             level, message = WARN, "running; " + (", ".join(warn) or "inputs rejected or late ticks")
         if self.lockstep and self.started and not self.stopped and \
                 time.monotonic() - self._last_progress > max(self.cfg["command_timeout"], 1.0):
-            level, message = ERROR, "waiting for the controller: simulated time stops"
+            level, message = ERROR, f"waiting for {', '.join(self._missing())}: simulated time stops"
         if self.watchdog:
             level, message = ERROR, "watchdog: no voltage command; safe state (0 V, motor braked)"
         if self.failed:

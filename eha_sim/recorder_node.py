@@ -13,7 +13,6 @@ import time
 from pathlib import Path
 
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import ERROR, OK, Status, publish_status
@@ -21,10 +20,6 @@ from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section, refuse_changes, warn_once
 
 from .bag import STAMPED, BagWriter, stamp_ns
-
-# Subscriber queue: a burst of ~1 s of a 1 kHz stream waits here instead of being dropped.
-RECORDER_QOS = QoSProfile(history=c.QOS.history, depth=1000, reliability=c.QOS.reliability,
-                          durability=c.QOS.durability)
 
 
 def msgtype_name(cls) -> str:
@@ -49,7 +44,7 @@ class RecorderNode(Node):
             self.writer.add_topic(topic, name)
             stamped = name in STAMPED
             self.create_subscription(cls, topic, lambda data, t=topic, s=stamped: self._on(t, s, data),
-                                     RECORDER_QOS, raw=True)
+                                     c.QOS_KEEP, raw=True)
         self.write_errors, self.last_error = 0, ""
         publish_status(self, self.status)
         refuse_changes(self)
