@@ -17,9 +17,12 @@ from rclpy.node import Node
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import declare_section, profile_from, warn_once
+from eha_msgs_py.node_params import check_rules, declare_section, number, profile_from, warn_once
 
 from .pid import CONTROLLER_NODE_KEYS, GainError, PidConfig, PositionController
+
+RULES = {"rate": (number(lambda x: x > 0), "> 0 Hz"),
+         "position_limit": (number(lambda x: x > 0), "> 0 m")}
 
 
 def _law(values: dict) -> PidConfig:
@@ -47,11 +50,7 @@ class ControllerNode(Node):
 
     def _apply(self, values: dict) -> None:
         """Take the node's own settings (rate, scripted setpoint); nothing changes on error."""
-        for key in ("rate", "position_limit"):
-            v = values[key]
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and v > 0):
-                raise ValueError(f"{key}={v!r}: must be > 0 ({'Hz' if key == 'rate' else 'm'})")
-        rate = values["rate"]
+        rate = check_rules(values, RULES)["rate"]
         profile = profile_from(values, "setpoint")
         self.period, self.setpoint_profile = 1.0 / rate, profile
 

@@ -7,6 +7,7 @@ with the file's value (so it runs without --params-file), and the pure config cl
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -16,6 +17,28 @@ from eha_sim.params import config_dir, read_ros_params
 from eha_sim.profiles import Profile
 
 ROS_BUILTIN = {"use_sim_time", "start_type_description_service"}
+Rule = tuple[Callable[[Any], bool], str]  # (test, what is allowed)
+
+
+def number(test: Callable[[float], bool]) -> Callable[[Any], bool]:
+    """A number (not a bool) that passes `test`."""
+    return lambda x: isinstance(x, (int, float)) and not isinstance(x, bool) and test(x)
+
+
+def integer(low: int) -> Callable[[Any], bool]:
+    return lambda x: type(x) is int and x >= low
+
+
+def is_bool(x: Any) -> bool:
+    return isinstance(x, bool)
+
+
+def check_rules(values: dict[str, Any], rules: dict[str, Rule]) -> dict[str, Any]:
+    """`values` if each key of `rules` passes; else ValueError naming key, value and rule."""
+    for key, (ok, allowed) in rules.items():
+        if not ok(values[key]):
+            raise ValueError(f"{key}={values[key]!r}: must be {allowed}")
+    return values
 
 
 def flatten(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -19,7 +19,10 @@ from rclpy.node import Node
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import declare_section, profile_from
+from eha_msgs_py.node_params import check_rules, declare_section, number, profile_from
+
+RULES = {"rate": (number(lambda x: x > 0), "> 0 Hz"),
+         "lookahead": (number(lambda x: x > 0), "> 0 s")}
 
 
 class LoadNode(Node):
@@ -27,11 +30,7 @@ class LoadNode(Node):
         super().__init__("eha_load", **kwargs)
         self.values = declare_section(self, "eha_load")
         self.profile = profile_from(self.values, "profile")
-        rate, ahead = self.values["rate"], self.values["lookahead"]
-        if not (isinstance(rate, (int, float)) and rate > 0):
-            raise ValueError(f"rate={rate!r}: must be > 0 Hz")
-        if not (isinstance(ahead, (int, float)) and ahead > 0):
-            raise ValueError(f"lookahead={ahead!r}: must be > 0 s")
+        rate = check_rules(self.values, RULES)["rate"]
         self.period_ns = round(1e9 / rate)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pub = self.create_publisher(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, c.QOS)

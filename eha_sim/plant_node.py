@@ -32,7 +32,16 @@ from rosgraph_msgs.msg import Clock
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import declare_section, refuse_changes, split, warn_once
+from eha_msgs_py.node_params import (
+    check_rules,
+    declare_section,
+    integer,
+    is_bool,
+    number,
+    refuse_changes,
+    split,
+    warn_once,
+)
 
 from .linear_model import LinearEhaPlant
 from .model import initial_state
@@ -47,34 +56,22 @@ RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
 FORCE_HORIZON_NS = 1_000_000_000  # lockstep: forces announced further ahead are refused
 
 
-def _number(test):
-    return lambda x: isinstance(x, (int, float)) and not isinstance(x, bool) and test(x)
-
-
 _NODE_RULES = {
-    "rate": (_number(lambda x: x > 0), "> 0 Hz"),
+    "rate": (number(lambda x: x > 0), "> 0 Hz"),
     "clock_mode": (lambda x: x in CLOCK_MODES, f"one of {CLOCK_MODES}"),
-    "real_time_factor": (_number(lambda x: x >= 0), ">= 0"),
-    "wait_for_load": (lambda x: isinstance(x, bool), "true or false"),
-    "stop_time": (_number(lambda x: x >= 0), ">= 0 s"),
+    "real_time_factor": (number(lambda x: x >= 0), ">= 0"),
+    "wait_for_load": (is_bool, "true or false"),
+    "stop_time": (number(lambda x: x >= 0), ">= 0 s"),
     "model": (lambda x: x in PLANT_MODELS, f"one of {PLANT_MODELS}"),
-    "initial_position": (_number(math.isfinite), "finite (m)"),
-    "republish_period": (_number(lambda x: x > 0), "> 0 s"),
-    "start_subscribers": (lambda x: type(x) is int and x >= 0, "an integer >= 0"),
-    "clock_divider": (lambda x: type(x) is int and x >= 1, "an integer >= 1"),
-    "command_timeout": (_number(lambda x: x >= 0), ">= 0 s (0 = off)"),
-    "max_external_force": (_number(lambda x: x > 0), "> 0 N"),
+    "initial_position": (number(math.isfinite), "finite (m)"),
+    "republish_period": (number(lambda x: x > 0), "> 0 s"),
+    "start_subscribers": (integer(0), "an integer >= 0"),
+    "clock_divider": (integer(1), "an integer >= 1"),
+    "command_timeout": (number(lambda x: x >= 0), ">= 0 s (0 = off)"),
+    "max_external_force": (number(lambda x: x > 0), "> 0 N"),
 }
 # Conditions reported as WARN on /diagnostics (the others are normal operation).
 WARN_CONDITIONS = {"end_stop", "cavitation", "relief_open"}
-
-
-def _node_config(v: dict) -> dict:
-    """Validated node keys of eha_plant (ValueError names the key, value and rule)."""
-    for key, (ok, allowed) in _NODE_RULES.items():
-        if not ok(v[key]):
-            raise ValueError(f"{key}={v[key]!r}: must be {allowed}")
-    return v
 
 
 def _realtime_priority(tid: int, priority: int) -> bool:
@@ -91,7 +88,7 @@ class PlantNode(Node):
         super().__init__("eha_plant", **kwargs)
         values = declare_section(self, "eha_plant")
         node_values, model_values = split(values, PLANT_NODE_KEYS)
-        self.cfg = _node_config(node_values)
+        self.cfg = check_rules(node_values, _NODE_RULES)
         self.params = EhaParams.from_dict(model_values)
         y0 = initial_state(pack(self.params)[0], self.cfg["initial_position"])
         cls = LinearEhaPlant if self.cfg["model"] == "linear" else EhaPlant

@@ -24,10 +24,19 @@ from rosgraph_msgs.msg import Clock
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import declare_section, refuse_changes
+from eha_msgs_py.node_params import check_rules, declare_section, integer, is_bool, number, refuse_changes
 
 from .bag import BagError, read_raw
 
+RULES = {
+    "bag": (lambda x: isinstance(x, str) and x != "", "a bag folder (-p bag:=path)"),
+    "rate": (number(lambda x: x > 0), "> 0"),
+    "clock": (number(lambda x: x >= 0), ">= 0 Hz (0 = no /clock)"),
+    "start_offset": (number(lambda x: x >= 0), ">= 0 s"),
+    "loop": (is_bool, "true or false"),
+    "wait_for_subscribers": (integer(0), "an integer >= 0"),
+    "topics": (lambda x: all(isinstance(t, str) for t in x), "a list of topic names"),
+}
 START_HOLD_S = 0.25  # wait_for_subscribers: the count must hold this long before playing
 
 
@@ -51,17 +60,9 @@ class PlayerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("eha_bag_player", **kwargs)
         v = declare_section(self, "eha_bag_player")
-        if not v["bag"]:
-            raise ValueError("bag='': give the bag folder to play (-p bag:=path)")
-        for key in ("rate", "clock", "start_offset"):
-            if isinstance(v[key], bool) or not isinstance(v[key], (int, float)) or v[key] < 0:
-                raise ValueError(f"{key}={v[key]!r}: must be a number >= 0")
-        if v["rate"] == 0:
-            raise ValueError("rate=0: must be > 0")
-        self.rate, self.loop, self.bag = float(v["rate"]), bool(v["loop"]), str(v["bag"])
+        check_rules(v, RULES)
+        self.rate, self.loop, self.bag = float(v["rate"]), v["loop"], v["bag"]
         self.need = v["wait_for_subscribers"]
-        if isinstance(self.need, bool) or not isinstance(self.need, int) or self.need < 0:
-            raise ValueError(f"wait_for_subscribers={self.need!r}: must be an integer >= 0")
         remaps = parse_remaps(list(v["remap"]))
         wanted = set(v["topics"])
         messages = [m for m in read_raw(Path(v["bag"])) if not wanted or m[0] in wanted]

@@ -17,9 +17,16 @@ from rclpy.node import Node
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import ERROR, OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import declare_section, refuse_changes, warn_once
+from eha_msgs_py.node_params import check_rules, declare_section, is_bool, refuse_changes, warn_once
 
-from .bag import STAMPED, BagWriter, stamp_ns
+from .bag import STAMPED, STORAGES, BagWriter, stamp_ns
+
+RULES = {
+    "output": (lambda x: isinstance(x, str), "a folder name (\"\" = eha_<date>_<time>)"),
+    "storage": (lambda x: x in STORAGES, f"one of {sorted(STORAGES)}"),
+    "compress": (is_bool, "true or false"),
+    "topics": (lambda x: all(t in c.TYPES for t in x), f"topics of the contract: {sorted(c.TYPES)}"),
+}
 
 
 def msgtype_name(cls) -> str:
@@ -30,11 +37,8 @@ def msgtype_name(cls) -> str:
 class RecorderNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("eha_bag_recorder", **kwargs)
-        values = declare_section(self, "eha_bag_recorder")
+        values = check_rules(declare_section(self, "eha_bag_recorder"), RULES)
         topics = list(values["topics"]) or list(c.TYPES)
-        unknown = [t for t in topics if t not in c.TYPES]
-        if unknown:
-            raise ValueError(f"topics={unknown}: not topics of the contract; known: {sorted(c.TYPES)}")
         out = values["output"] or f"eha_{time.strftime('%Y%m%d_%H%M%S')}"
         self.writer = BagWriter(Path(out), values["storage"], values["compress"])
         self.get_logger().info(f"recording {topics} into {self.writer.path} ({values['storage']})")

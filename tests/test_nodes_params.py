@@ -117,3 +117,27 @@ def test_recorder_and_player_settings_are_fixed_while_they_run(tmp_path):
             res = node.set_parameters([Parameter(name, value=value)])[0]
             assert not res.successful and "restart the node" in res.reason
             assert node.get_parameter(name).value == old
+
+
+@pytest.mark.parametrize("node, key, value, reason", [
+    ("recorder", "storage", "zip", "storage='zip': must be one of ['mcap', 'sqlite3']"),
+    ("recorder", "compress", 1, "compress=1: must be true or false"),
+    ("recorder", "topics", ["/eha/typo"], "topics=['/eha/typo']: must be topics of the contract"),
+    ("player", "rate", 0.0, "rate=0.0: must be > 0"),
+    ("player", "wait_for_subscribers", -1, "wait_for_subscribers=-1: must be an integer >= 0"),
+    ("player", "loop", "yes", "loop='yes': must be true or false"),
+    ("load", "lookahead", 0.0, "lookahead=0.0: must be > 0 s"),
+    ("controller", "position_limit", -0.05, "position_limit=-0.05: must be > 0 m"),
+])
+def test_every_node_refuses_a_bad_start_value_with_its_rule(tmp_path, node, key, value, reason):
+    from eha_sim.player_node import PlayerNode
+    from eha_sim.recorder_node import RecorderNode
+
+    cls = {"recorder": RecorderNode, "player": PlayerNode, "load": LoadNode,
+           "controller": ControllerNode}[node]
+    given = {"recorder": {"output": str(tmp_path / "r")}, "player": {"bag": "somewhere"}}
+    with ros_context() as (ctx, _):
+        with pytest.raises(ValueError) as err:
+            cls(context=ctx, parameter_overrides=overrides(**given.get(node, {}), **{key: value}))
+    assert reason in str(err.value)
+    assert not (tmp_path / "r").exists()  # nothing written by a node that did not start
