@@ -87,12 +87,26 @@ def _unreadable(path: Path | str, exc: Exception) -> BagError:
     return BagError(f"{path}: not a readable rosbag2 bag ({type(exc).__name__}: {exc}){hint}")
 
 
-def read_raw(path: Path | str) -> Iterator[tuple[str, str, int, bytes]]:
-    """(topic, msgtype, timestamp ns, serialized data) in time order; BagError if unreadable."""
+def read_raw(path: Path | str, topics=None) -> Iterator[tuple[str, str, int, bytes]]:
+    """(topic, msgtype, timestamp ns, serialized data) in time order, of `topics` (default:
+    all), streamed from disk; BagError if unreadable."""
     try:
         with Reader(Path(path)) as reader:
-            for conn, t_ns, data in reader.messages():
+            conns = [c for c in reader.connections if topics is None or c.topic in topics]
+            for conn, t_ns, data in reader.messages(connections=conns):
                 yield conn.topic, conn.msgtype, t_ns, data
+    except Exception as exc:  # rosbags raises several types for a broken bag
+        raise _unreadable(path, exc) from None
+
+
+def bag_topics(path: Path | str) -> dict[str, tuple[str, int]]:
+    """{topic: (msgtype, message count)} of a bag, from its index; BagError if unreadable."""
+    try:
+        with Reader(Path(path)) as reader:
+            out: dict[str, tuple[str, int]] = {}
+            for conn in reader.connections:
+                out[conn.topic] = (conn.msgtype, out.get(conn.topic, ("", 0))[1] + conn.msgcount)
+            return out
     except Exception as exc:  # rosbags raises several types for a broken bag
         raise _unreadable(path, exc) from None
 

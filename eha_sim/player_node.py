@@ -3,7 +3,8 @@
 Like `ros2 bag play`: `rate` scales the timing, `clock` > 0 publishes /clock from the bag's
 time at that frequency (Hz), `topics` selects (empty: all), `remap` renames (`old:=new`),
 `start_offset` skips the first seconds, `loop` starts again at the end. Messages are
-published as they are stored (serialized), stamps untouched.
+published as they are stored (serialized), stamps untouched, streamed from disk (memory stays
+flat however long the bag).
 
 Timing follows the node's clock: on the wall clock by default; with use_sim_time it follows
 the /clock of a running lockstep plant, so a recorded setpoint stream lands on the ticks it
@@ -14,19 +15,20 @@ was recorded at (to the plant's /clock period). When the bag is played out (and 
 from __future__ import annotations
 
 import importlib
+import queue
 import sys
+import threading
 import time
-from pathlib import Path
 
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from eha_msgs_py import contract as c
-from eha_msgs_py.diagnostics import OK, Status, publish_status
+from eha_msgs_py.diagnostics import ERROR, OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import check_rules, declare_section, integer, is_bool, number, refuse_changes
 
-from .bag import BagError, read_raw
+from .bag import BagError, bag_topics, read_raw
 
 RULES = {
     "bag": (lambda x: isinstance(x, str) and x != "", "a bag folder (-p bag:=path)"),
@@ -37,6 +39,8 @@ RULES = {
     "wait_for_subscribers": (integer(0), "an integer >= 0"),
     "topics": (lambda x: all(isinstance(t, str) for t in x), "a list of topic names"),
 }
+END = object()  # the end of the bag
+READ_AHEAD = 10_000  # messages read ahead of playback (about 2 s of the full contract at 1 kHz)
 START_HOLD_S = 0.25  # wait_for_subscribers: the count must hold this long before playing
 
 
@@ -63,22 +67,27 @@ class PlayerNode(Node):
         check_rules(v, RULES)
         self.rate, self.loop, self.bag = float(v["rate"]), v["loop"], v["bag"]
         self.need = v["wait_for_subscribers"]
-        remaps = parse_remaps(list(v["remap"]))
-        wanted = set(v["topics"])
-        messages = [m for m in read_raw(Path(v["bag"])) if not wanted or m[0] in wanted]
-        if not messages:
-            raise BagError(f"{v['bag']}: no messages on {sorted(wanted) or 'any topic'}")
-        t0 = messages[0][2] + round(v["start_offset"] * 1e9)
-        self.messages = [(remaps.get(t, t), data, ns - t0) for t, _, ns, data in messages if ns >= t0]
+        self.remaps = parse_remaps(list(v["remap"]))
+        topics = bag_topics(self.bag)
+        self.topics = [t for t in topics if not v["topics"] or t in v["topics"]]
+        head = read_raw(self.bag, self.topics)
+        first = next(head, None)
+        head.close()
+        if first is None:
+            raise BagError(f"{self.bag}: no messages on {sorted(v['topics']) or 'any topic'}")
+        self._bag_t0 = first[2] + round(v["start_offset"] * 1e9)
+        self.bag_messages = sum(topics[t][1] for t in self.topics)
         self._pubs = {}
-        for topic, msgtype, _, _ in messages:
-            name = remaps.get(topic, topic)
+        for topic in self.topics:
+            name = self.remaps.get(topic, topic)
             if name not in self._pubs:
-                self._pubs[name] = self.create_publisher(message_class(msgtype), name, c.QOS)
-        self._bag_t0 = t0
+                self._pubs[name] = self.create_publisher(message_class(topics[topic][0]), name, c.QOS)
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         self._clock_pub = self.create_publisher(Clock, c.CLOCK, c.QOS) if v["clock"] else None
-        self._index = 0
+        self._queue = self._read_ahead()
+        self._next = None  # the next message to publish, read ahead of its time
+        self._at = 0  # bag time of the last message published (ns after the start)
+        self.error = ""
         self._start = None
         self.finished = False
         self.published = self.loops = 0
@@ -113,30 +122,64 @@ class PlayerNode(Node):
             self._seen_enough = now
         return self._seen_enough is not None and now - self._seen_enough >= START_HOLD_S
 
+    def _messages(self):
+        """(topic, data, bag time after the start) of the messages to play, streamed."""
+        for topic, _, ns, data in read_raw(self.bag, self.topics):
+            if ns >= self._bag_t0:
+                yield self.remaps.get(topic, topic), data, ns - self._bag_t0
+
+    def _read_ahead(self) -> queue.Queue:
+        """A thread reads the bag READ_AHEAD messages ahead of playback, so the executor never
+        waits for a chunk to be read and decompressed (a few ms each)."""
+        q: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
+
+        def fill() -> None:
+            try:
+                for item in self._messages():
+                    q.put(item)
+                q.put(END)
+            except BagError as exc:
+                q.put(exc)
+
+        threading.Thread(target=fill, daemon=True).start()
+        return q
+
     def _play(self) -> None:
         if self.finished or (self._start is None and not self._subscribed()):
             return
         due = self._elapsed_ns()
-        while self._index < len(self.messages) and self.messages[self._index][2] <= due:
-            topic, data, _ = self.messages[self._index]
+        while True:
+            if self._next is None:
+                try:
+                    self._next = self._queue.get_nowait()
+                except queue.Empty:  # the reader is behind: the rest at the next call
+                    return
+            if self._next is END or isinstance(self._next, BagError) or self._next[2] > due:
+                break
+            topic, data, self._at = self._next
             self._pubs[topic].publish(data)
             self.published += 1
-            self._index += 1
-        if self._index == len(self.messages):
+            self._next = None
+        if isinstance(self._next, BagError):  # damaged further in than the start could see
+            self.error, self.finished = str(self._next), True
+            self.get_logger().error(f"playback stopped after {self.published} messages: {self.error}")
+        elif self._next is END:
             if self.loop and not self.sim_time:
-                self._index, self._start = 0, None
+                self._queue, self._next, self._start = self._read_ahead(), None, None
                 self.loops += 1
             else:
                 self.finished = True
                 self.get_logger().info(f"played {self.published} messages")
 
     def status(self) -> Status:
-        at = self.messages[self._index - 1][2] * 1e-9 if self._index else 0.0
-        message = "finished" if self.finished else "playing" if self._start is not None \
-            else f"waiting for {self.need} subscriber(s) on each topic"
-        return OK, message, {
-            "bag": self.bag, "published_count": self.published, "bag_messages": len(self.messages),
-            "bag_time_s": f"{at:.3f}", "loops": self.loops}
+        if self.error:
+            level, message = ERROR, f"stopped: {self.error}"
+        else:
+            level, message = OK, "finished" if self.finished else "playing" \
+                if self._start is not None else f"waiting for {self.need} subscriber(s) on each topic"
+        return level, message, {
+            "bag": self.bag, "published_count": self.published, "bag_messages": self.bag_messages,
+            "bag_time_s": f"{self._at * 1e-9:.3f}", "loops": self.loops}
 
     def _publish_clock(self) -> None:
         if not self.finished and self._start is not None:
