@@ -5,15 +5,27 @@ from __future__ import annotations
 import faulthandler
 import gc
 import os
+import signal
 import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rclpy.signals import SignalHandlerOptions
 
 from eha_sim.bag import BagError
 
-SHUTDOWN_LIMIT_S = 10.0  # a teardown that takes longer prints every thread's stack and exits 1
+# a teardown that takes longer prints every thread's stack and exits 1
+SHUTDOWN_LIMIT_S = float(os.environ.get("EHA_SHUTDOWN_LIMIT_S", 10.0))
+
+
+def _stop(signum, frame) -> None:
+    """Ctrl-C or SIGTERM: bound the teardown, end the spin loop (also out of a callback that
+    never returns), and let a second signal end the process at once."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+    faulthandler.dump_traceback_later(SHUTDOWN_LIMIT_S, exit=True)
+    raise KeyboardInterrupt
 
 
 def make_executor(context=None):
@@ -30,25 +42,32 @@ def run_node(factory, args=None) -> int:
 
     A node that cannot start (a bad parameter) prints why and exits with status 2. The loop
     spins once at a time: the EventsExecutor's own spin() does not return on every error.
-    The teardown is bounded by SHUTDOWN_LIMIT_S, up to the interpreter's exit: a node that
-    hangs there (in DDS, in a callback) says where on stderr and ends instead of blocking a
-    supervisor's Ctrl-C for ever.
+    Ctrl-C and SIGTERM take one path (`_stop`), and the teardown is bounded by
+    SHUTDOWN_LIMIT_S up to the interpreter's exit: a node that hangs there (in DDS, in
+    destroy_node) prints where on stderr and exits 1 instead of blocking a supervisor for ever.
     """
-    rclpy.init(args=args if args is not None else sys.argv)
+    rclpy.init(args=args if args is not None else sys.argv,
+               signal_handler_options=SignalHandlerOptions.NO)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _stop)
     try:
         node = factory()
+    except KeyboardInterrupt:  # stopped while starting
+        rclpy.try_shutdown()
+        return 0
     except (ValueError, KeyError, TypeError, BagError) as exc:  # ParameterError is a ValueError
         print(f"cannot start: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    # the start-up heap (modules, the compiled model) is left out of later collections: a
-    # full collection over it stalls the process for tens of ms, tens of 1 kHz ticks
-    gc.collect()
-    gc.freeze()
-    executor = make_executor()
-    executor.add_node(node)
+    executor = None
     failures: set[str] = set()
     try:
+        # the start-up heap (modules, the compiled model) is left out of later collections: a
+        # full collection over it stalls the process for tens of ms, tens of 1 kHz ticks
+        gc.collect()
+        gc.freeze()
+        executor = make_executor()
+        executor.add_node(node)
         while rclpy.ok():
             try:
                 executor.spin_once(timeout_sec=0.1)
@@ -65,7 +84,8 @@ def run_node(factory, args=None) -> int:
         pass
     finally:
         faulthandler.dump_traceback_later(SHUTDOWN_LIMIT_S, exit=True)
-        executor.shutdown()
+        if executor is not None:
+            executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

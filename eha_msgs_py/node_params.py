@@ -7,6 +7,7 @@ with the file's value (so it runs without --params-file), and the pure config cl
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -21,8 +22,9 @@ Rule = tuple[Callable[[Any], bool], str]  # (test, what is allowed)
 
 
 def number(test: Callable[[float], bool]) -> Callable[[Any], bool]:
-    """A number (not a bool) that passes `test`."""
-    return lambda x: isinstance(x, (int, float)) and not isinstance(x, bool) and test(x)
+    """A finite number (not a bool) that passes `test`."""
+    return lambda x: isinstance(x, (int, float)) and not isinstance(x, bool) and \
+        math.isfinite(x) and test(x)
 
 
 def integer(low: int) -> Callable[[Any], bool]:
@@ -31,6 +33,11 @@ def integer(low: int) -> Callable[[Any], bool]:
 
 def is_bool(x: Any) -> bool:
     return isinstance(x, bool)
+
+
+def strings(test: Callable[[str], bool] = lambda _: True) -> Callable[[Any], bool]:
+    """A list of strings that each pass `test`."""
+    return lambda x: isinstance(x, list) and all(isinstance(t, str) and test(t) for t in x)
 
 
 def check_rules(values: dict[str, Any], rules: dict[str, Rule]) -> dict[str, Any]:
@@ -69,8 +76,8 @@ def declare_section(node: Node, section: str) -> dict[str, Any]:
             f"known: {sorted(defaults)}")
     node.unknown_parameters = unknown
     values = {k: node.get_parameter(k).value for k in defaults}
-    # an empty list has no ROS type: rclpy gives None for `topics: []`
-    return {k: [] if v is None and defaults[k] == [] else v for k, v in values.items()}
+    # an empty list has no ROS type: rclpy gives None for `topics: []` (file or -p)
+    return {k: [] if v is None and isinstance(defaults[k], list) else v for k, v in values.items()}
 
 
 def refuse_changes(node: Node) -> None:

@@ -3,12 +3,13 @@
 Bags are rosbag2 version 9 with the Jazzy typestore (type hashes and definitions as Jazzy's
 `ros2 bag` expects), MCAP by default (the Jazzy default) or sqlite3, and concrete QoS in
 metadata.yaml. The MCAP writer streams 1 MiB chunks to disk, so memory stays flat however long
-the recording; each finished chunk is flushed, so a killed recorder loses only the chunk it
-was filling (`eha recover` makes a readable bag of the rest).
+the recording. A finished chunk goes to the OS as it is written, so a killed recorder loses
+only the chunk it was filling (`eha recover` makes a readable bag of the rest).
 """
 
 from __future__ import annotations
 
+import os
 import struct
 from collections.abc import Iterator
 from pathlib import Path
@@ -55,7 +56,6 @@ class BagWriter:
         self._writer.open()
         self._connections: dict[str, object] = {}
         self.counts: dict[str, int] = {}
-        self._chunks = 0  # MCAP chunks finished so far
 
     def add_topic(self, topic: str, msgtype: str) -> None:
         """msgtype as `pkg/msg/Name`."""
@@ -66,10 +66,15 @@ class BagWriter:
     def write(self, topic: str, t_ns: int, data: bytes | memoryview) -> None:
         self._writer.write(self._connections[topic], t_ns, data)
         self.counts[topic] += 1
-        chunks = getattr(self._writer.storage, "chunks", ())  # the MCAP storage's chunk list
-        if len(chunks) != self._chunks:  # a chunk was finished: to disk now, not at close
-            self._chunks = len(chunks)
-            self._writer.storage.bio.flush()
+
+    def sync(self) -> None:
+        """Ask the OS to put what is written of the MCAP file on the disk (fsync)."""
+        for f in self.path.glob("*.mcap"):
+            fd = os.open(f, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
 
     def close(self) -> None:
         """Finish the file and write metadata.yaml (a bag is readable only after this)."""
@@ -87,26 +92,30 @@ def _unreadable(path: Path | str, exc: Exception) -> BagError:
     return BagError(f"{path}: not a readable rosbag2 bag ({type(exc).__name__}: {exc}){hint}")
 
 
-def read_raw(path: Path | str, topics=None) -> Iterator[tuple[str, str, int, bytes]]:
+def read_raw(path: Path | str, topics=None, start: int | None = None
+             ) -> Iterator[tuple[str, str, int, bytes]]:
     """(topic, msgtype, timestamp ns, serialized data) in time order, of `topics` (default:
-    all), streamed from disk; BagError if unreadable."""
+    all), from timestamp `start` on, streamed from disk; BagError if unreadable."""
     try:
         with Reader(Path(path)) as reader:
             conns = [c for c in reader.connections if topics is None or c.topic in topics]
-            for conn, t_ns, data in reader.messages(connections=conns):
+            if not conns:  # (rosbags reads an empty selection as "all")
+                return
+            for conn, t_ns, data in reader.messages(connections=conns, start=start):
                 yield conn.topic, conn.msgtype, t_ns, data
     except Exception as exc:  # rosbags raises several types for a broken bag
         raise _unreadable(path, exc) from None
 
 
-def bag_topics(path: Path | str) -> dict[str, tuple[str, int]]:
-    """{topic: (msgtype, message count)} of a bag, from its index; BagError if unreadable."""
+def bag_index(path: Path | str) -> tuple[dict[str, tuple[str, int]], int]:
+    """{topic: (msgtype, message count)} and the first timestamp (ns) of a bag, from its
+    index; BagError if unreadable."""
     try:
         with Reader(Path(path)) as reader:
             out: dict[str, tuple[str, int]] = {}
             for conn in reader.connections:
                 out[conn.topic] = (conn.msgtype, out.get(conn.topic, ("", 0))[1] + conn.msgcount)
-            return out
+            return out, reader.start_time
     except Exception as exc:  # rosbags raises several types for a broken bag
         raise _unreadable(path, exc) from None
 
@@ -128,12 +137,10 @@ def merge_bags(sources: dict[str, Path], dest: Path, compress: bool = True) -> d
 
 def read_messages(path: Path | str, topics=None) -> Iterator[tuple[str, int, object]]:
     """(topic, timestamp ns, deserialized message) in time order; BagError if unreadable."""
-    try:
-        with Reader(Path(path)) as reader:
-            conns = [c for c in reader.connections if topics is None or c.topic in topics]
-            for conn, t_ns, data in reader.messages(connections=conns):
-                yield conn.topic, t_ns, TYPESTORE.deserialize_cdr(data, conn.msgtype)
-    except BagError:
-        raise
-    except Exception as exc:  # rosbags raises several types for a broken bag
-        raise _unreadable(path, exc) from None
+    for topic, msgtype, t_ns, data in read_raw(path, topics):
+        try:
+            msg = TYPESTORE.deserialize_cdr(data, msgtype)
+        except Exception as exc:  # a damaged message: say which
+            raise BagError(f"{path}: the {msgtype} on {topic} at {t_ns} ns does not decode "
+                           f"({type(exc).__name__}: {exc})") from None
+        yield topic, t_ns, msg

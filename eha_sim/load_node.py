@@ -21,7 +21,7 @@ from eha_msgs_py.diagnostics import OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import check_rules, declare_section, number, profile_from
 
-RULES = {"rate": (number(lambda x: x > 0), "> 0 Hz"),
+RULES = {"rate": (number(lambda x: 0 < x <= 1e5), "> 0 and <= 100000 Hz"),
          "lookahead": (number(lambda x: x > 0), "> 0 s")}
 
 

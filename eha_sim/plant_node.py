@@ -42,6 +42,7 @@ from eha_msgs_py.node_params import (
     split,
     warn_once,
 )
+from eha_msgs_py.start_gate import StartGate
 
 from .linear_model import LinearEhaPlant
 from .model import initial_state
@@ -119,11 +120,13 @@ class PlantNode(Node):
         self._last_progress = self._last_command = time.monotonic()
         self._t_start = time.monotonic()
         self.watchdog = False  # no voltage command for longer than command_timeout
-        publish_status(self, self.status, lambda: c.to_stamp(self._tick_time()) if self.lockstep
-                       else self.get_clock().now().to_msg())
+        publish_status(self, self.status,
+                       (lambda: c.to_stamp(self._tick_time())) if self.lockstep else None)
         self._check_subscribers()
         if self.lockstep:
-            self.started = self._seen_enough = False
+            self.started = False
+            # the count must hold from one republish timer call to the next
+            self._gate = StartGate(0.5 * self.cfg["republish_period"])
             self.create_timer(self.cfg["republish_period"], self._republish)
             self._start_if_ready()
         else:
@@ -268,12 +271,10 @@ class PlantNode(Node):
         knows a subscriber a little before its data path is matched: with start_subscribers,
         the count must hold over one more republish period."""
         need = self.cfg["start_subscribers"]
-        enough = self._pubs[0].get_subscription_count() >= need
-        if enough and (need == 0 or self._seen_enough):
+        if self._gate.open(self._pubs[0].get_subscription_count() >= need) or need == 0:
             self.started = True
             self._last_progress = self._t_start = time.monotonic()
             self._publish_tick()
-        self._seen_enough = enough
 
     def _missing(self) -> list[str]:
         """Lockstep: the inputs the current tick still waits for."""
@@ -350,7 +351,8 @@ class PlantNode(Node):
             level, message = WARN, "running; " + (", ".join(warn) or "inputs rejected or late ticks")
         if self.lockstep and self.started and not self.stopped and \
                 time.monotonic() - self._last_progress > max(self.cfg["command_timeout"], 1.0):
-            level, message = ERROR, f"waiting for {', '.join(self._missing())}: simulated time stops"
+            level, message = ERROR, (f"waiting for {', '.join(self._missing()) or 'progress'}: "
+                                     "simulated time stops")
         if self.watchdog:
             level, message = ERROR, "watchdog: no voltage command; safe state (0 V, motor braked)"
         if self.failed:

@@ -26,20 +26,30 @@ from rosgraph_msgs.msg import Clock
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import ERROR, OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import check_rules, declare_section, integer, is_bool, number, refuse_changes
+from eha_msgs_py.node_params import (
+    check_rules,
+    declare_section,
+    integer,
+    is_bool,
+    number,
+    refuse_changes,
+    strings,
+)
+from eha_msgs_py.start_gate import StartGate
 
-from .bag import BagError, bag_topics, read_raw
+from .bag import BagError, bag_index, read_raw
 
 RULES = {
     "bag": (lambda x: isinstance(x, str) and x != "", "a bag folder (-p bag:=path)"),
     "rate": (number(lambda x: x > 0), "> 0"),
-    "clock": (number(lambda x: x >= 0), ">= 0 Hz (0 = no /clock)"),
+    "clock": (number(lambda x: 0 <= x <= 1000), "0 to 1000 Hz (0 = no /clock)"),
     "start_offset": (number(lambda x: x >= 0), ">= 0 s"),
     "loop": (is_bool, "true or false"),
     "wait_for_subscribers": (integer(0), "an integer >= 0"),
-    "topics": (lambda x: all(isinstance(t, str) for t in x), "a list of topic names"),
+    "topics": (strings(), "a list of topic names"),
+    "remap": (strings(), 'a list of "/old:=/new"'),
 }
-END = object()  # the end of the bag
+END, LOOP = object(), object()  # the end of the bag; the end of one pass of a loop
 READ_AHEAD = 10_000  # messages read ahead of playback (about 2 s of the full contract at 1 kHz)
 START_HOLD_S = 0.25  # wait_for_subscribers: the count must hold this long before playing
 
@@ -68,15 +78,15 @@ class PlayerNode(Node):
         self.rate, self.loop, self.bag = float(v["rate"]), v["loop"], v["bag"]
         self.need = v["wait_for_subscribers"]
         self.remaps = parse_remaps(list(v["remap"]))
-        topics = bag_topics(self.bag)
-        self.topics = [t for t in topics if not v["topics"] or t in v["topics"]]
-        head = read_raw(self.bag, self.topics)
-        first = next(head, None)
-        head.close()
-        if first is None:
-            raise BagError(f"{self.bag}: no messages on {sorted(v['topics']) or 'any topic'}")
-        self._bag_t0 = first[2] + round(v["start_offset"] * 1e9)
+        topics, first_ns = bag_index(self.bag)
+        missing = [t for t in v["topics"] if t not in topics]
+        if missing:
+            raise BagError(f"{self.bag}: no topic {missing}; it has {sorted(topics)}")
+        self.topics = list(v["topics"]) or list(topics)
         self.bag_messages = sum(topics[t][1] for t in self.topics)
+        if not self.bag_messages:
+            raise BagError(f"{self.bag}: no messages on {sorted(self.topics)}")
+        self._bag_t0 = first_ns + round(v["start_offset"] * 1e9)  # as ros2 bag play: the bag's start
         self._pubs = {}
         for topic in self.topics:
             name = self.remaps.get(topic, topic)
@@ -84,17 +94,20 @@ class PlayerNode(Node):
                 self._pubs[name] = self.create_publisher(message_class(topics[topic][0]), name, c.QOS)
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         self._clock_pub = self.create_publisher(Clock, c.CLOCK, c.QOS) if v["clock"] else None
-        self._queue = self._read_ahead()
         self._next = None  # the next message to publish, read ahead of its time
         self._at = 0  # bag time of the last message published (ns after the start)
         self.error = ""
         self._start = None
         self.finished = False
         self.published = self.loops = 0
-        self._seen_enough: float | None = None  # wall time the subscribers were first enough
+        self._gate, self._checked = StartGate(START_HOLD_S), 0.0
+        self._queue: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
+        self._stop = threading.Event()
+        self._reader = threading.Thread(target=self._read_ahead, daemon=True)
+        self._reader.start()
         publish_status(self, self.status)
         refuse_changes(self)
-        self.create_timer(1e-3, self._play)
+        self._timer = self.create_timer(1e-3, self._play)
         if self._clock_pub is not None:
             self.create_timer(1.0 / v["clock"], self._publish_clock)
 
@@ -111,38 +124,39 @@ class PlayerNode(Node):
         return round((now - self._start) * self.rate)
 
     def _subscribed(self) -> bool:
-        """Every played topic has `wait_for_subscribers` subscribers, and has had them for
-        START_HOLD_S: the graph knows a subscriber a little before its data path matches."""
-        if not self.need:
-            return True
+        """Every played topic has `wait_for_subscribers` subscribers, held for START_HOLD_S
+        (counted every 50 ms while waiting)."""
         now = time.monotonic()
-        if not all(p.get_subscription_count() >= self.need for p in self._pubs.values()):
-            self._seen_enough = None
-        elif self._seen_enough is None:
-            self._seen_enough = now
-        return self._seen_enough is not None and now - self._seen_enough >= START_HOLD_S
+        if not self.need or now - self._checked < 0.05:
+            return not self.need
+        self._checked = now
+        return self._gate.open(all(p.get_subscription_count() >= self.need
+                                   for p in self._pubs.values()))
 
-    def _messages(self):
-        """(topic, data, bag time after the start) of the messages to play, streamed."""
-        for topic, _, ns, data in read_raw(self.bag, self.topics):
-            if ns >= self._bag_t0:
-                yield self.remaps.get(topic, topic), data, ns - self._bag_t0
+    def _read_ahead(self) -> None:
+        """The reader thread: the messages to play, READ_AHEAD ahead of playback, so the
+        executor never waits for a chunk to be read and decompressed (a few ms each); LOOP
+        between the passes of a loop, END after the last, the error if the bag breaks."""
+        try:
+            while not self._stop.is_set():
+                for topic, _, ns, data in read_raw(self.bag, self.topics, start=self._bag_t0):
+                    if not self._put((self.remaps.get(topic, topic), data, ns - self._bag_t0)):
+                        return
+                if not (self.loop and not self.sim_time and self._put(LOOP)):
+                    break
+            self._put(END)
+        except Exception as exc:  # noqa: BLE001 - whatever breaks the reading ends playback
+            self._put(exc if isinstance(exc, BagError) else BagError(f"{self.bag}: {exc!r}"))
 
-    def _read_ahead(self) -> queue.Queue:
-        """A thread reads the bag READ_AHEAD messages ahead of playback, so the executor never
-        waits for a chunk to be read and decompressed (a few ms each)."""
-        q: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
-
-        def fill() -> None:
+    def _put(self, item) -> bool:
+        """Queue `item` unless the node is being destroyed (then False)."""
+        while not self._stop.is_set():
             try:
-                for item in self._messages():
-                    q.put(item)
-                q.put(END)
-            except BagError as exc:
-                q.put(exc)
-
-        threading.Thread(target=fill, daemon=True).start()
-        return q
+                self._queue.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                pass
+        return False
 
     def _play(self) -> None:
         if self.finished or (self._start is None and not self._subscribed()):
@@ -154,6 +168,10 @@ class PlayerNode(Node):
                     self._next = self._queue.get_nowait()
                 except queue.Empty:  # the reader is behind: the rest at the next call
                     return
+            if self._next is LOOP:  # the next pass starts its clock at the next call
+                self._next, self._start = None, None
+                self.loops += 1
+                return
             if self._next is END or isinstance(self._next, BagError) or self._next[2] > due:
                 break
             topic, data, self._at = self._next
@@ -161,15 +179,14 @@ class PlayerNode(Node):
             self.published += 1
             self._next = None
         if isinstance(self._next, BagError):  # damaged further in than the start could see
-            self.error, self.finished = str(self._next), True
+            self.error = str(self._next)
             self.get_logger().error(f"playback stopped after {self.published} messages: {self.error}")
-        elif self._next is END:
-            if self.loop and not self.sim_time:
-                self._queue, self._next, self._start = self._read_ahead(), None, None
-                self.loops += 1
-            else:
-                self.finished = True
-                self.get_logger().info(f"played {self.published} messages")
+        elif self._next is not END:
+            return
+        else:
+            self.get_logger().info(f"played {self.published} messages")
+        self.finished = True
+        self._timer.cancel()
 
     def status(self) -> Status:
         if self.error:
@@ -180,6 +197,11 @@ class PlayerNode(Node):
         return level, message, {
             "bag": self.bag, "published_count": self.published, "bag_messages": self.bag_messages,
             "bag_time_s": f"{self._at * 1e-9:.3f}", "loops": self.loops}
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        self._reader.join(timeout=2.0)
+        super().destroy_node()
 
     def _publish_clock(self) -> None:
         if not self.finished and self._start is not None:

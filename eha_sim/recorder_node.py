@@ -12,20 +12,23 @@ import sys
 import time
 from pathlib import Path
 
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import ERROR, OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import check_rules, declare_section, is_bool, refuse_changes, warn_once
+from eha_msgs_py.node_params import check_rules, declare_section, is_bool, refuse_changes, strings, warn_once
 
 from .bag import STAMPED, STORAGES, BagWriter, stamp_ns
 
+SYNC_PERIOD_S = 1.0
 RULES = {
     "output": (lambda x: isinstance(x, str), "a folder name (\"\" = eha_<date>_<time>)"),
     "storage": (lambda x: x in STORAGES, f"one of {sorted(STORAGES)}"),
     "compress": (is_bool, "true or false"),
-    "topics": (lambda x: all(t in c.TYPES for t in x), f"topics of the contract: {sorted(c.TYPES)}"),
+    "topics": (strings(lambda t: t in c.TYPES), f"topics of the contract: {sorted(c.TYPES)}"),
 }
 
 
@@ -51,6 +54,7 @@ class RecorderNode(Node):
                                      c.QOS_KEEP, raw=True)
         self.write_errors, self.last_error = 0, ""
         publish_status(self, self.status)
+        self.create_timer(SYNC_PERIOD_S, self._sync, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         refuse_changes(self)
 
     def _on(self, topic: str, stamped: bool, data: bytes) -> None:
@@ -61,6 +65,15 @@ class RecorderNode(Node):
             self.write_errors += 1
             self.last_error = str(exc)
             warn_once(self, "write", f"cannot write to {self.writer.path}: {exc}")
+
+    def _sync(self) -> None:
+        """Once a second: what is written goes from the OS to the disk (a power loss then
+        costs at most the last second and the chunk being filled)."""
+        try:
+            self.writer.sync()
+        except OSError as exc:
+            self.write_errors += 1
+            self.last_error = str(exc)
 
     def status(self) -> Status:
         level, message = (ERROR, f"write errors: {self.last_error}") if self.write_errors \

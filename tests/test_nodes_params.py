@@ -126,7 +126,11 @@ def test_recorder_and_player_settings_are_fixed_while_they_run(tmp_path):
     ("player", "rate", 0.0, "rate=0.0: must be > 0"),
     ("player", "wait_for_subscribers", -1, "wait_for_subscribers=-1: must be an integer >= 0"),
     ("player", "loop", "yes", "loop='yes': must be true or false"),
+    ("player", "topics", [5], "topics=[5]: must be a list of topic names"),
+    ("player", "clock", float("inf"), "clock=inf: must be 0 to 1000 Hz"),
     ("load", "lookahead", 0.0, "lookahead=0.0: must be > 0 s"),
+    ("load", "rate", float("inf"), "rate=inf: must be > 0 and <= 100000 Hz"),
+    ("load", "rate", 1e10, "rate=10000000000.0: must be > 0 and <= 100000 Hz"),
     ("controller", "position_limit", -0.05, "position_limit=-0.05: must be > 0 m"),
 ])
 def test_every_node_refuses_a_bad_start_value_with_its_rule(tmp_path, node, key, value, reason):
@@ -141,3 +145,30 @@ def test_every_node_refuses_a_bad_start_value_with_its_rule(tmp_path, node, key,
             cls(context=ctx, parameter_overrides=overrides(**given.get(node, {}), **{key: value}))
     assert reason in str(err.value)
     assert not (tmp_path / "r").exists()  # nothing written by a node that did not start
+
+
+def test_an_empty_list_on_the_command_line_means_its_default_meaning(tmp_path):
+    """`-p topics:=[]` (no ROS type) reaches the node as [], here: record every topic."""
+    from eha_msgs_py import contract as c
+    from eha_sim.recorder_node import RecorderNode
+
+    with ros_context() as (ctx, _):
+        rec = RecorderNode(context=ctx, cli_args=[
+            "--ros-args", "-p", "topics:=[]", "-p", f"output:={tmp_path / 'all'}"])
+        assert sorted(rec.writer.counts) == sorted(c.TYPES)
+
+
+def test_the_player_refuses_topics_its_bag_does_not_have(tmp_path):
+    from test_bag import clock_cdr
+
+    from eha_sim.bag import BagError, BagWriter
+    from eha_sim.player_node import PlayerNode
+
+    w = BagWriter(tmp_path / "b")
+    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    w.write("/clock", 0, clock_cdr(0))
+    w.close()
+    with ros_context() as (ctx, _):
+        with pytest.raises(BagError, match=r"no topic \['/nope'\]; it has \['/clock'\]"):
+            PlayerNode(context=ctx, parameter_overrides=overrides(bag=str(tmp_path / "b"),
+                                                                  topics=["/nope"]))
