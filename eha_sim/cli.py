@@ -113,8 +113,8 @@ def cmd_recover(args: argparse.Namespace) -> int:
     from .bag_recovery import recover
 
     dest, counts, torn = recover(args.bag, args.out)
-    print(f"{dest}: {sum(counts.values())} messages {counts}; {torn} bytes of the torn last "
-          "chunk dropped")
+    print(f"{dest}: {sum(counts.values())} messages {counts}; {torn} bytes of a torn last "
+          "record dropped")
     return 0
 
 

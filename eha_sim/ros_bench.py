@@ -127,14 +127,14 @@ def realtime_periods() -> dict[str, float]:
 BARE_LOOP = """
 import os, sys, time
 try:
-    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param({priority}))
 except OSError:
     pass
 dt, n, late, last = 1e-3, int(sys.argv[1]), 0, None
 next_t = time.perf_counter()
 for _ in range(n):
     next_t += dt
-    delay = next_t - time.perf_counter() - 2e-4
+    delay = next_t - time.perf_counter() - {spin}
     if delay > 0:
         time.sleep(delay)
     while time.perf_counter() < next_t:
@@ -153,7 +153,10 @@ def bare_loop_overruns(seconds: float = REALTIME_S) -> int:
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "-c", BARE_LOOP, str(round(seconds * 1000))],
+    from .plant_node import RT_PRIORITY, SPIN_S
+
+    loop = BARE_LOOP.format(priority=RT_PRIORITY, spin=SPIN_S)
+    out = subprocess.run([sys.executable, "-c", loop, str(round(seconds * 1000))],
                          capture_output=True, text=True, check=True, timeout=seconds + 30)
     return int(out.stdout)
 

@@ -10,7 +10,7 @@ from test_bag import clock_cdr
 from test_nodes_processes import output, start
 
 from eha_sim.bag import BagError, BagWriter, read_messages
-from eha_sim.bag_recovery import recover, scan
+from eha_sim.bag_recovery import CutMcap, recover
 from eha_sim.reference_bags import bags_dir
 
 N = 60_000  # /clock messages of 16 bytes: 3 chunks of 1 MiB and a part
@@ -50,13 +50,24 @@ def test_a_cut_bag_is_refused_with_what_to_do(cut):
 
 def test_recover_keeps_every_complete_chunk(cut):
     bag, complete = cut
-    _, _, torn = scan(bag)
+    dest, counts, torn = recover(bag)
     assert 0 < torn < 2**20 + 64  # the torn half of the third chunk, no more
-    dest, counts, _ = recover(bag)
     stamps = [t for _, t, _ in read_messages(dest)]
     assert counts == {"/clock": complete} and len(stamps) == complete
     assert stamps == [k * 10**6 for k in range(complete)]  # the first messages, in order
     assert (bag / "cut.mcap").stat().st_size > 0 and not (bag / "metadata.yaml").exists()  # untouched
+    assert dest == bag.with_name("cut_recovered")
+    assert recover(bag / "cut.mcap", bag.with_name("again"))[1] == counts  # the file given
+
+
+def test_an_intact_bag_has_nothing_torn(tmp_path):
+    w = BagWriter(tmp_path / "whole")
+    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    for k in range(10):
+        w.write("/clock", k * 10**6, clock_cdr(k * 10**6))
+    w.close()
+    cut = CutMcap(tmp_path / "whole")
+    assert len(list(cut.messages())) == 10 and cut.torn == 0
 
 
 def test_recover_refuses_what_is_not_an_mcap_recording(tmp_path):

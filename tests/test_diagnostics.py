@@ -49,7 +49,9 @@ def test_every_node_reports_on_diagnostics(tmp_path):
     assert load["profile"] == "step" and int(load["clock_count"]) > 0
     assert int(load["published_count"]) >= int(load["clock_count"])  # one force per /clock or more
     rec = status["eha_bag_recorder: status"]
-    assert rec["level"] == "OK" and rec["write_errors"] == "0" and int(rec["bytes_on_disk"]) >= 0
+    on_disk = next((tmp_path / "rec").glob("*.mcap")).stat().st_size
+    assert rec["level"] == "OK" and rec["write_errors"] == "0"
+    assert 0 <= int(rec["bytes_on_disk"]) <= on_disk  # the file as it was then (maybe still buffered)
     player = status["eha_bag_player: status"]
     assert player["bag"] == str(bag) and int(player["bag_messages"]) == 100
     ctrl = status["eha_controller: status"]

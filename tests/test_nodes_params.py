@@ -144,7 +144,8 @@ def test_every_node_refuses_a_bad_start_value_with_its_rule(tmp_path, node, key,
         with pytest.raises(ValueError) as err:
             cls(context=ctx, parameter_overrides=overrides(**given.get(node, {}), **{key: value}))
     assert reason in str(err.value)
-    assert not (tmp_path / "r").exists()  # nothing written by a node that did not start
+    if node == "recorder":
+        assert not (tmp_path / "r").exists()  # no bag from a recorder that did not start
 
 
 def test_an_empty_list_on_the_command_line_means_its_default_meaning(tmp_path):

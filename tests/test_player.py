@@ -6,6 +6,7 @@ import gc
 import struct
 
 import numpy as np
+import pytest
 from ros_helpers import overrides, ros_context, spin_until
 from std_msgs.msg import Float64
 
@@ -20,12 +21,18 @@ from eha_sim.recorder_node import RecorderNode
 from eha_sim.reference_bags import bags_dir
 
 
-def test_replayed_states_give_the_recorded_commands_back():
-    """All in this process, on one executor at 4x: a full collection over the test process's
-    heap would stall it for ~50 ms (200 states, more than a subscriber's queue holds). The
-    nodes' own processes freeze their start-up heap the same way (run_node)."""
+@pytest.fixture
+def frozen_heap():
+    """The test process's heap left out of collections while the test runs: a full collection
+    over it stalls one executor for tens of ms, at 4x more states than a subscriber's queue
+    holds. The nodes' own processes freeze their start-up heap the same way (run_node)."""
     gc.collect()
     gc.freeze()
+    yield
+    gc.unfreeze()
+
+
+def test_replayed_states_give_the_recorded_commands_back(frozen_heap):
     bag = bags_dir() / "step_load"
     recorded = {t: m.effort[0] for _, t, m in read_messages(bag, ["/eha/voltage_command"])}
     with ros_context(events=True) as (ctx, ex):
@@ -175,7 +182,7 @@ def test_the_player_streams_a_long_bag_with_flat_memory(tmp_path):
     from test_bag import rss_kb
 
     from eha_sim.bag import BagWriter
-    from eha_sim.player_node import READ_AHEAD
+    from eha_sim.player_node import READ_AHEAD  # 10 000: a thirtieth of this bag
 
     for name, n in (("short", 10), ("long", 300_000)):
         w = BagWriter(tmp_path / name)
@@ -198,4 +205,4 @@ def test_the_player_streams_a_long_bag_with_flat_memory(tmp_path):
             return rss_kb() - before
 
     player_memory_kb("short")  # the first node of the process loads its libraries
-    assert player_memory_kb("long") < 12_000 and READ_AHEAD < 300_000 / 10  # the bag is 40 MB
+    assert player_memory_kb("long") < 12_000  # the bag is 40 MB

@@ -9,7 +9,7 @@ import yaml
 from test_nodes_processes import output, start, stop
 
 from eha_sim.bag import BagError, read_messages
-from eha_sim.bag_recovery import recover, scan
+from eha_sim.bag_recovery import CutMcap, recover
 
 DURATION = 5.0
 TICKS = round(DURATION * 1000) + 1
@@ -116,13 +116,14 @@ def test_a_sigkilled_recorder_loses_at_most_the_last_chunk(tmp_path):
     assert not (out / "metadata.yaml").exists()  # the recorder had no chance to finish it
     with pytest.raises(BagError, match="eha recover"):  # the reader says what to do
         next(read_messages(out))
-    _, messages, torn = scan(out)
-    assert torn < 2**20  # at most a torn last chunk on disk
+    cut = CutMcap(out)
+    messages = list(cut.messages())
+    assert cut.torn < 2**20  # at most a torn last chunk on disk
     dest, counts, _ = recover(out)
     stamps = sorted({t for _, t, _ in read_messages(dest, ["/eha/joint_states"])})
     assert stamps == [k * 1_000_000 for k in range(len(stamps))]  # a gap-free prefix
     assert sum(counts.values()) == len(messages)
     # every tick reached the recorder; only those in the chunk it was filling (< 1 MiB) are lost
-    per_tick = sum(len(d) + 31 for _, _, d in messages) / len(stamps)  # record bytes per tick
+    per_tick = sum(len(d) + 31 for *_, d in messages) / len(stamps)  # record bytes per tick
     assert TICKS - len(stamps) <= 2**20 / per_tick + 1
     assert len(stamps) > TICKS // 2
