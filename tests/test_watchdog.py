@@ -35,9 +35,10 @@ def test_realtime_plant_survives_a_killed_controller():
             while not (x and abs(x[-1][0] - 0.005) < 1e-4) and time.monotonic() < deadline:
                 spin(0.2)
             assert abs(x[-1][0] - 0.005) < 1e-4, "the first controller did not reach the setpoint"
-            while not status() and time.monotonic() < deadline:
+            # a healthy plant first (the watchdog trips while the controller is discovered)
+            while status().get("watchdog") != "ok" and time.monotonic() < deadline:
                 spin(0.2)
-            assert status()["level"] != "ERROR", status()  # (WARN: late ticks at start-up)
+            assert status()["level"] != "ERROR", (status(), output(plant), output(ctrl))
             ctrl.send_signal(signal.SIGKILL)
             ctrl.wait(timeout=10)
             spin(2.5)  # > command_timeout + a diagnostics period
