@@ -110,3 +110,18 @@ def test_the_recover_command(cut):
     assert f"{complete} messages" in r.stdout
     r = eha("recover", str(bag))  # the recovered bag exists: never overwritten
     assert r.returncode == 2 and "exists already" in r.stderr
+
+
+def test_the_independent_reader_streams_a_cut_bag_as_far_as_recover(cut):
+    """The `mcap` package reads the cut file itself as a stream: the same complete chunks."""
+    from mcap.exceptions import EndOfFile
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    bag, complete = cut
+    n = 0
+    with open(bag / "cut.mcap", "rb") as fh:
+        with pytest.raises(EndOfFile):  # where the file was cut
+            for record in StreamReader(fh).records:
+                n += isinstance(record, Message)
+    assert n == complete
