@@ -20,13 +20,19 @@ def clock_cdr(ns: int) -> bytes:
     return b"\x00\x01\x00\x00" + struct.pack("<iI", ns // 10**9, ns % 10**9)
 
 
+def clock_bag(path, n: int, step_ns: int = 10**6, storage: str = "mcap"):
+    """A bag of n /clock messages, step_ns apart from 0 (stamp = time)."""
+    w = BagWriter(path, storage)
+    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    for k in range(n):
+        w.write("/clock", k * step_ns, clock_cdr(k * step_ns))
+    w.close()
+    return path
+
+
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_both_storages_round_trip(tmp_path, storage):
-    w = BagWriter(tmp_path / "b", storage)
-    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
-    for k in range(100):
-        w.write("/clock", k * 10**6, clock_cdr(k * 10**6))
-    w.close()
+    clock_bag(tmp_path / "b", 100, storage=storage)
     got = list(read_messages(tmp_path / "b"))
     assert [t for _, t, _ in got] == [k * 10**6 for k in range(100)]
     assert got[42][2].clock.nanosec == 42 * 10**6

@@ -6,10 +6,10 @@ import subprocess
 import sys
 
 import pytest
-from test_bag import clock_cdr
+from test_bag import clock_bag
 from test_nodes_processes import output, start
 
-from eha_sim.bag import BagError, BagWriter, read_messages
+from eha_sim.bag import BagError, read_messages
 from eha_sim.bag_recovery import CutMcap, recover
 from eha_sim.reference_bags import bags_dir
 
@@ -23,12 +23,7 @@ def cut(tmp_path):
     intact file's summary with the independent `mcap` reader)."""
     from mcap.reader import make_reader
 
-    bag = tmp_path / "cut"
-    w = BagWriter(bag)
-    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
-    for k in range(N):
-        w.write("/clock", k * 10**6, clock_cdr(k * 10**6))
-    w.close()
+    bag = clock_bag(tmp_path / "cut", N)
     mcap = next(bag.glob("*.mcap"))
     with open(mcap, "rb") as fh:
         chunks = make_reader(fh).get_summary().chunk_indexes
@@ -61,12 +56,7 @@ def test_recover_keeps_every_complete_chunk(cut):
 
 
 def test_an_intact_bag_has_nothing_torn(tmp_path):
-    w = BagWriter(tmp_path / "whole")
-    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
-    for k in range(10):
-        w.write("/clock", k * 10**6, clock_cdr(k * 10**6))
-    w.close()
-    cut = CutMcap(tmp_path / "whole")
+    cut = CutMcap(clock_bag(tmp_path / "whole", 10))
     assert len(list(cut.messages())) == 10 and cut.torn == 0
 
 

@@ -4,12 +4,11 @@ which, with a level and finite values."""
 import math
 
 from ros_helpers import overrides, ros_context, spin_until
-from test_bag import clock_cdr
+from test_bag import clock_bag, clock_cdr
 
 from eha_controller.controller_node import ControllerNode
 from eha_msgs_py.diagnostics import ERROR, OK, WARN
 from eha_msgs_py.probe import DiagnosticsProbe
-from eha_sim.bag import BagWriter
 from eha_sim.load_node import LoadNode
 from eha_sim.plant_node import PlantNode
 from eha_sim.player_node import PlayerNode
@@ -19,12 +18,7 @@ NODES = ("eha_plant", "eha_controller", "eha_load", "eha_bag_recorder", "eha_bag
 
 
 def test_every_node_reports_on_diagnostics(tmp_path):
-    bag = tmp_path / "clock"
-    w = BagWriter(bag)
-    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
-    for k in range(100):
-        w.write("/clock", k * 10**7, clock_cdr(k * 10**7))
-    w.close()
+    bag = clock_bag(tmp_path / "clock", 100, 10**7)
     with ros_context(events=True) as (ctx, ex):
         probe = DiagnosticsProbe(context=ctx)
         ex.add_node(probe)

@@ -99,16 +99,12 @@ def test_bad_load_value_is_refused_with_reason_and_old_value_kept():
 
 
 def test_recorder_and_player_settings_are_fixed_while_they_run(tmp_path):
-    from test_bag import clock_cdr
+    from test_bag import clock_bag
 
-    from eha_sim.bag import BagWriter
     from eha_sim.player_node import PlayerNode
     from eha_sim.recorder_node import RecorderNode
 
-    w = BagWriter(tmp_path / "b")
-    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
-    w.write("/clock", 0, clock_cdr(0))
-    w.close()
+    clock_bag(tmp_path / "b", 1)
     with ros_context() as (ctx, _):
         rec = RecorderNode(context=ctx, parameter_overrides=overrides(output=str(tmp_path / "r")))
         player = PlayerNode(context=ctx, parameter_overrides=overrides(bag=str(tmp_path / "b")))
@@ -160,15 +156,12 @@ def test_an_empty_list_on_the_command_line_means_its_default_meaning(tmp_path):
 
 
 def test_the_player_refuses_topics_its_bag_does_not_have(tmp_path):
-    from test_bag import clock_cdr
+    from test_bag import clock_bag
 
-    from eha_sim.bag import BagError, BagWriter
+    from eha_sim.bag import BagError
     from eha_sim.player_node import PlayerNode
 
-    w = BagWriter(tmp_path / "b")
-    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
-    w.write("/clock", 0, clock_cdr(0))
-    w.close()
+    clock_bag(tmp_path / "b", 1)
     with ros_context() as (ctx, _):
         with pytest.raises(BagError, match=r"no topic \['/nope'\]; it has \['/clock'\]"):
             PlayerNode(context=ctx, parameter_overrides=overrides(bag=str(tmp_path / "b"),
