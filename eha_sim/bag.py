@@ -9,6 +9,7 @@ only the chunk it was filling (`eha recover` makes a readable bag of the rest).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import struct
 from collections.abc import Iterator
@@ -75,6 +76,14 @@ class BagWriter:
                 os.fsync(fd)
             finally:
                 os.close(fd)
+
+    def abort(self) -> None:
+        """Stop without finishing the file (after a write failed): what is on disk stays, as
+        a killed recorder leaves it (`eha recover` reads it)."""
+        if self._writer is not None:
+            with contextlib.suppress(OSError):  # the buffered tail may not fit either
+                self._writer.abort()
+            self._writer = None
 
     def close(self) -> None:
         """Finish the file and write metadata.yaml (a bag is readable only after this)."""

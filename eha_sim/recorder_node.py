@@ -19,7 +19,7 @@ from rclpy.node import Node
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import ERROR, OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import check_rules, declare_section, is_bool, refuse_changes, strings, warn_once
+from eha_msgs_py.node_params import check_rules, declare_section, is_bool, refuse_changes, strings
 
 from .bag import STAMPED, STORAGES, BagWriter, stamp_ns
 
@@ -52,41 +52,57 @@ class RecorderNode(Node):
             stamped = name in STAMPED
             self.create_subscription(cls, topic, lambda data, t=topic, s=stamped: self._on(t, s, data),
                                      c.QOS_KEEP, raw=True)
-        self.write_errors, self.last_error = 0, ""
+        self.failed, self.lost = "", 0  # why recording stopped; messages not written
         publish_status(self, self.status)
         self.create_timer(SYNC_PERIOD_S, self._sync, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         refuse_changes(self)
 
     def _on(self, topic: str, stamped: bool, data: bytes) -> None:
+        if self.failed:
+            self.lost += 1
+            return
         t_ns = stamp_ns(data) if stamped else self.get_clock().now().nanoseconds
         try:
             self.writer.write(topic, t_ns, data)
-        except OSError as exc:  # a full or vanished disk: the message is lost, and said so
-            self.write_errors += 1
-            self.last_error = str(exc)
-            warn_once(self, "write", f"cannot write to {self.writer.path}: {exc}")
+        except OSError as exc:
+            self.lost += 1
+            self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        """A write failed (a full disk, a file size limit, a vanished drive): stop recording
+        and leave the file as it is, every complete chunk in it; the node stays up."""
+        self.failed = str(exc)
+        self.writer.abort()
+        self.get_logger().error(
+            f"cannot write to {self.writer.path}: {exc}; recording stopped, the bag keeps its "
+            f"complete chunks (eha recover {self.writer.path})")
 
     def _sync(self) -> None:
         """Once a second: what is written goes from the OS to the disk (a power loss then
         costs at most the last second and the chunk being filled)."""
+        if self.failed:
+            return
         try:
             self.writer.sync()
         except OSError as exc:
-            self.write_errors += 1
-            self.last_error = str(exc)
+            self._fail(exc)
 
     def status(self) -> Status:
-        level, message = (ERROR, f"write errors: {self.last_error}") if self.write_errors \
+        level, message = (ERROR, f"recording stopped: {self.failed}") if self.failed \
             else (OK, "recording")
         mcap = list(self.writer.path.glob("*.mcap"))
         return level, message, {
             "output": str(self.writer.path), "written_count": sum(self.writer.counts.values()),
-            "write_errors": self.write_errors, "topics": len(self.writer.counts),
+            "lost_count": self.lost, "topics": len(self.writer.counts),
             "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
 
     def destroy_node(self) -> None:
-        self.writer.close()
-        self.get_logger().info(f"bag closed: {self.writer.path} {self.writer.counts}")
+        if not self.failed:
+            try:
+                self.writer.close()
+                self.get_logger().info(f"bag closed: {self.writer.path} {self.writer.counts}")
+            except OSError as exc:
+                self._fail(exc)
         super().destroy_node()
 
 

@@ -44,7 +44,7 @@ def test_every_node_reports_on_diagnostics(tmp_path):
     assert int(load["published_count"]) >= int(load["clock_count"])  # one force per /clock or more
     rec = status["eha_bag_recorder: status"]
     on_disk = next((tmp_path / "rec").glob("*.mcap")).stat().st_size
-    assert rec["level"] == "OK" and rec["write_errors"] == "0"
+    assert rec["level"] == "OK" and rec["lost_count"] == "0"
     assert 0 <= int(rec["bytes_on_disk"]) <= on_disk  # the file as it was then (maybe still buffered)
     player = status["eha_bag_player: status"]
     assert player["bag"] == str(bag) and int(player["bag_messages"]) == 100
@@ -60,10 +60,10 @@ def test_the_recorder_reports_a_failing_disk(tmp_path):
             raise OSError(28, "No space left on device")
 
         rec.writer.write = full
-        rec._on("/clock", True, clock_cdr(0))  # the message is lost, the node goes on
+        for k in range(3):  # the first fails, the others are not tried
+            rec._on("/clock", True, clock_cdr(k))
         level, message, values = rec.status()
-        rec.writer.write = lambda *_: None  # let the bag close
-    assert level == ERROR and "No space left" in message and values["write_errors"] == 1
+    assert level == ERROR and "No space left" in message and values["lost_count"] == 3
 
 
 def plant_at(ctx, volts: float, force: float, ticks: int, **extra) -> PlantNode:

@@ -20,7 +20,7 @@ PARAMS = str(config_dir() / "eha.yaml")
 DOMAIN = int(os.environ["ROS_DOMAIN_ID"]) + 1
 
 
-def start(name, *overrides, log=None):
+def start(name, *overrides, log=None, preexec=None):
     """A node process from its installed command; its output to the file `log`, else to a
     temporary file (never an unread pipe: a full pipe blocks the node). `output(p)` reads it."""
     args = [executable(name), "--ros-args", "--params-file", PARAMS]
@@ -28,7 +28,8 @@ def start(name, *overrides, log=None):
         args += ["-p", o]
     env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN)}
     out = open(log, "w+") if log else tempfile.TemporaryFile("w+")  # noqa: SIM115 - lives with the process
-    p = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, text=True, env=env)
+    p = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, text=True, env=env,
+                         preexec_fn=preexec)
     p.log = out
     return p
 

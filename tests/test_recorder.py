@@ -1,6 +1,7 @@
 """bag_recorder: the full contract at 1 kHz over the paper's scenario, nothing lost, a bag
 that ros2 bag and an independent MCAP reader accept, closed cleanly on SIGTERM."""
 
+import resource
 import signal
 import time
 
@@ -15,11 +16,11 @@ DURATION = 5.0
 TICKS = round(DURATION * 1000) + 1
 
 
-def record_run(out, sig):
+def record_run(out, sig, rec_preexec=None) -> tuple[int, str]:
     """The paper's step and load over DURATION s, recorded; the recorder is stopped with `sig`
-    once the run is over. Returns the recorder's exit code."""
+    once the run is over. Returns the recorder's exit code and output."""
     plant_log = out.parent / f"{out.name}_plant.log"
-    rec = start("bag_recorder", f"output:={out}", "use_sim_time:=true")
+    rec = start("bag_recorder", f"output:={out}", "use_sim_time:=true", preexec=rec_preexec)
     nodes = [start("controller_node", "use_sim_time:=true", "setpoint.kind:=step",
                    "setpoint.value:=0.01"),
              start("load_node", "use_sim_time:=true"),
@@ -36,7 +37,7 @@ def record_run(out, sig):
         stop(*nodes)
     if sig != signal.SIGKILL:
         assert rec_code == 0, output(rec)
-    return rec_code
+    return rec_code, output(rec, tail=100_000)
 
 
 @pytest.fixture(scope="module")
@@ -112,7 +113,7 @@ def test_a_stop_mid_run_leaves_a_readable_bag(tmp_path, sig):
 
 def test_a_sigkilled_recorder_loses_at_most_the_last_chunk(tmp_path):
     out = tmp_path / "killed"
-    assert record_run(out, signal.SIGKILL) == -signal.SIGKILL
+    assert record_run(out, signal.SIGKILL)[0] == -signal.SIGKILL
     assert not (out / "metadata.yaml").exists()  # the recorder had no chance to finish it
     with pytest.raises(BagError, match="eha recover"):  # the reader says what to do
         next(read_messages(out))
@@ -127,3 +128,24 @@ def test_a_sigkilled_recorder_loses_at_most_the_last_chunk(tmp_path):
     per_tick = sum(len(d) + 31 for *_, d in messages) / len(stamps)  # record bytes per tick
     assert TICKS - len(stamps) <= 2**20 / per_tick + 1
     assert len(stamps) > TICKS // 2
+
+
+FILE_LIMIT = 3 * 2**19  # bytes: 1.5 MiB, room for one chunk of the recording and part of a second
+
+
+def limit_file_size() -> None:
+    """In the recorder's process: files cannot grow past FILE_LIMIT (a full disk, to it)."""
+    resource.setrlimit(resource.RLIMIT_FSIZE, (FILE_LIMIT, FILE_LIMIT))
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write fails instead of the process
+
+
+def test_a_full_disk_stops_the_recording_and_keeps_its_chunks(tmp_path):
+    out = tmp_path / "full"
+    _, text = record_run(out, signal.SIGTERM, rec_preexec=limit_file_size)  # exit 0 asserted
+    assert text.count("recording stopped") == 1 and "eha recover" in text  # said once
+    assert next(out.glob("*.mcap")).stat().st_size <= FILE_LIMIT
+    assert not (out / "metadata.yaml").exists()  # the file was left as it was
+    dest, counts, _ = recover(out)
+    stamps = sorted({t for _, t, _ in read_messages(dest, ["/eha/joint_states"])})
+    assert stamps == [k * 1_000_000 for k in range(len(stamps))]  # the ticks up to the failure
+    assert 500 < len(stamps) < TICKS
