@@ -19,13 +19,18 @@ from eha_sim.bag import BagError
 SHUTDOWN_LIMIT_S = float(os.environ.get("EHA_SHUTDOWN_LIMIT_S", 10.0))
 
 
+_stopping = {"asked": False}  # set by a Ctrl-C or SIGTERM
+
+
 def _stop(signum, frame) -> None:
-    """Ctrl-C or SIGTERM: bound the teardown, end the spin loop (also out of a callback that
-    never returns), and let a second signal end the process at once."""
+    """Ctrl-C or SIGTERM: the spin loop ends after the callback running now, the teardown is
+    bounded, and a second signal ends the process at once. (Nothing is raised here: an
+    exception thrown into a callback that the EventsExecutor runs can leave it unable to shut
+    down.)"""
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, signal.SIG_DFL)
     faulthandler.dump_traceback_later(SHUTDOWN_LIMIT_S, exit=True)
-    raise KeyboardInterrupt
+    _stopping["asked"] = True
 
 
 def make_executor(context=None):
@@ -42,9 +47,10 @@ def run_node(factory, args=None) -> int:
 
     A node that cannot start (a bad parameter) prints why and exits with status 2. The loop
     spins once at a time: the EventsExecutor's own spin() does not return on every error.
-    Ctrl-C and SIGTERM take one path (`_stop`), and the teardown is bounded by
-    SHUTDOWN_LIMIT_S up to the interpreter's exit: a node that hangs there (in DDS, in
-    destroy_node) prints where on stderr and exits 1 instead of blocking a supervisor for ever.
+    Ctrl-C and SIGTERM take one path (`_stop`): the node stops after its current callback,
+    and from the signal on the rest is bounded by SHUTDOWN_LIMIT_S up to the interpreter's
+    exit: a node that hangs (a callback that never returns, DDS, destroy_node) prints every
+    thread's stack on stderr and exits 1 instead of blocking a supervisor for ever.
     """
     rclpy.init(args=args if args is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
@@ -52,9 +58,6 @@ def run_node(factory, args=None) -> int:
         signal.signal(sig, _stop)
     try:
         node = factory()
-    except KeyboardInterrupt:  # stopped while starting
-        rclpy.try_shutdown()
-        return 0
     except (ValueError, KeyError, TypeError, BagError) as exc:  # ParameterError is a ValueError
         print(f"cannot start: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
@@ -68,10 +71,10 @@ def run_node(factory, args=None) -> int:
         gc.freeze()
         executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy.ok() and not _stopping["asked"]:
             try:
                 executor.spin_once(timeout_sec=0.1)
-            except (KeyboardInterrupt, ExternalShutdownException):
+            except ExternalShutdownException:
                 raise
             except Exception as exc:  # a callback failed: report it, keep the node up
                 if not rclpy.ok():
@@ -80,7 +83,7 @@ def run_node(factory, args=None) -> int:
                 if kind not in failures:
                     failures.add(kind)
                     node.get_logger().error(f"callback failed (logged once per kind): {kind}")
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         faulthandler.dump_traceback_later(SHUTDOWN_LIMIT_S, exit=True)

@@ -1,5 +1,6 @@
-"""run_node's shutdown: Ctrl-C and SIGTERM end a node even from a callback that never returns,
-and a teardown that hangs is cut off after SHUTDOWN_LIMIT_S with every thread's stack."""
+"""run_node's shutdown: Ctrl-C and SIGTERM end a node after its current callback; a callback
+that never returns or a teardown that hangs is cut off SHUTDOWN_LIMIT_S after the signal, with
+every thread's stack."""
 
 import os
 import signal
@@ -18,9 +19,11 @@ from eha_msgs_py.node_main import run_node
 class Stuck(Node):
     def __init__(self):
         super().__init__("stuck")
-        if sys.argv[1] == "callback":
-            self.create_timer(0.1, self.forever)
+        self.create_timer(0.1, self.forever if sys.argv[1] == "callback" else self.tick)
         print("started", flush=True)
+
+    def tick(self):
+        self.ticks = getattr(self, "ticks", 0) + 1
 
     def forever(self):
         while True:
@@ -53,12 +56,14 @@ def run_stuck(where: str, sig) -> tuple[int, float, str]:
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["Ctrl-C", "SIGTERM"])
-def test_a_stop_ends_a_callback_that_never_returns(sig):
-    code, took, _ = run_stuck("callback", sig)
-    assert code == 0 and took < 3.0
+def test_a_stop_ends_a_running_node_cleanly(sig):
+    code, took, text = run_stuck("none", sig)
+    assert code == 0 and took < 1.0 and "Traceback" not in text
 
 
-def test_a_hanging_teardown_is_cut_off_with_its_stack():
-    code, took, text = run_stuck("teardown", signal.SIGTERM)
+@pytest.mark.parametrize("where", ["callback", "teardown"])
+def test_a_node_stuck_after_a_stop_is_cut_off_with_its_stack(where):
+    code, took, text = run_stuck(where, signal.SIGTERM)
     assert code == 1 and 1.0 <= took < 5.0
-    assert "Timeout" in text and "in destroy_node" in text  # where it hung
+    stuck_in = "in forever" if where == "callback" else "in destroy_node"
+    assert "Timeout" in text and stuck_in in text  # where it hung
