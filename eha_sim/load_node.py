@@ -77,9 +77,11 @@ class LoadNode(Node):
         """Announce the force for the ticks up to /clock + lookahead (changes and the last)."""
         now = c.stamp_ns(msg.clock)
         self.counts["clock"] += 1
-        if self._announced_ns is not None and now < self._last_clock_ns:
-            self._announced_ns = None  # time went back: a plant restarted; announce anew
-            self.counts["restarts"] += 1
+        if self._announced_ns is not None and now <= self._last_clock_ns:
+            # time went back (a plant restarted), or the plant sends its tick again: it waits,
+            # perhaps for an announcement lost before it matched this node; announce anew
+            self.counts["restarts"] += now < self._last_clock_ns
+            self._announced_ns = None
         self._last_clock_ns = now
         horizon = now + round(self.values["lookahead"] * 1e9)
         j = now if self._announced_ns is None else self._announced_ns + self.period_ns

@@ -17,7 +17,9 @@ from eha_sim.plant_node import PlantNode
 
 def test_a_lost_load_node_stops_lockstep_time_until_one_is_back():
     with ros_context(DOMAIN) as (ctx, ex):
-        diag, probe = DiagnosticsProbe(context=ctx), StateProbe(context=ctx, pressures=False)
+        # positions only: the probe may see the controller's publisher later than the plant does
+        diag = DiagnosticsProbe(context=ctx)
+        probe = StateProbe(context=ctx, pressures=False, voltage=False)
         for n in (diag, probe):
             ex.add_node(n)
         ctrl = start("controller_node", "use_sim_time:=true", "setpoint.kind:=step",
@@ -85,3 +87,23 @@ def test_a_lost_setpoint_source_leaves_the_piston_at_its_last_setpoint():
     assert abs(x[after] - 0.008).max() < 2e-4  # held at the last setpoint, as before
     assert abs(x[t > t[-1] - 1.0] - 0.008).max() < 1e-4  # no drift (stick-slip hunting only)
     assert status[2]["setpoint"] == "topic 0.008"  # the last one from the topic, in force
+
+
+def test_the_load_node_announces_again_when_the_plant_waits():
+    """A plant that waits sends its tick (and /clock) again; the load node then repeats its
+    announcement, so one lost before the two nodes matched cannot stall the run."""
+    from rosgraph_msgs.msg import Clock
+
+    from eha_sim.load_node import LoadNode
+
+    with ros_context() as (ctx, _):
+        load = LoadNode(context=ctx, parameter_overrides=overrides(use_sim_time=True))
+        sent = []
+        load._publish = lambda f, stamp: sent.append(c.stamp_ns(stamp))
+        load._on_clock(Clock(clock=c.to_stamp(1.0)))
+        first = list(sent)
+        load._on_clock(Clock(clock=c.to_stamp(1.0)))  # the same tick again
+        assert sent[len(first):] == first and first[-1] == round(1.05e9)
+        load._on_clock(Clock(clock=c.to_stamp(1.01)))  # time goes on: only what is new
+        assert sent[2 * len(first):] == [round(1.06e9)]
+        assert load.counts["restarts"] == 0
