@@ -24,30 +24,23 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from eha_msgs_py import contract as c
+from eha_msgs_py import node_params as rule
 from eha_msgs_py.diagnostics import ERROR, OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import (
-    check_rules,
-    declare_section,
-    integer,
-    is_bool,
-    number,
-    refuse_changes,
-    strings,
-)
+from eha_msgs_py.node_params import check_rules, declare_section, refuse_changes
 from eha_msgs_py.start_gate import StartGate
 
 from .bag import BagError, bag_index, read_raw
 
 RULES = {
     "bag": (lambda x: isinstance(x, str) and x != "", "a bag folder (-p bag:=path)"),
-    "rate": (number(lambda x: x > 0), "> 0"),
-    "clock": (number(lambda x: 0 <= x <= 1000), "0 to 1000 Hz (0 = no /clock)"),
-    "start_offset": (number(lambda x: x >= 0), ">= 0 s"),
-    "loop": (is_bool, "true or false"),
-    "wait_for_subscribers": (integer(0), "an integer >= 0"),
-    "topics": (strings(), "a list of topic names"),
-    "remap": (strings(), 'a list of "/old:=/new"'),
+    "rate": (rule.number(lambda x: x > 0), "> 0"),
+    "clock": (rule.number(lambda x: 0 <= x <= 1000), "0 to 1000 Hz (0 = no /clock)"),
+    "start_offset": (rule.number(lambda x: x >= 0), ">= 0 s"),
+    "loop": (rule.is_bool, "true or false"),
+    "wait_for_subscribers": (rule.integer(0), "an integer >= 0"),
+    "topics": (rule.strings(), "a list of topic names"),
+    "remap": (rule.strings(), 'a list of "/old:=/new"'),
 }
 END, LOOP = object(), object()  # the end of the bag; the end of one pass of a loop
 READ_AHEAD = 10_000  # messages read ahead of playback (about 2 s of the full contract at 1 kHz)

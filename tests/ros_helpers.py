@@ -33,9 +33,14 @@ def ros_context(domain_id: int | None = None, events: bool = False):
         rclpy.try_shutdown(context=ctx)
 
 
-def spin_until(ex, done, timeout: float) -> None:
-    """Spin until done() or the deadline; assert it was done."""
-    deadline = time.monotonic() + timeout
+def spin_for(ex, seconds: float, done=lambda: False) -> bool:
+    """Spin for `seconds` or until done(); whether done() holds."""
+    deadline = time.monotonic() + seconds
     while not done() and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.05)
-    assert done(), "timed out"
+    return done()
+
+
+def spin_until(ex, done, timeout: float) -> None:
+    """Spin until done() or the deadline; assert it was done."""
+    assert spin_for(ex, timeout, done), "timed out"

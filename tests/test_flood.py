@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from ros_helpers import ros_context
+from ros_helpers import ros_context, spin_for
 from test_nodes_processes import DOMAIN, start, stop
 
 from eha_msgs_py.probe import DiagnosticsProbe
@@ -45,23 +45,18 @@ def test_setpoint_flood_at_10khz():
             probe = DiagnosticsProbe(context=ctx)
             ex.add_node(probe)
 
-            def spin(seconds):
-                end = time.monotonic() + seconds
-                while time.monotonic() < end:
-                    ex.spin_once(timeout_sec=0.05)
-
             deadline = time.monotonic() + 60  # start-up and discovery, then a status of each
             while not {"eha_plant: status", "eha_controller: status"} <= set(probe.status) \
                     and time.monotonic() < deadline:
-                spin(0.2)
-            spin(1.0)
+                spin_for(ex, 0.2)
+            spin_for(ex, 1.0)
             rss0 = rss_mb(ctrl.pid)
             ticks0 = int(probe.status["eha_plant: status"]["ticks"])
             t0 = time.monotonic()
             flooder = subprocess.Popen([sys.executable, "-c", FLOODER], stdout=subprocess.PIPE,
                                        text=True)
             rate = float(flooder.communicate(timeout=60)[0].strip().splitlines()[-1])
-            spin(1.2)
+            spin_for(ex, 1.2)
             elapsed = time.monotonic() - t0
             st = probe.status["eha_plant: status"]
             ctrl_st = probe.status["eha_controller: status"]

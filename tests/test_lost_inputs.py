@@ -3,9 +3,8 @@ load profile still lands on its tick); a setpoint source that goes away leaves t
 held at the last setpoint."""
 
 import signal
-import time
 
-from ros_helpers import overrides, ros_context, spin_until
+from ros_helpers import overrides, ros_context, spin_for, spin_until
 from std_msgs.msg import Float64
 from test_nodes_processes import DOMAIN, output, start, stop
 
@@ -29,19 +28,19 @@ def test_a_lost_load_node_stops_lockstep_time_until_one_is_back():
                       "stop_time:=4.0")
         procs = [ctrl, load, plant]
         try:
-            reached = spin(ex, 60, lambda: bool(probe.samples) and max(probe.samples) >= 1e9)
+            reached = spin_for(ex, 60, lambda: bool(probe.samples) and max(probe.samples) >= 1e9)
             assert reached, [output(p) for p in procs]
             load.send_signal(signal.SIGKILL)  # mid-run, before its 10 kN step at 2.5 s
             assert load.wait(timeout=10) == -signal.SIGKILL
-            spin(ex, 2.5)
+            spin_for(ex, 2.5)
             held = diag.status["eha_plant: status"]["sim_time_s"]  # the plant's own time
-            spin(ex, 1.5)  # one more status
+            spin_for(ex, 1.5)  # one more status
             st = diag.status["eha_plant: status"]
             assert st["sim_time_s"] == held and float(held) < 1.2  # time stands, within lookahead
             assert st["level"] == "ERROR" and c.EXTERNAL_FORCE in st["message"], st
             load = start("load_node", "use_sim_time:=true")  # a load node again
             procs[1] = load
-            assert spin(ex, 60, lambda: probe.complete(round(4.0e9))), [output(p) for p in procs]
+            assert spin_for(ex, 60, lambda: probe.complete(round(4.0e9))), [output(p) for p in procs]
             tr = probe.trajectory()
         finally:
             codes = stop(*procs)
@@ -51,14 +50,6 @@ def test_a_lost_load_node_stops_lockstep_time_until_one_is_back():
     assert abs(x[(t > 1.5) & (t < 2.5)] - 0.01).max() < 2e-4  # held the step through the gap
     assert 0.01 - x[t >= 2.5].min() > 1e-3  # and the new load node's step landed (the sag)
     assert 0.01 - x[(t >= 2.4) & (t < 2.5)].min() < 2e-4  # not before 2.5 s
-
-
-def spin(ex, seconds, done=lambda: False) -> bool:
-    """Spin for `seconds` or until done(); whether done() holds."""
-    end = time.monotonic() + seconds
-    while not done() and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.05)
-    return done()
 
 
 def test_a_lost_setpoint_source_leaves_the_piston_at_its_last_setpoint():

@@ -4,7 +4,7 @@ goes on to the setpoint once a controller is started again."""
 import signal
 import time
 
-from ros_helpers import ros_context
+from ros_helpers import ros_context, spin_for
 from test_nodes_processes import DOMAIN, output, start, stop
 
 from eha_msgs_py import contract as c
@@ -23,25 +23,20 @@ def test_realtime_plant_survives_a_killed_controller():
                                       lambda m: x.append((m.position[0], m.velocity[1])), c.QOS)
             ex.add_node(probe)
 
-            def spin(seconds):
-                end = time.monotonic() + seconds
-                while time.monotonic() < end:
-                    ex.spin_once(timeout_sec=0.05)
-
             def status():
                 return probe.status.get("eha_plant: status", {})
 
             deadline = time.monotonic() + 30
             while not (x and abs(x[-1][0] - 0.005) < 1e-4) and time.monotonic() < deadline:
-                spin(0.2)
+                spin_for(ex, 0.2)
             assert abs(x[-1][0] - 0.005) < 1e-4, "the first controller did not reach the setpoint"
             # a healthy plant first (the watchdog trips while the controller is discovered)
             while status().get("watchdog") != "ok" and time.monotonic() < deadline:
-                spin(0.2)
+                spin_for(ex, 0.2)
             assert status()["level"] != "ERROR", (status(), output(plant), output(ctrl))
             ctrl.send_signal(signal.SIGKILL)
             ctrl.wait(timeout=10)
-            spin(2.5)  # > command_timeout + a diagnostics period
+            spin_for(ex, 2.5)  # > command_timeout + a diagnostics period
             st = status()
             assert st["level"] == "ERROR" and st["watchdog"] == "active", st
             assert abs(x[-1][1]) < 1.0  # motor braked to a stop (rad/s)
@@ -49,8 +44,8 @@ def test_realtime_plant_survives_a_killed_controller():
             ctrl = start("controller_node", *ctrl_args)
             deadline = time.monotonic() + 20  # start-up and discovery of the new process
             while status()["watchdog"] == "active" and time.monotonic() < deadline:
-                spin(0.2)
-            spin(1.5)
+                spin_for(ex, 0.2)
+            spin_for(ex, 1.5)
             st = status()
             assert st["watchdog"] == "ok" and st["level"] != "ERROR", st
             assert abs(x[-1][0] - 0.005) < 1e-4  # at the setpoint again
