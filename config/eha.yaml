@@ -108,9 +108,9 @@ eha_bag_player:
   ros__parameters:
     bag: ""                          # bag folder to play
     rate: 1.0                        # timing scale on the wall clock (ignored with use_sim_time)
-    clock: 0.0                       # Hz: publish /clock from the bag's time (0 = off), like --clock
+    clock: 0.0                       # Hz (wall): publish /clock from the bag's time (0 = off), like --clock
     topics: []                       # topics to play; [] = all
     remap: []                        # ["/old:=/new", ...]
     start_offset: 0.0                # s of the bag to skip
-    loop: false
+    loop: false                      # ignored with use_sim_time
     wait_for_subscribers: 0          # start playing once each played topic has this many subscribers

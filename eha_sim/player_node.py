@@ -2,14 +2,15 @@
 
 Like `ros2 bag play`: `rate` scales the timing, `clock` > 0 publishes /clock from the bag's
 time at that frequency (Hz), `topics` selects (empty: all), `remap` renames (`old:=new`),
-`start_offset` skips the first seconds, `loop` starts again at the end. Messages are
+`start_offset` skips the first seconds, `loop` starts again at the end. As in rosbag2 the
+/clock frequency is of wall time (at rate 2, /clock at 50 Hz steps 40 ms of bag time). Messages are
 published as they are stored (serialized), stamps untouched, streamed from disk (memory stays
 flat however long the bag).
 
 Timing follows the node's clock: on the wall clock by default; with use_sim_time it follows
 the /clock of a running lockstep plant, so a recorded setpoint stream lands on the ticks it
-was recorded at (to the plant's /clock period). When the bag is played out (and loop is off)
-`finished` turns true and the node logs it.
+was recorded at (to the plant's /clock period); rate and loop do not apply then. When the
+bag is played out (and loop is off) `finished` turns true and the node logs it.
 """
 
 from __future__ import annotations
@@ -86,6 +87,9 @@ class PlayerNode(Node):
             if name not in self._pubs:
                 self._pubs[name] = self.create_publisher(message_class(topics[topic][0]), name, c.QOS)
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        if self.sim_time and (self.rate != 1.0 or self.loop):
+            self.get_logger().warning("use_sim_time: the plant's /clock sets the pace, rate and "
+                                      "loop are ignored (the bag is played once)")
         self._clock_pub = self.create_publisher(Clock, c.CLOCK, c.QOS) if v["clock"] else None
         self._next = None  # the next message to publish, read ahead of its time
         self._at = 0  # bag time of the last message published (ns after the start)

@@ -2,8 +2,10 @@
 
 Subscribes to the chosen topics (default: every topic of the contract) and writes the
 serialized messages as they arrive, without deserializing them. A message's timestamp is its
-header stamp (or, for /clock, its time): in lockstep that is the simulated tick; unstamped
-messages get the node's clock (simulated with use_sim_time). Ctrl-C or SIGTERM closes the bag.
+header stamp (or, for /clock, its time): in lockstep that is the simulated tick. Unstamped
+messages (Float64) get their time of arrival on the node's clock, as `ros2 bag record` files
+every message: with use_sim_time the last /clock, which the plant sends every clock_divider
+ticks. Ctrl-C or SIGTERM closes the bag.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from eha_msgs_py.node_params import check_rules, declare_section, is_bool, refus
 from .bag import STAMPED, STORAGES, BagWriter, stamp_ns
 
 SYNC_PERIOD_S = 1.0
+# A plant state stamped this far behind the wall clock carries simulated time
+SIM_TIME_GAP_NS = 3600 * 10**9
 RULES = {
     "output": (lambda x: isinstance(x, str), "a folder name (\"\" = eha_<date>_<time>)"),
     "storage": (lambda x: x in STORAGES, f"one of {sorted(STORAGES)}"),
@@ -53,6 +57,8 @@ class RecorderNode(Node):
             self.create_subscription(cls, topic, lambda data, t=topic, s=stamped: self._on(t, s, data),
                                      c.QOS_KEEP, raw=True)
         self.failed, self.lost = "", 0  # why recording stopped; messages not written
+        # on the wall clock: not yet checked that the plant's stamps are wall-clock times too
+        self._check_clock = not self.get_parameter("use_sim_time").value
         publish_status(self, self.status)
         self.create_timer(SYNC_PERIOD_S, self._sync, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         refuse_changes(self)
@@ -62,11 +68,22 @@ class RecorderNode(Node):
             self.lost += 1
             return
         t_ns = stamp_ns(data) if stamped else self.get_clock().now().nanoseconds
+        if self._check_clock and topic == c.JOINT_STATES:
+            self._check_stamp(t_ns)
         try:
             self.writer.write(topic, t_ns, data)
         except OSError as exc:
             self.lost += 1
             self._fail(exc)
+
+    def _check_stamp(self, t_ns: int) -> None:
+        """Warn once if the plant's stamps are simulated time while this node is not."""
+        self._check_clock = False
+        if self.get_clock().now().nanoseconds - t_ns > SIM_TIME_GAP_NS:
+            self.get_logger().warning(
+                "the plant's stamps are simulated time but this recorder runs on the wall clock: "
+                "unstamped topics (motor current, position commands) get wall-clock times; start "
+                "it with use_sim_time:=true")
 
     def _fail(self, exc: OSError) -> None:
         """A write failed (a full disk, a file size limit, a vanished drive): stop recording

@@ -39,19 +39,24 @@ def test_both_storages_round_trip(tmp_path, storage):
     assert stamp_ns(next(read_raw(tmp_path / "b"))[3]) == 0
 
 
-def test_memory_stays_flat_over_a_long_recording(tmp_path):
-    """300 000 messages (~40 MB, a 1 kHz contract for minutes) with a few MB of memory."""
-    w = BagWriter(tmp_path / "long")
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_memory_stays_flat_over_a_long_recording(tmp_path, storage):
+    """300 000 messages (~40 MB, a 1 kHz contract for minutes): memory grows while the first
+    chunks and caches fill, then not with what is written."""
+    w = BagWriter(tmp_path / "long", storage)
     w.add_topic("/eha/joint_states", "sensor_msgs/msg/JointState")
     payload = bytes(120)
-    before = rss_kb()
+    rss = {}
     for k in range(300_000):
+        if k in (0, 100_000):
+            rss[k] = rss_kb()
         w.write("/eha/joint_states", k * 10**6, payload)
-    grown_kb = rss_kb() - before
+    rss["end"] = rss_kb()
     w.close()
-    size = sum(f.stat().st_size for f in (tmp_path / "long").iterdir())
+    size = sum(f.stat().st_size for f in (tmp_path / "long").rglob("*") if f.is_file())
     assert size > 300_000 * 120
-    assert grown_kb < 20_000  # far below the 40 MB written: chunks go to disk as they fill
+    assert rss["end"] - rss[0] < 20_000, rss  # far below the 40 MB written
+    assert rss["end"] - rss[100_000] < 4_000, rss  # the last 200 000 (~27 MB): nothing kept
 
 
 def test_a_bag_is_never_overwritten_and_bad_input_is_explained(tmp_path):

@@ -4,6 +4,7 @@ and plant reproduces the recorded run."""
 
 import gc
 import struct
+import time
 
 import numpy as np
 import pytest
@@ -47,6 +48,7 @@ def test_replayed_states_give_the_recorded_commands_back(frozen_heap):
         spin_until(ex, lambda: player.finished, 60)
         spin_until(ex, lambda: len([s for s in probe.samples.values() if "voltage" in s]) >= 5001, 10)
     answers = {t: s["voltage"] for t, s in probe.samples.items() if "voltage" in s}
+    assert player.published == player.bag_messages == 5001  # the states only, not the commands
     assert len(answers) == len(recorded) == 5001
     assert sorted(answers) == sorted(recorded)
     assert all(answers[t] == recorded[t] for t in recorded)  # bit for bit
@@ -113,8 +115,9 @@ def rclpy_node(ctx):
     return Node("operator", context=ctx, parameter_overrides=overrides(use_sim_time=True))
 
 
-def test_player_options_remap_offset_clock_and_loop(tmp_path):
-    """Remapping, start offset, /clock from the bag's time and loop, on a 1 s bag at 100 Hz."""
+def test_player_options_remap_offset_clock_rate_and_loop(tmp_path):
+    """Remapping, start offset, /clock from the bag's time, rate and loop, on a 1 s bag at
+    100 Hz played at twice its speed."""
     from eha_sim.bag import BagWriter
 
     bag = tmp_path / "cmds"
@@ -128,8 +131,13 @@ def test_player_options_remap_offset_clock_and_loop(tmp_path):
         from rosgraph_msgs.msg import Clock
 
         sink = Node("sink", context=ctx)
-        got, clocks = [], []
-        sink.create_subscription(Float64, "/other/cmd", lambda m: got.append(m.data), c.QOS)
+        got, arrived, clocks = [], [], []
+
+        def on_cmd(m):
+            got.append(m.data)
+            arrived.append(time.monotonic())
+
+        sink.create_subscription(Float64, "/other/cmd", on_cmd, c.QOS)
         sink.create_subscription(Clock, c.CLOCK, lambda m: clocks.append(c.stamp_ns(m.clock)), c.QOS)
         ex.add_node(sink)
         player = PlayerNode(context=ctx, parameter_overrides=overrides(
@@ -140,7 +148,15 @@ def test_player_options_remap_offset_clock_and_loop(tmp_path):
         spin_until(ex, lambda: len(got) >= 120, 30)  # past the end: it looped
     assert got[:50] == [float(k) for k in range(50, 100)]  # the first 0.5 s skipped
     assert got[50:70] == [float(k) for k in range(50, 70)]  # and again from the offset
+    # 49 intervals of 10 ms of bag time at rate 2: 0.245 s of wall time (1 ms timer)
+    assert 0.22 < arrived[49] - arrived[0] < 0.30, arrived[49] - arrived[0]
+    # /clock: the bag's time from the offset on, at 50 Hz of wall time as `ros2 bag play
+    # --clock 50` (at rate 2: every 40 ms of bag time)
     assert clocks and min(clocks) >= 5_500_000_000 and max(clocks) < 6_000_000_000 + 10**8
+    first_pass = clocks[:next((i for i in range(1, len(clocks)) if clocks[i] < clocks[i - 1]),
+                              len(clocks))]
+    steps = np.diff(first_pass)
+    assert len(steps) >= 8 and (steps > 0).all() and 30e6 < np.median(steps) < 50e6, steps
 
 
 def test_the_player_command_with_the_params_file_plays_a_bag(tmp_path):
@@ -177,8 +193,6 @@ def test_the_player_command_with_the_params_file_plays_a_bag(tmp_path):
 def test_the_player_streams_a_long_bag_with_flat_memory(tmp_path):
     """300 000 messages (~40 MB): the player reads them from disk as it plays, READ_AHEAD at
     a time, instead of loading the bag."""
-    import time
-
     from test_bag import rss_kb
 
     from eha_sim.bag import BagWriter

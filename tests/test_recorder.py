@@ -1,5 +1,6 @@
 """bag_recorder: the full contract at 1 kHz over the paper's scenario, nothing lost, a bag
-that ros2 bag and an independent MCAP reader accept, closed cleanly on SIGTERM."""
+with the metadata ros2 bag reads that an independent MCAP reader accepts, closed cleanly on
+SIGTERM and Ctrl-C, in MCAP and sqlite3."""
 
 import resource
 import signal
@@ -7,6 +8,7 @@ import time
 
 import pytest
 import yaml
+from test_bag_metadata import check_metadata
 from test_nodes_processes import output, start, stop
 
 from eha_sim.bag import BagError, read_messages
@@ -62,7 +64,7 @@ def test_nothing_lost_at_1khz(recording):
     assert every_10th <= clock and len(clock - every_10th) <= 5  # + a tick sent again
     assert TICKS // 10 + 1 <= counts["/clock"] <= TICKS // 10 + 6  # + ticks sent again
     assert counts["/eha/external_force"] >= DURATION / 0.05  # announced every /clock
-    assert meta["storage_identifier"] == "mcap" and meta["version"] == 9
+    check_metadata(recording, "mcap")  # what ros2 bag info reads
 
 
 def test_timestamps_are_the_simulated_ticks(recording):
@@ -72,6 +74,14 @@ def test_timestamps_are_the_simulated_ticks(recording):
     x = {t: m.position[0] for _, t, m in read_messages(recording, ["/eha/joint_states"])}
     assert abs(x[2_400_000_000] - 0.01) < 2e-4
     assert min(v for t, v in x.items() if t >= 2_500_000_000) < 0.0095
+    # The unstamped current is filed under its time of arrival on the recorder's simulated
+    # clock (the last /clock, every 10th tick), as ros2 bag records: simulated time, near its tick
+    current = sorted(t for _, t, _ in read_messages(recording, ["/eha/motor_current"]))
+    ticks = sorted(stamps)
+    assert len(current) == len(ticks)
+    off = [a - b for a, b in zip(ticks, current, strict=True)]
+    assert max(map(abs, off)) <= 50_000_000, (min(off), max(off))
+    assert sum(t % 10_000_000 == 0 for t in current) >= 0.95 * len(current)  # on the /clock grid
 
 
 def test_an_independent_mcap_reader_reads_it(recording):
@@ -93,10 +103,12 @@ def test_an_independent_mcap_reader_reads_it(recording):
     assert list(last.name) == ["piston", "motor"] and abs(last.position[0] - 0.01) < 2e-4
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "Ctrl-C"])
-def test_a_stop_mid_run_leaves_a_readable_bag(tmp_path, sig):
+@pytest.mark.parametrize("sig, storage", [(signal.SIGTERM, "mcap"), (signal.SIGINT, "mcap"),
+                                          (signal.SIGTERM, "sqlite3")],
+                         ids=["SIGTERM", "Ctrl-C", "SIGTERM-sqlite3"])
+def test_a_stop_mid_run_leaves_a_readable_bag(tmp_path, sig, storage):
     out = tmp_path / "cut"
-    rec = start("bag_recorder", f"output:={out}", "use_sim_time:=true",
+    rec = start("bag_recorder", f"output:={out}", "use_sim_time:=true", f"storage:={storage}",
                 "topics:=['/eha/joint_states']")
     nodes = [start("controller_node", "use_sim_time:=true"),
              start("plant_node", "wait_for_load:=false", "start_subscribers:=2",
@@ -106,6 +118,7 @@ def test_a_stop_mid_run_leaves_a_readable_bag(tmp_path, sig):
         assert stop(rec, sig=sig) == [0], output(rec)
     finally:
         stop(rec, *nodes)
+    check_metadata(out, storage)
     stamps = sorted({t for _, t, _ in read_messages(out)})  # a tick sent again counts once
     assert len(stamps) > 500
     assert stamps == [k * 1_000_000 for k in range(len(stamps))]  # a gap-free prefix
