@@ -22,6 +22,8 @@
   <!-- rosbags (bag files without rosbag2) is on PyPI only: pip install rosbags -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- the independent bag reader of the tests is on PyPI only: pip install mcap mcap-ros2-support -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -33,7 +33,7 @@ def record_run(out, sig, rec_preexec=None) -> tuple[int, str]:
         while "stop_time" not in plant_log.read_text() and time.monotonic() < deadline:
             assert nodes[-1].poll() is None, plant_log.read_text()
             time.sleep(0.2)
-        time.sleep(1.0)  # the last tick's messages reach the recorder
+        time.sleep(1.5)  # the last tick's messages and a status after them reach the recorder
     finally:
         rec_code = stop(rec, sig=sig)[0]
         stop(*nodes)
@@ -65,6 +65,14 @@ def test_nothing_lost_at_1khz(recording):
     assert TICKS // 10 + 1 <= counts["/clock"] <= TICKS // 10 + 6  # + ticks sent again
     assert counts["/eha/external_force"] >= DURATION / 0.05  # announced every /clock
     check_metadata(recording, "mcap")  # what ros2 bag info reads
+    # recorded versus published, by the publishers' own counts (their last status in the bag)
+    last = {}
+    for _, _, msg in read_messages(recording, ["/diagnostics"]):
+        for st in msg.status:
+            last[st.name] = {kv.key: kv.value for kv in st.values}
+    assert int(last["eha_load: status"]["published_count"]) == counts["/eha/external_force"]
+    ctrl = last["eha_controller: status"]  # an answer per state, and again per repeated state
+    assert int(ctrl["states_count"]) + int(ctrl["repeated_count"]) == counts["/eha/voltage_command"]
 
 
 def test_timestamps_are_the_simulated_ticks(recording):

@@ -32,13 +32,13 @@ def test_scenario_reproduces_its_reference_bag(name):
         assert np.array_equal(bag["force"], now["force"])
 
 
-@pytest.mark.parametrize("name", sorted(SPECS))
-def test_reference_bag_reads_with_the_mcap_library(name):
+@pytest.mark.parametrize("name, run", [(n, r) for n in sorted(SPECS) for r in SPECS[n]["runs"]])
+def test_reference_bag_reads_with_the_mcap_library(name, run):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
     spec = SPECS[name]
-    prefix = "" if len(spec["runs"]) == 1 else f"/{spec['runs'][0]}"
+    prefix = "" if len(spec["runs"]) == 1 else f"/{run}"
     ticks = round(SCENARIOS[spec["scenario"]].duration * 1000) + 1
     files = list((bags_dir() / name).glob("*.mcap"))
     assert len(files) == 1
@@ -57,6 +57,10 @@ def test_reference_bag_reads_with_the_mcap_library(name):
         assert ticks <= counts[f"{prefix}/eha/chamber2_pressure"] <= ticks + 5
         p1 = [d.fluid_pressure for _, _, _, d in
               reader.iter_decoded_messages(topics=[f"{prefix}/eha/chamber1_pressure"])]
+        p2 = [d.fluid_pressure for _, _, _, d in
+              reader.iter_decoded_messages(topics=[f"{prefix}/eha/chamber2_pressure"])]
     assert ticks <= len(p1) <= ticks + 5 and p1[0] == pytest.approx(1.0e6)
     if name == "refeeding":
         assert max(p1) > 10e6  # the load step is in the bag
+        # the linear model's low side goes below 0 Pa absolute, the refeeding circuit's does not
+        assert (min(p2) < 0) == (run == "linear")

@@ -1,9 +1,11 @@
 """`eha report`: the paper's figures as PNG files from bags; a broken bag is a clear error."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+from eha_sim import report
 from eha_sim.report import make_figures
 
 EHA = str(Path(sys.executable).with_name("eha"))
@@ -20,6 +22,26 @@ def test_figures_from_the_reference_bags(tmp_path):
     for f in files:
         data = f.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, f
+
+
+def test_every_axis_has_a_unit_and_every_plot_a_legend(tmp_path, monkeypatch):
+    seen = {}
+    save = report._save
+
+    def inspect(fig, path):
+        seen[path.name] = [(ax.get_xlabel(), ax.get_ylabel(), ax.get_legend()) for ax in fig.axes]
+        return save(fig, path)
+
+    monkeypatch.setattr(report, "_save", inspect)
+    make_figures(tmp_path)
+    assert len(seen) == 9
+    unit = re.compile(r"\((s|mm|um|mm/s|MPa, absolute)\)$")
+    for name, axes in seen.items():
+        assert len(axes) == (2 if name.startswith("fig19") or name.startswith("fig20") else 1) * (
+            2 if "side_by_side" in name else 1), name
+        for xlabel, ylabel, legend in axes:
+            assert unit.search(xlabel) and unit.search(ylabel), (name, xlabel, ylabel)
+            assert legend is not None and legend.get_texts(), name
 
 
 def test_a_broken_bag_is_a_clear_error(tmp_path):

@@ -1,0 +1,37 @@
+"""The main job as `make demo` runs it: every scenario over ROS with the nodes as processes,
+recorded by bag_recorder, then the paper's figures drawn from those recordings."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from matplotlib.image import imread
+
+from eha_sim.report import make_figures
+
+EHA = str(Path(sys.executable).with_name("eha"))
+
+
+def test_the_scenarios_over_ros_recorded_and_plotted(tmp_path):
+    bags, figures = tmp_path / "bags", tmp_path / "figures"
+    run = subprocess.run([EHA, "ros", "all", "--record", str(bags)], capture_output=True,
+                         text=True, timeout=600)
+    assert run.returncode == 0, run.stdout + run.stderr
+    claims = re.findall(r"paper: .*: (holds|DOES NOT HOLD)", run.stdout)
+    assert claims == ["holds"] * 8, run.stdout
+    runs = re.findall(r"(\d+) of (\d+) ticks received.*max \|x_ros - x_headless\| = (\S+) m",
+                      run.stdout)
+    assert len(runs) == 7 and all(got == want and float(d) == 0.0 for got, want, d in runs), runs
+    assert len([p for p in bags.iterdir() if (p / "metadata.yaml").exists()]) == 7
+
+    report = subprocess.run([EHA, "report", "--bags", str(bags), "--out", str(figures)],
+                            capture_output=True, text=True, timeout=300)
+    assert report.returncode == 0, report.stderr
+    made = [Path(line) for line in report.stdout.split()]
+    assert len(made) == 9 and all(p.parent == figures for p in made)
+    # the recorded runs are the reference runs: the same figures, pixel for pixel
+    reference = {p.name: p for p in make_figures(tmp_path / "reference")}
+    for p in made:
+        assert np.array_equal(imread(p), imread(reference[p.name])), p.name
