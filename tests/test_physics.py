@@ -116,6 +116,31 @@ def test_conservation_of_oil_in_the_closed_circuit(params):
     assert open_seen > 10  # the check valves were exercised (the relief valves above 28 MPa)
 
 
+def test_oil_is_conserved_over_a_run(params):
+    """Along an integrated step and 10 kN load (refeeding circuit at work, check valves opening
+    and closing), sum_i int V_i(x)/B dP_i + V_acc, the oil the chambers and the accumulator
+    hold, stays what it was: the circuit and the integrator lose no oil."""
+    from eha_controller.pid import PositionController
+    from eha_sim.scenarios import controller_config
+
+    plant, ctrl = EhaPlant(params), PositionController(controller_config({}))
+    a, b, dt = params.piston_area, params.bulk_modulus, 1e-4
+    prev, held, exchanged, u = plant.state, 0.0, 0.0, 0.0
+    for k in range(35_000):  # 3.5 s in 0.1 ms steps, the controller at 1 kHz
+        if k % 10 == 0:
+            u = ctrl.update(0.01, prev.position, prev.velocity, 1e-3)
+        plant.step(dt, u, 1e4 if k * dt >= 2.5 else 0.0)
+        s = plant.state
+        v1 = params.chamber1_volume + a * 0.5 * (s.position + prev.position)
+        v2 = params.chamber2_volume - a * 0.5 * (s.position + prev.position)
+        d_acc = s.acc_oil_volume - prev.acc_oil_volume
+        held += v1 / b * (s.p1 - prev.p1) + v2 / b * (s.p2 - prev.p2) + d_acc
+        exchanged += abs(d_acc)
+        prev = s
+    assert exchanged > 1e-6  # m^3: the accumulator did trade oil with the chambers
+    assert abs(held) < 1e-5 * exchanged
+
+
 def test_friction_curves_at_known_points(params):
     """Eqs. (9)-(10) at known velocities, and the stick law of eq. (9)."""
     fc, fs, kv, alpha, beta = (params.coulomb_friction, params.static_friction,

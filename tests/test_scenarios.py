@@ -1,9 +1,19 @@
 """The paper's results, asserted with numbers on the scenarios of config/scenarios.yaml."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from eha_sim.scenarios import claims, evaluate, load_scenarios, run_scenario
+from eha_sim.scenarios import (
+    claims,
+    evaluate,
+    load_scenarios,
+    low_velocity_metrics,
+    pressure_metrics,
+    run_scenario,
+    tracking_metrics,
+)
 
 SCENARIOS = load_scenarios()
 
@@ -41,6 +51,21 @@ def test_refeeding_versus_linear_figs15_16(results):
     assert lin["max_p1_pa"] > 5e6
 
 
+def test_the_ripple_claim_depends_on_its_window(results):
+    """What the README says of the ripple window: the claim holds from 20 ms after the step
+    (the ring), not over the first swing, and not after 0.1 s (the check valves' steps)."""
+    s = SCENARIOS["refeeding"]
+    tr, _ = results["refeeding"]
+
+    def ripple(window):
+        w = dataclasses.replace(s, metrics={**s.metrics, "ripple_window": window})
+        return {r: pressure_metrics(w, tr[r])["ripple_pa"] for r in tr}
+
+    first_swing, later = ripple([2.505, 2.6]), ripple([2.6, 3.5])
+    assert first_swing["with_refeeding"] > 0.9 * first_swing["linear"]
+    assert later["with_refeeding"] > 5 * later["linear"]
+
+
 def test_low_velocity_oscillation_fig17(results):
     s = SCENARIOS["low_velocity"]
     v_ramp = s.metrics["ramp_speed"]
@@ -62,6 +87,33 @@ def test_gain_variable_pid_figs19_20(results):
     trs, _ = results["friction_compensation"]
     assert trs["gain_variable"]["kv"].max() > 5.0      # K_v rose at standstill
     assert np.all(trs["fixed"]["kv"] == 1.0)
+
+
+def test_stribeck_with_sign_oscillates_too():
+    """Eq. (9), the sign form of the Stribeck curve, on the Fig. 17 ramp."""
+    s = SCENARIOS["low_velocity"]
+    v_ramp = s.metrics["ramp_speed"]
+    sign = dataclasses.replace(s, plant={"friction_model": "stribeck_sign"}, runs=s.runs[:1])
+    m = low_velocity_metrics(sign, run_scenario(sign)["stribeck"])
+    assert m["peak_velocity_mps"] > 50 * v_ramp and m["slip_events"] >= 3
+    assert m["mean_velocity_mps"] == pytest.approx(v_ramp, rel=0.5)
+
+
+def test_the_tuning_choices_of_the_ramp_scenarios(results):
+    """What the README says of the gains: with the stiff step-and-load PID the fixed loop
+    already tracks the ramp well and eq. (11) on top of it makes it worse, hence the moderate
+    base PI; scaling the integral as well as P changes little."""
+    f = SCENARIOS["friction_compensation"]
+
+    def rms(**controller):
+        g = dataclasses.replace(f, controller=controller)
+        return {r: tracking_metrics(g, t)["rms_error_m"] for r, t in run_scenario(g).items()}
+
+    stiff = rms()  # the gains of config/eha.yaml
+    assert stiff["fixed"] < 20e-6 and stiff["gain_variable"] > 3 * stiff["fixed"]
+    p = results["friction_compensation"][1]["gain_variable"]["rms_error_m"]
+    pi = rms(**f.controller, scaled_terms="pi")["gain_variable"]
+    assert abs(pi - p) < 0.1 * p
 
 
 def test_every_claim_holds(results):
