@@ -85,7 +85,7 @@ eha_controller:
     # Gain-variable PID, eq. (11): K_v = 1 + gain_k1 exp(-gain_t |xdot|) multiplies the
     # proportional term only (scaled_terms: p). Near standstill the larger P gain builds the
     # breakaway force from a smaller position error; at speed K_v -> 1 so the loop keeps the
-    # stability margins of the base gains. Scaling I or D as well gave no further gain.
+    # stability margins of the base gains. Scaling I as well gave no real gain (README).
     gain_k1: 9.0                     # -, K_v = 10 at standstill
     gain_t: 1000.0                   # s/m, K_v - 1 halves at 0.7 mm/s
     scaled_terms: p
