@@ -1,10 +1,13 @@
 """Soak run (`eha soak`, `make soak`): the real-time loop across processes for a bounded time
-with random setpoints, random loads, bad messages and a controller killed and restarted.
+with random setpoints, random loads, bad messages and a controller killed and restarted,
+recorded all along by a bag_recorder process.
 
 Prints name=value lines: soak_ticks, soak_rejected_inputs, soak_clamped_inputs,
 soak_faults_injected, soak_faults_survived (the plant alive and driven again by the restarted
 controller within RECOVER_S), soak_nonfinite_states (must be 0), soak_rss_start_mb and
-soak_rss_end_mb (of the plant process), soak_recovery_max_s (process start to commands back).
+soak_rss_end_mb (of the plant process), soak_recovery_max_s (process start to commands back),
+and of the recording: soak_recorded_messages, soak_recording_lost (must be 0), soak_bag_mb,
+soak_recorder_rss_start_mb and soak_recorder_rss_end_mb (memory flat over a long recording).
 """
 
 from __future__ import annotations
@@ -48,9 +51,11 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
     out = {"soak_ticks": 0, "soak_rejected_inputs": 0, "soak_clamped_inputs": 0,
            "soak_faults_injected": 0, "soak_faults_survived": 0, "soak_nonfinite_states": 0}
     with tempfile.TemporaryDirectory(prefix="eha_soak_") as tmp:
-        path = Path(tmp) / "params.yaml"
+        path, bag = Path(tmp) / "params.yaml", Path(tmp) / "soak_bag"
+        doc["eha_bag_recorder"] = {"ros__parameters": {"output": str(bag)}}  # the whole contract
         path.write_text(yaml.safe_dump(doc))
-        plant, ctrl = start_nodes(path, env, Path(tmp), names=("plant_node", "controller_node"))[::-1]
+        rec, ctrl, plant = start_nodes(path, env, Path(tmp),
+                                       names=("bag_recorder", "controller_node", "plant_node"))
         ctx = Context()
         rclpy.init(context=ctx)
         ex = make_executor(ctx)
@@ -76,7 +81,7 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
 
         try:
             spin(5.0)  # start-up
-            rss_start = _rss_mb(plant.pid)
+            rss_start, rec_rss_start = _rss_mb(plant.pid), _rss_mb(rec.pid)
             t_end = time.monotonic() + duration
             next_kill = time.monotonic() + KILL_EVERY_S
             recoveries: list[float] = []
@@ -115,9 +120,18 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
             out["soak_rss_end_mb"] = round(_rss_mb(plant.pid), 1)
             out["soak_plant_alive"] = int(plant.poll() is None)
             out["soak_recovery_max_s"] = round(max(recoveries, default=0.0), 1)
+            rec_st = status("eha_bag_recorder: status")
+            out["soak_recording_lost"] = int(rec_st.get("lost_count", -1))
+            out["soak_recorder_rss_start_mb"] = round(rec_rss_start, 1)
+            out["soak_recorder_rss_end_mb"] = round(_rss_mb(rec.pid), 1)
         finally:
-            stop_nodes([ctrl, plant])
+            stop_nodes([rec, ctrl, plant])
             ex.shutdown()
             probe.destroy_node()
             rclpy.try_shutdown(context=ctx)
+        meta = bag / "metadata.yaml"  # written by the recorder as it closes the bag on its stop
+        if meta.exists():
+            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+            out["soak_recorded_messages"] = info["message_count"]
+            out["soak_bag_mb"] = round(sum(f.stat().st_size for f in bag.iterdir()) / 2**20, 1)
     return out
