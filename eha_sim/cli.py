@@ -132,10 +132,7 @@ def cmd_soak(args: argparse.Namespace) -> int:
     out = run_soak(args.seconds)
     for key, value in out.items():
         print(f"{key}={value}", flush=True)
-    ok = (out["soak_nonfinite_states"] == 0 and out["soak_plant_alive"]
-          and out["soak_faults_survived"] == out["soak_faults_injected"]
-          and out["soak_recording_lost"] == 0 and out.get("soak_recorded_messages", 0) > 0)
-    return 0 if ok else 1
+    return 0 if out["passed"] else 1
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

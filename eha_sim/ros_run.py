@@ -33,6 +33,17 @@ RECORDED = ["/eha/joint_states", "/eha/chamber1_pressure", "/eha/chamber2_pressu
             "/eha/external_force"]
 
 
+def rss_mb(pid: int | str = "self") -> float:
+    """Resident memory (MB) of a process now (not its peak); NaN once it is gone."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except FileNotFoundError:
+        pass
+    return float("nan")
+
+
 def node_env() -> dict:
     """The environment of a node process: DDS on this host, the ament prefix set."""
     env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}

@@ -1,19 +1,11 @@
 """Bags written with rosbags: both storages, streamed to disk, refused overwrite, clear errors."""
 
 import struct
-from pathlib import Path
 
 import pytest
 
 from eha_sim.bag import BagError, BagWriter, read_messages, read_raw, stamp_ns
-
-
-def rss_kb() -> int:
-    """Resident memory of this process now (not the lifetime peak)."""
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1])
-    raise RuntimeError("no VmRSS")
+from eha_sim.ros_run import rss_mb
 
 
 def clock_cdr(ns: int) -> bytes:
@@ -49,14 +41,14 @@ def test_memory_stays_flat_over_a_long_recording(tmp_path, storage):
     rss = {}
     for k in range(300_000):
         if k in (0, 100_000):
-            rss[k] = rss_kb()
+            rss[k] = rss_mb()
         w.write("/eha/joint_states", k * 10**6, payload)
-    rss["end"] = rss_kb()
+    rss["end"] = rss_mb()
     w.close()
     size = sum(f.stat().st_size for f in (tmp_path / "long").rglob("*") if f.is_file())
     assert size > 300_000 * 120
-    assert rss["end"] - rss[0] < 20_000, rss  # far below the 40 MB written
-    assert rss["end"] - rss[100_000] < 4_000, rss  # the last 200 000 (~27 MB): nothing kept
+    assert rss["end"] - rss[0] < 20, rss  # MB, far below the 40 MB written
+    assert rss["end"] - rss[100_000] < 4, rss  # the last 200 000 (~27 MB): nothing kept
 
 
 def test_a_bag_is_never_overwritten_and_bad_input_is_explained(tmp_path):

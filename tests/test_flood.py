@@ -4,12 +4,12 @@ the controller's memory."""
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 from ros_helpers import ros_context, spin_for
 from test_nodes_processes import DOMAIN, start, stop
 
 from eha_msgs_py.probe import DiagnosticsProbe
+from eha_sim.ros_run import rss_mb
 
 FLOOD_S = 6.0
 FLOODER = f"""
@@ -28,13 +28,6 @@ while time.perf_counter() - t0 < {FLOOD_S}:
         pass
 print(sent / (time.perf_counter() - t0))
 """
-
-
-def rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    raise RuntimeError("no VmRSS")
 
 
 def test_setpoint_flood_at_10khz():

@@ -193,10 +193,9 @@ def test_the_player_command_with_the_params_file_plays_a_bag(tmp_path):
 def test_the_player_streams_a_long_bag_with_flat_memory(tmp_path):
     """300 000 messages (~40 MB): the player reads them from disk as it plays, READ_AHEAD at
     a time, instead of loading the bag."""
-    from test_bag import rss_kb
-
     from eha_sim.bag import BagWriter
     from eha_sim.player_node import READ_AHEAD  # 10 000: a thirtieth of this bag
+    from eha_sim.ros_run import rss_mb
 
     for name, n in (("short", 10), ("long", 300_000)):
         w = BagWriter(tmp_path / name)
@@ -205,9 +204,9 @@ def test_the_player_streams_a_long_bag_with_flat_memory(tmp_path):
             w.write(c.JOINT_STATES, k * 10**6, bytes(120))
         w.close()
 
-    def player_memory_kb(name):
+    def player_memory_mb(name):
         gc.collect()
-        before = rss_kb()
+        before = rss_mb()
         with ros_context() as (ctx, _):
             player = PlayerNode(context=ctx, parameter_overrides=overrides(
                 bag=str(tmp_path / name), wait_for_subscribers=1))  # nobody listens: it waits
@@ -216,7 +215,7 @@ def test_the_player_streams_a_long_bag_with_flat_memory(tmp_path):
             while player._queue.qsize() < ahead and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert player._queue.qsize() == ahead
-            return rss_kb() - before
+            return rss_mb() - before
 
-    player_memory_kb("short")  # the first node of the process loads its libraries
-    assert player_memory_kb("long") < 12_000  # the bag is 40 MB
+    player_memory_mb("short")  # the first node of the process loads its libraries
+    assert player_memory_mb("long") < 12  # the bag is 40 MB
