@@ -108,7 +108,7 @@ eha_bag_player:
   ros__parameters:
     bag: ""                          # bag folder to play
     rate: 1.0                        # timing scale on the wall clock (ignored with use_sim_time)
-    clock: 0.0                       # Hz (wall): publish /clock from the bag's time (0 = off), like --clock
+    clock: 0.0                       # Hz (wall): publish /clock from the bag's time (0 = off), like --clock; 0 with use_sim_time
     topics: []                       # topics to play; [] = all
     remap: []                        # ["/old:=/new", ...]
     start_offset: 0.0                # s of the bag to skip

@@ -69,6 +69,10 @@ class PlayerNode(Node):
         super().__init__("eha_bag_player", **kwargs)
         v = declare_section(self, "eha_bag_player")
         check_rules(v, RULES)
+        self.sim_time = bool(self.get_parameter("use_sim_time").value)
+        if self.sim_time and v["clock"]:
+            raise ValueError(f"clock={v['clock']!r}: must be 0 with use_sim_time (the running "
+                             "plant's /clock sets the time; a second /clock would move it back)")
         self.rate, self.loop, self.bag = float(v["rate"]), v["loop"], v["bag"]
         self.need = v["wait_for_subscribers"]
         self.remaps = parse_remaps(list(v["remap"]))
@@ -86,10 +90,12 @@ class PlayerNode(Node):
             name = self.remaps.get(topic, topic)
             if name not in self._pubs:
                 self._pubs[name] = self.create_publisher(message_class(topics[topic][0]), name, c.QOS)
-        self.sim_time = bool(self.get_parameter("use_sim_time").value)
-        if self.sim_time and (self.rate != 1.0 or self.loop):
-            self.get_logger().warning("use_sim_time: the plant's /clock sets the pace, rate and "
-                                      "loop are ignored (the bag is played once)")
+        # with use_sim_time the plant's /clock sets the pace and the bag is played once
+        self.ignored = [k for k, off in (("rate", self.rate == 1.0), ("loop", not self.loop))
+                        if self.sim_time and not off]
+        if self.ignored:
+            self.get_logger().warning(f"use_sim_time: the plant's /clock sets the pace; "
+                                      f"{' and '.join(self.ignored)} ignored (played once)")
         self._clock_pub = self.create_publisher(Clock, c.CLOCK, c.QOS) if v["clock"] else None
         self._next = None  # the next message to publish, read ahead of its time
         self._at = 0  # bag time of the last message published (ns after the start)
@@ -193,7 +199,8 @@ class PlayerNode(Node):
                 if self._start is not None else f"waiting for {self.need} subscriber(s) on each topic"
         return level, message, {
             "bag": self.bag, "published_count": self.published, "bag_messages": self.bag_messages,
-            "bag_time_s": f"{self._at * 1e-9:.3f}", "loops": self.loops}
+            "bag_time_s": f"{self._at * 1e-9:.3f}", "loops": self.loops,
+            "ignored": ", ".join(self.ignored) or "none"}
 
     def destroy_node(self) -> None:
         self._stop.set()

@@ -19,14 +19,14 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 
 from eha_msgs_py import contract as c
-from eha_msgs_py.diagnostics import ERROR, OK, Status, publish_status
+from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import check_rules, declare_section, is_bool, refuse_changes, strings
 
 from .bag import STAMPED, STORAGES, BagWriter, stamp_ns
 
 SYNC_PERIOD_S = 1.0
-# A plant state stamped this far behind the wall clock carries simulated time
+# A plant state stamped this far from the wall clock carries simulated time
 SIM_TIME_GAP_NS = 3600 * 10**9
 RULES = {
     "output": (lambda x: isinstance(x, str), "a folder name (\"\" = eha_<date>_<time>)"),
@@ -57,8 +57,9 @@ class RecorderNode(Node):
             self.create_subscription(cls, topic, lambda data, t=topic, s=stamped: self._on(t, s, data),
                                      c.QOS_KEEP, raw=True)
         self.failed, self.lost = "", 0  # why recording stopped; messages not written
-        # on the wall clock: not yet checked that the plant's stamps are wall-clock times too
-        self._check_clock = not self.get_parameter("use_sim_time").value
+        # whether the plant's stamps and this node's clock agree (checked on the first state)
+        self.sim_time = self.get_parameter("use_sim_time").value
+        self.clock_check = "not yet"
         publish_status(self, self.status)
         self.create_timer(SYNC_PERIOD_S, self._sync, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         refuse_changes(self)
@@ -68,7 +69,7 @@ class RecorderNode(Node):
             self.lost += 1
             return
         t_ns = stamp_ns(data) if stamped else self.get_clock().now().nanoseconds
-        if self._check_clock and topic == c.JOINT_STATES:
+        if topic == c.JOINT_STATES and self.clock_check == "not yet":
             self._check_stamp(t_ns)
         try:
             self.writer.write(topic, t_ns, data)
@@ -77,13 +78,20 @@ class RecorderNode(Node):
             self._fail(exc)
 
     def _check_stamp(self, t_ns: int) -> None:
-        """Warn once if the plant's stamps are simulated time while this node is not."""
-        self._check_clock = False
-        if self.get_clock().now().nanoseconds - t_ns > SIM_TIME_GAP_NS:
-            self.get_logger().warning(
-                "the plant's stamps are simulated time but this recorder runs on the wall clock: "
-                "unstamped topics (motor current, position commands) get wall-clock times; start "
-                "it with use_sim_time:=true")
+        """Unstamped topics get this node's clock: warn once if the plant's stamps are on
+        another (simulated time on a wall-clock recorder, or the other way round)."""
+        wall_stamps = abs(time.time_ns() - t_ns) < SIM_TIME_GAP_NS
+        if wall_stamps and self.sim_time:
+            self.clock_check = ("the plant's stamps are wall-clock times, this recorder runs on "
+                                "simulated time: start it without use_sim_time")
+        elif not wall_stamps and not self.sim_time:
+            self.clock_check = ("the plant's stamps are far from this recorder's wall clock "
+                                "(simulated time?): start it with use_sim_time:=true")
+        else:
+            self.clock_check = "ok"
+            return
+        self.get_logger().warning(f"{self.clock_check}; unstamped topics (motor current, "
+                                  "position commands) are filed on this recorder's clock")
 
     def _fail(self, exc: OSError) -> None:
         """A write failed (a full disk, a file size limit, a vanished drive): stop recording
@@ -105,12 +113,17 @@ class RecorderNode(Node):
             self._fail(exc)
 
     def status(self) -> Status:
-        level, message = (ERROR, f"recording stopped: {self.failed}") if self.failed \
-            else (OK, "recording")
+        if self.failed:
+            level, message = ERROR, f"recording stopped: {self.failed}"
+        elif self.clock_check not in ("ok", "not yet"):
+            level, message = WARN, f"recording; {self.clock_check}"
+        else:
+            level, message = OK, "recording"
         mcap = list(self.writer.path.glob("*.mcap"))
         return level, message, {
             "output": str(self.writer.path), "written_count": sum(self.writer.counts.values()),
             "lost_count": self.lost, "topics": len(self.writer.counts),
+            "clock_check": self.clock_check,
             "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
 
     def destroy_node(self) -> None:

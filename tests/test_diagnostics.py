@@ -3,6 +3,7 @@ which, with a level and finite values."""
 
 import math
 
+import pytest
 from ros_helpers import overrides, ros_context, spin_until
 from test_bag import clock_bag, clock_cdr
 
@@ -64,6 +65,35 @@ def test_the_recorder_reports_a_failing_disk(tmp_path):
             rec._on("/clock", True, clock_cdr(k))
         level, message, values = rec.status()
     assert level == ERROR and "No space left" in message and values["lost_count"] == 3
+
+
+@pytest.mark.parametrize("sim_time, stamp_s, check", [
+    (True, 1.0, "ok"),  # lockstep plant, recorder on /clock
+    (False, None, "ok"),  # real-time plant, recorder on the wall clock
+    (False, 1.0, "far from this recorder's wall clock"),  # lockstep plant, recorder on the wall
+    (True, None, "wall-clock times, this recorder runs on simulated time"),
+])
+def test_the_recorder_says_when_its_clock_is_not_the_plants(tmp_path, sim_time, stamp_s, check):
+    """Unstamped topics are filed on the recorder's clock: a clock unlike the plant's stamps
+    is reported (WARN) on the first state."""
+    import time
+
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from eha_msgs_py import contract as c
+
+    js = JointState()
+    js.header.stamp = c.to_stamp(time.time() if stamp_s is None else stamp_s)
+    with ros_context() as (ctx, _):
+        rec = RecorderNode(context=ctx, parameter_overrides=overrides(
+            output=str(tmp_path / "r"), use_sim_time=sim_time))
+        assert rec.status()[2]["clock_check"] == "not yet"
+        rec._on(c.JOINT_STATES, True, serialize_message(js))
+        level, message, values = rec.status()
+        rec.destroy_node()
+    assert check in values["clock_check"]
+    assert level == (OK if check == "ok" else WARN)
 
 
 def plant_at(ctx, volts: float, force: float, ticks: int, **extra) -> PlantNode:

@@ -124,6 +124,7 @@ def test_recorder_and_player_settings_are_fixed_while_they_run(tmp_path):
     ("player", "loop", "yes", "loop='yes': must be true or false"),
     ("player", "topics", [5], "topics=[5]: must be a list of topic names"),
     ("player", "clock", float("inf"), "clock=inf: must be 0 to 1000 Hz"),
+    ("player", "clock", 50.0, "clock=50.0: must be 0 with use_sim_time"),
     ("load", "lookahead", 0.0, "lookahead=0.0: must be > 0 s"),
     ("load", "rate", float("inf"), "rate=inf: must be > 0 and <= 100000 Hz"),
     ("load", "rate", 1e10, "rate=10000000000.0: must be > 0 and <= 100000 Hz"),
@@ -136,6 +137,8 @@ def test_every_node_refuses_a_bad_start_value_with_its_rule(tmp_path, node, key,
     cls = {"recorder": RecorderNode, "player": PlayerNode, "load": LoadNode,
            "controller": ControllerNode}[node]
     given = {"recorder": {"output": str(tmp_path / "r")}, "player": {"bag": "somewhere"}}
+    if (key, value) == ("clock", 50.0):
+        given["player"]["use_sim_time"] = True
     with ros_context() as (ctx, _):
         with pytest.raises(ValueError) as err:
             cls(context=ctx, parameter_overrides=overrides(**given.get(node, {}), **{key: value}))
@@ -166,3 +169,20 @@ def test_the_player_refuses_topics_its_bag_does_not_have(tmp_path):
         with pytest.raises(BagError, match=r"no topic \['/nope'\]; it has \['/clock'\]"):
             PlayerNode(context=ctx, parameter_overrides=overrides(bag=str(tmp_path / "b"),
                                                                   topics=["/nope"]))
+
+
+@pytest.mark.parametrize("given, ignored", [
+    ({"use_sim_time": True, "rate": 2.0, "loop": True}, "rate, loop"),
+    ({"use_sim_time": True}, "none"),
+    ({"rate": 2.0, "loop": True}, "none"),  # on the wall clock both apply
+])
+def test_the_player_says_what_simulated_time_overrides(tmp_path, given, ignored):
+    from test_bag import clock_bag
+
+    from eha_sim.player_node import PlayerNode
+
+    clock_bag(tmp_path / "b", 1)
+    with ros_context() as (ctx, _):
+        player = PlayerNode(context=ctx, parameter_overrides=overrides(bag=str(tmp_path / "b"), **given))
+        assert player.status()[2]["ignored"] == ignored
+        player.destroy_node()
