@@ -1,6 +1,6 @@
 # EHA virtual actuator: ROS 2 params file, one section per node. SI units throughout.
-# The plant values start from the reconstructed Table 1 (shared/design/parameters.md);
-# every deviation from it says why on its line.
+# The plant values start from a reconstruction of the paper's lost Table 1 (README,
+# "Parameters"); every deviation from it says why on its line.
 eha_plant:
   ros__parameters:
     # The node (not the model): see the README's "Time" section.
@@ -85,7 +85,8 @@ eha_controller:
     # Gain-variable PID, eq. (11): K_v = 1 + gain_k1 exp(-gain_t |xdot|) multiplies the
     # proportional term only (scaled_terms: p). Near standstill the larger P gain builds the
     # breakaway force from a smaller position error; at speed K_v -> 1 so the loop keeps the
-    # stability margins of the base gains. Scaling I as well gave no real gain (README).
+    # stability margins of the base gains. Scaling I as well gave no real gain on the
+    # ramp scenarios' PI (README).
     gain_k1: 9.0                     # -, K_v = 10 at standstill
     gain_t: 1000.0                   # s/m, K_v - 1 halves at 0.7 mm/s
     scaled_terms: p

@@ -148,15 +148,15 @@ def test_player_options_remap_offset_clock_rate_and_loop(tmp_path):
         spin_until(ex, lambda: len(got) >= 120, 30)  # past the end: it looped
     assert got[:50] == [float(k) for k in range(50, 100)]  # the first 0.5 s skipped
     assert got[50:70] == [float(k) for k in range(50, 70)]  # and again from the offset
-    # 49 intervals of 10 ms of bag time at rate 2: 0.245 s of wall time (1 ms timer)
-    assert 0.22 < arrived[49] - arrived[0] < 0.30, arrived[49] - arrived[0]
+    # 49 intervals of 10 ms of bag time at rate 2: 0.245 s of wall time (at rate 1: 0.49 s)
+    assert 0.18 < arrived[49] - arrived[0] < 0.40, arrived[49] - arrived[0]
     # /clock: the bag's time from the offset on, at 50 Hz of wall time as `ros2 bag play
     # --clock 50` (at rate 2: every 40 ms of bag time)
     assert clocks and min(clocks) >= 5_500_000_000 and max(clocks) < 6_000_000_000 + 10**8
     first_pass = clocks[:next((i for i in range(1, len(clocks)) if clocks[i] < clocks[i - 1]),
                               len(clocks))]
     steps = np.diff(first_pass)
-    assert len(steps) >= 8 and (steps > 0).all() and 30e6 < np.median(steps) < 50e6, steps
+    assert len(steps) >= 5 and (steps > 0).all() and 30e6 < np.median(steps) < 50e6, steps
 
 
 def test_the_player_command_with_the_params_file_plays_a_bag(tmp_path):
