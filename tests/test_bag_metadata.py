@@ -17,6 +17,20 @@ from eha_sim.reference_bags import bags_dir
 
 QOS_KEYS = {"history", "depth", "reliability", "durability", "deadline", "lifespan",
             "liveliness", "liveliness_lease_duration", "avoid_ros_namespace_conventions"}
+# the words rosbag2 Jazzy reads for each QoS policy (rosbag2_storage's qos YAML)
+QOS_WORDS = {"history": {"system_default", "keep_last", "keep_all", "unknown"},
+             "reliability": {"system_default", "reliable", "best_effort", "unknown", "best_available"},
+             "durability": {"system_default", "transient_local", "volatile", "unknown", "best_available"},
+             "liveliness": {"system_default", "automatic", "manual_by_topic", "unknown",
+                            "best_available"}}
+
+
+def valid_qos(q: dict) -> bool:
+    durations = all(set(q[k]) == {"sec", "nsec"} and is_int(q[k]["sec"]) and is_int(q[k]["nsec"])
+                    for k in ("deadline", "lifespan", "liveliness_lease_duration"))
+    words = all(q[k] in allowed for k, allowed in QOS_WORDS.items())
+    return (set(q) == QOS_KEYS and durations and words and is_int(q["depth"])
+            and isinstance(q["avoid_ros_namespace_conventions"], bool))
 
 
 def jazzy_type_hash(msgtype: str) -> str:
@@ -66,7 +80,7 @@ def check_metadata(bag: Path, storage: str) -> None:
         assert meta["serialization_format"] == "cdr"
         assert meta["type_description_hash"] == jazzy_type_hash(meta["type"]), meta["type"]
         qos = meta["offered_qos_profiles"]  # version 9: a list of profiles, not a string
-        assert isinstance(qos, list) and qos and all(set(q) == QOS_KEYS for q in qos), meta["name"]
+        assert isinstance(qos, list) and qos and all(map(valid_qos, qos)), (meta["name"], qos)
 
 
 @pytest.mark.parametrize("name", sorted(p.name for p in bags_dir().iterdir() if p.is_dir()))

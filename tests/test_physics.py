@@ -125,7 +125,7 @@ def test_oil_is_conserved_over_a_run(params):
 
     plant, ctrl = EhaPlant(params), PositionController(controller_config({}))
     a, b, dt = params.piston_area, params.bulk_modulus, 1e-4
-    prev, held, exchanged, u = plant.state, 0.0, 0.0, 0.0
+    prev, held, exchanged, u, opened = plant.state, 0.0, 0.0, 0.0, []
     for k in range(35_000):  # 3.5 s in 0.1 ms steps, the controller at 1 kHz
         if k % 10 == 0:
             u = ctrl.update(0.01, prev.position, prev.velocity, 1e-3)
@@ -136,8 +136,11 @@ def test_oil_is_conserved_over_a_run(params):
         d_acc = s.acc_oil_volume - prev.acc_oil_volume
         held += v1 / b * (s.p1 - prev.p1) + v2 / b * (s.p2 - prev.p2) + d_acc
         exchanged += abs(d_acc)
+        opened.append("check_valve_open" in plant.conditions)
         prev = s
     assert exchanged > 1e-6  # m^3: the accumulator did trade oil with the chambers
+    switches = sum(a != b for a, b in zip(opened[:-1], opened[1:], strict=True))
+    assert switches >= 4, switches  # through check valves that opened and closed again
     assert abs(held) < 1e-5 * exchanged
 
 

@@ -66,13 +66,17 @@ def test_nothing_lost_at_1khz(recording):
     assert counts["/eha/external_force"] >= DURATION / 0.05  # announced every /clock
     check_metadata(recording, "mcap")  # what ros2 bag info reads
     # recorded versus published, by the publishers' own counts (their last status in the bag)
-    last = {}
+    published = {"load": 0, "controller": 0}  # the highest counts reported (stamps can tie)
     for _, _, msg in read_messages(recording, ["/diagnostics"]):
         for st in msg.status:
-            last[st.name] = {kv.key: kv.value for kv in st.values}
-    assert int(last["eha_load: status"]["published_count"]) == counts["/eha/external_force"]
-    ctrl = last["eha_controller: status"]  # an answer per state, and again per repeated state
-    assert int(ctrl["states_count"]) + int(ctrl["repeated_count"]) == counts["/eha/voltage_command"]
+            v = {kv.key: kv.value for kv in st.values}
+            if st.name == "eha_load: status":
+                published["load"] = max(published["load"], int(v["published_count"]))
+            elif st.name == "eha_controller: status":  # an answer per state, again per repeat
+                n = int(v["states_count"]) + int(v["repeated_count"])
+                published["controller"] = max(published["controller"], n)
+    assert published["load"] == counts["/eha/external_force"]
+    assert published["controller"] == counts["/eha/voltage_command"]
 
 
 def test_timestamps_are_the_simulated_ticks(recording):

@@ -62,7 +62,7 @@ def test_the_ripple_claim_depends_on_its_window(results):
         return {r: pressure_metrics(w, tr[r])["ripple_pa"] for r in tr}
 
     first_swing, later = ripple([2.505, 2.6]), ripple([2.6, 3.5])
-    assert first_swing["with_refeeding"] > 0.9 * first_swing["linear"]
+    assert first_swing["with_refeeding"] == pytest.approx(first_swing["linear"], rel=0.1)
     assert later["with_refeeding"] > 5 * later["linear"]
 
 
