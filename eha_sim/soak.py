@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from .bag import read_messages, read_raw
+from .bag import bag_index, read_messages, read_raw
 from .ros_run import node_env, rss_mb, start_nodes, stop_nodes
 
 KILL_EVERY_S = 20.0  # a controller SIGKILL every so often
@@ -162,13 +162,13 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
             stop_nodes([p for n, p in procs.items() if n != "bag_recorder"])
             if ex is not None:
                 ex.shutdown()
+            if probe is not None:
                 probe.destroy_node()
             if ctx is not None:
                 rclpy.try_shutdown(context=ctx)
         out["soak_bag_closed"] = int(rec_code == [0] and (bag / "metadata.yaml").exists())
         if out["soak_bag_closed"]:
-            info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-            out["soak_recorded_messages"] = info["message_count"]
+            out["soak_recorded_messages"] = sum(n for _, n in bag_index(bag)[0].values())
             out["soak_bag_mb"] = round(sum(f.stat().st_size for f in bag.iterdir()) / 2**20, 1)
             out["soak_recording_missed"] = missed_states(bag)
         else:  # what the recorder said, before its folder goes
