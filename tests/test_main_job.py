@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.image import imread
+from test_bag_metadata import check_metadata
 
 from eha_sim.report import make_figures
 
@@ -24,7 +25,10 @@ def test_the_scenarios_over_ros_recorded_and_plotted(tmp_path):
     runs = re.findall(r"(\d+) of (\d+) ticks received.*max \|x_ros - x_headless\| = (\S+) m",
                       run.stdout)
     assert len(runs) == 7 and all(got == want and float(d) == 0.0 for got, want, d in runs), runs
-    assert len([p for p in bags.iterdir() if (p / "metadata.yaml").exists()]) == 7
+    recorded = sorted(p for p in bags.iterdir() if (p / "metadata.yaml").exists())
+    assert len(recorded) == 7
+    for bag in recorded:  # zstd-compressed chunks, as ros2 bag info reads them
+        check_metadata(bag, "mcap")
 
     report = subprocess.run([EHA, "report", "--bags", str(bags), "--out", str(figures)],
                             capture_output=True, text=True, timeout=300)
