@@ -161,11 +161,71 @@ def bare_loop_overruns(seconds: float = REALTIME_S) -> int:
     return int(out.stdout)
 
 
+ROUNDTRIP = """
+import sys, time, rclpy
+from eha_msgs_py import contract as c
+from eha_msgs_py.node_main import make_executor
+from eha_sim.plant import PlantState
+role, n = sys.argv[1], int(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node("eha_bench_" + role)
+ex = make_executor()
+ex.add_node(node)
+if role == "echo":  # the controller's part: a command stamped with the state it answers
+    pub = node.create_publisher(c.TYPES[c.VOLTAGE_COMMAND], "/eha_bench/command", c.QOS)
+    node.create_subscription(c.TYPES[c.JOINT_STATES], "/eha_bench/state",
+                             lambda m: pub.publish(c.voltage_message(0.0, m.header.stamp)), c.QOS)
+    while True:
+        ex.spin_once(timeout_sec=1.0)
+answers = []  # the plant's part: a state, then wait for its answer
+pub = node.create_publisher(c.TYPES[c.JOINT_STATES], "/eha_bench/state", c.QOS)
+node.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], "/eha_bench/command",
+                         lambda m: answers.append(c.stamp_ns(m.header.stamp)), c.QOS)
+state = PlantState(*[0.0] * 10)
+def tick(k):
+    pub.publish(c.joint_state_message(state, c.to_stamp(k * 1e-3), 1e-3, 0.2))
+    end = time.monotonic() + 1.0
+    while (not answers or answers[-1] != round(k * 1e6)) and time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.1)
+    return answers and answers[-1] == round(k * 1e6)
+deadline = time.monotonic() + 60
+while not tick(0):  # discovery: until the first answer comes back
+    assert time.monotonic() < deadline, "no echo"
+t0 = time.perf_counter()
+for k in range(1, n + 1):
+    assert tick(k), f"tick {k} not answered"
+print(n * 1e-3 / (time.perf_counter() - t0))
+"""
+
+
+def bare_roundtrip_rtf(ticks: int = 5000) -> float:
+    """Real-time factor of the lockstep handshake alone: two bare rclpy processes, one
+    publishing a JointState state and waiting for the JointState command that answers it, the
+    other answering at once (the same types, QoS and executor as the nodes; no model, no
+    controller, no /clock, no load): the DDS floor under lockstep_rtf_multiprocess."""
+    import subprocess
+    import sys
+
+    env = node_env()
+    echo = subprocess.Popen([sys.executable, "-c", ROUNDTRIP, "echo", "0"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        out = subprocess.run([sys.executable, "-c", ROUNDTRIP, "drive", str(ticks)], env=env,
+                             capture_output=True, text=True, check=True, timeout=300)
+    finally:
+        echo.kill()
+        echo.wait()
+    return float(out.stdout.split()[-1])
+
+
 def run_ros_bench() -> dict[str, float]:
     events, single = lockstep_multiprocess("events"), lockstep_multiprocess("single")
+    floor = bare_roundtrip_rtf()
     return {"lockstep_rtf_inprocess": round(lockstep_inprocess(5.0), 2),
             "lockstep_rtf_multiprocess": round(events, 2),
             "lockstep_rtf_multiprocess_single_executor": round(single, 2),
             "events_over_single_executor": round(events / single, 2),
+            "bare_roundtrip_rtf": round(floor, 2),
+            "lockstep_over_bare_roundtrip": round(events / floor, 2),
             **realtime_periods(),
             "bare_loop_overruns": bare_loop_overruns()}
