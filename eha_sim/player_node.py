@@ -91,8 +91,8 @@ class PlayerNode(Node):
             if name not in self._pubs:
                 self._pubs[name] = self.create_publisher(message_class(topics[topic][0]), name, c.QOS)
         # with use_sim_time the plant's /clock sets the pace and the bag is played once
-        self.ignored = [k for k, off in (("rate", self.rate == 1.0), ("loop", not self.loop))
-                        if self.sim_time and not off]
+        given = {"rate": self.rate != 1.0, "loop": self.loop}
+        self.ignored = [k for k, on in given.items() if on and self.sim_time]
         if self.ignored:
             self.get_logger().warning(f"use_sim_time: the plant's /clock sets the pace; "
                                       f"{' and '.join(self.ignored)} ignored (played once)")

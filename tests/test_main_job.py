@@ -3,16 +3,14 @@ recorded by bag_recorder, then the paper's figures drawn from those recordings."
 
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 from matplotlib.image import imread
 from test_bag_metadata import check_metadata
+from test_report import EHA
 
 from eha_sim.report import make_figures
-
-EHA = str(Path(sys.executable).with_name("eha"))
 
 
 def test_the_scenarios_over_ros_recorded_and_plotted(tmp_path):

@@ -1,21 +1,19 @@
-"""The paper's results, asserted with numbers on the scenarios of config/scenarios.yaml."""
-
-import dataclasses
+"""The paper's results, asserted with numbers on the scenarios of config/scenarios.yaml, and
+what the README says of the variants in config/variants.yaml."""
 
 import numpy as np
 import pytest
 
-from eha_sim.scenarios import (
-    claims,
-    evaluate,
-    load_scenarios,
-    low_velocity_metrics,
-    pressure_metrics,
-    run_scenario,
-    tracking_metrics,
-)
+from eha_sim.params import config_dir
+from eha_sim.scenarios import claims, evaluate, load_scenarios, run_scenario
 
 SCENARIOS = load_scenarios()
+VARIANTS = load_scenarios(config_dir() / "variants.yaml")
+
+
+def variant(name: str) -> dict[str, dict[str, float]]:
+    """The metrics of each run of a variant."""
+    return evaluate(VARIANTS[name], run_scenario(VARIANTS[name]))
 
 
 @pytest.fixture(scope="module")
@@ -51,19 +49,13 @@ def test_refeeding_versus_linear_figs15_16(results):
     assert lin["max_p1_pa"] > 5e6
 
 
-def test_the_ripple_claim_depends_on_its_window(results):
+def test_the_ripple_claim_depends_on_its_window():
     """What the README says of the ripple window: the claim holds from 20 ms after the step
     (the ring), not over the first swing, and not after 0.1 s (the check valves' steps)."""
-    s = SCENARIOS["refeeding"]
-    tr, _ = results["refeeding"]
-
-    def ripple(window):
-        w = dataclasses.replace(s, metrics={**s.metrics, "ripple_window": window})
-        return {r: pressure_metrics(w, tr[r])["ripple_pa"] for r in tr}
-
-    first_swing, later = ripple([2.505, 2.6]), ripple([2.6, 3.5])
-    assert first_swing["with_refeeding"] == pytest.approx(first_swing["linear"], rel=0.1)
-    assert later["with_refeeding"] > 5 * later["linear"]
+    first_swing, later = variant("ripple_first_swing"), variant("ripple_late")
+    assert first_swing["with_refeeding"]["ripple_pa"] == pytest.approx(
+        first_swing["linear"]["ripple_pa"], rel=0.1)
+    assert later["with_refeeding"]["ripple_pa"] > 5 * later["linear"]["ripple_pa"]
 
 
 def test_low_velocity_oscillation_fig17(results):
@@ -91,10 +83,8 @@ def test_gain_variable_pid_figs19_20(results):
 
 def test_stribeck_with_sign_oscillates_too():
     """Eq. (9), the sign form of the Stribeck curve, on the Fig. 17 ramp."""
-    s = SCENARIOS["low_velocity"]
-    v_ramp = s.metrics["ramp_speed"]
-    sign = dataclasses.replace(s, plant={"friction_model": "stribeck_sign"}, runs=s.runs[:1])
-    m = low_velocity_metrics(sign, run_scenario(sign)["stribeck"])
+    v_ramp = VARIANTS["sign_friction"].metrics["ramp_speed"]
+    m = variant("sign_friction")["stribeck"]
     assert m["peak_velocity_mps"] > 50 * v_ramp and m["slip_events"] >= 3
     assert m["mean_velocity_mps"] == pytest.approx(v_ramp, rel=0.5)
 
@@ -103,16 +93,11 @@ def test_the_tuning_choices_of_the_ramp_scenarios(results):
     """What the README says of the gains: with the stiff step-and-load PID the fixed loop
     already tracks the ramp well and eq. (11) on top of it makes it worse, hence the moderate
     base PI; scaling the integral as well as P changes little."""
-    f = SCENARIOS["friction_compensation"]
-
-    def rms(**controller):
-        g = dataclasses.replace(f, controller=controller)
-        return {r: tracking_metrics(g, t)["rms_error_m"] for r, t in run_scenario(g).items()}
-
-    stiff = rms()  # the gains of config/eha.yaml
-    assert stiff["fixed"] < 20e-6 and stiff["gain_variable"] > 3 * stiff["fixed"]
+    stiff = variant("stiff_pid_tracking")
+    assert stiff["fixed"]["rms_error_m"] < 20e-6
+    assert stiff["gain_variable"]["rms_error_m"] > 3 * stiff["fixed"]["rms_error_m"]
     p = results["friction_compensation"][1]["gain_variable"]["rms_error_m"]
-    pi = rms(**f.controller, scaled_terms="pi")["gain_variable"]
+    pi = variant("scaled_pi_tracking")["gain_variable"]["rms_error_m"]
     assert abs(pi - p) < 0.1 * p
 
 
