@@ -13,9 +13,11 @@ Only common_interfaces types are used, so rqt, PlotJuggler and Foxglove show the
 | /eha/external_force | geometry_msgs/WrenchStamped | load -> plant | force.x = F_ex of eq. (8), N; positive pushes the piston towards -x |
 | /clock | rosgraph_msgs/Clock | plant -> all | simulated time (lockstep mode) |
 | /diagnostics | diagnostic_msgs/DiagnosticArray | every node | about 1 Hz |
+| /eha/recorded | sensor_msgs/TimeReference | recorders -> plant | lockstep receipt: time_ref = every tick stamped before it is recorded, source = the recorder's node (see receipt.py) |
 
 All topics are reliable with a history of 100: a best-effort subscriber (rqt, a sensor-data
-QoS) still connects, and the lockstep loop never waits for a dropped message.
+QoS) still connects. Recorders hold the lockstep loop back by their receipts (receipt.py), so
+no history overflows while one stalls.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import FluidPressure, JointState
+from sensor_msgs.msg import FluidPressure, JointState, TimeReference
 from std_msgs.msg import Float64
 
 from eha_sim.plant import PlantState
@@ -43,6 +45,7 @@ VOLTAGE_COMMAND = "/eha/voltage_command"
 EXTERNAL_FORCE = "/eha/external_force"
 CLOCK = "/clock"
 DIAGNOSTICS = "/diagnostics"
+RECORDED = "/eha/recorded"
 
 JOINTS = ("piston", "motor")
 FRAME_ID = "eha"
@@ -59,6 +62,14 @@ TYPES = {
     CLOCK: Clock,
     DIAGNOSTICS: DiagnosticArray,
 }
+RECEIPT_TYPE = TimeReference
+# The plant's state topics; the stamped topics with one message per lockstep tick (a recorder
+# says which ticks it holds of these); the topics of many publishers (no sequence to follow).
+STATE_TOPICS = (JOINT_STATES, CHAMBER1_PRESSURE, CHAMBER2_PRESSURE, ACCUMULATOR_PRESSURE,
+                MOTOR_CURRENT)
+TICK_TOPICS = (JOINT_STATES, CHAMBER1_PRESSURE, CHAMBER2_PRESSURE, ACCUMULATOR_PRESSURE,
+               VOLTAGE_COMMAND)
+SHARED_TOPICS = (DIAGNOSTICS,)
 
 # Commands travel in JointState as topic-based ros2_control hardware interfaces carry them;
 # the stamp says which state a command answers (the lockstep handshake).
@@ -68,7 +79,7 @@ TYPES = {
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.VOLATILE)
 # Subscribers that keep everything (recorder, probes): ~1 s of a 1 kHz stream waits in the
-# queue through a stall (a full collection, a slow disk) instead of being dropped.
+# reader's history through a stall (real time; in lockstep the receipts bound the lag).
 QOS_KEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
@@ -159,3 +170,12 @@ def force_message(force: float, stamp: Time) -> WrenchStamped:
     w.header.frame_id = FRAME_ID
     w.wrench.force.x = float(force)
     return w
+
+
+def receipt_message(source: str, holds_before_ns: int) -> TimeReference:
+    """A recorder's receipt: it holds every tick stamped before `holds_before_ns`."""
+    r = TimeReference()
+    r.time_ref = Time(sec=holds_before_ns // 1_000_000_000, nanosec=holds_before_ns % 1_000_000_000)
+    r.header.stamp = r.time_ref
+    r.source = source
+    return r

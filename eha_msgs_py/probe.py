@@ -1,4 +1,7 @@
-"""A node that records the plant's state topics into a Trajectory (tests and `eha ros`)."""
+"""A node that records the plant's state topics into a Trajectory (tests and `eha ros`).
+
+It is a recorder of the lockstep handshake (receipt.py): it says which ticks it holds, so a
+lockstep plant waits for it rather than overrun it."""
 
 from __future__ import annotations
 
@@ -9,6 +12,7 @@ from rclpy.node import Node
 
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import LEVEL_NAMES
+from eha_msgs_py.receipt import GONE_NS, Receipt
 from eha_sim.closed_loop import Trajectory
 
 
@@ -21,16 +25,25 @@ class StateProbe(Node):
         self.samples: dict[int, dict[str, float]] = {}
         self.first_wall: float | None = None  # perf_counter at the first and latest state
         self.last_wall: float | None = None
-        self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_js, c.QOS_KEEP)
+        self._js = self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_js,
+                                            c.QOS_KEEP)
+        topics = [c.JOINT_STATES]
         for topic, key in ((c.CHAMBER1_PRESSURE, "p1"), (c.CHAMBER2_PRESSURE, "p2"),
                            (c.ACCUMULATOR_PRESSURE, "p_acc")) if pressures else ():
-            self.create_subscription(c.TYPES[topic], topic,
-                                     lambda m, k=key: self._put(m.header.stamp, k, m.fluid_pressure),
-                                     c.QOS_KEEP)
+            self.create_subscription(
+                c.TYPES[topic], topic,
+                lambda m, k=key, t=topic: self._put(t, m.header.stamp, k, m.fluid_pressure), c.QOS_KEEP)
+            topics.append(topic)
         if voltage:
-            self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND,
-                                     lambda m: self._put(m.header.stamp, "voltage", c.voltage_of(m)),
-                                     c.QOS_KEEP)
+            self.create_subscription(
+                c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND,
+                lambda m: self._put(c.VOLTAGE_COMMAND, m.header.stamp, "voltage", c.voltage_of(m)),
+                c.QOS_KEEP)
+            topics.append(c.VOLTAGE_COMMAND)
+        self.receipt = Receipt(topics)
+        self._receipts = self.create_publisher(c.RECEIPT_TYPE, c.RECORDED, c.QOS)
+        self._sent, self._since = -1, 0
+        self.create_timer(0.25, self._send_receipt)
         self.wanted = {"position"} | ({"p_acc"} if pressures else set()) | (
             {"voltage"} if voltage else set())
 
@@ -38,8 +51,21 @@ class StateProbe(Node):
         """All wanted samples of the state stamped ns have arrived."""
         return self.wanted <= set(self.samples.get(ns, {}))
 
-    def _put(self, stamp, key: str, value: float) -> None:
-        self.samples.setdefault(c.stamp_ns(stamp), {})[key] = value
+    def _put(self, topic: str, stamp, key: str, value: float) -> None:
+        ns = c.stamp_ns(stamp)
+        self.samples.setdefault(ns, {})[key] = value
+        self.receipt.hold(topic, ns)
+
+    def _send_receipt(self, final: bool = False) -> None:
+        """What it holds, on /eha/recorded (a first one once matched with the plant)."""
+        holds = GONE_NS if final else self.receipt.holds_before()
+        if holds or self._js.get_publisher_count():
+            self._receipts.publish(c.receipt_message(self.get_fully_qualified_name(), holds))
+            self._sent, self._since = holds, 0
+
+    def destroy_node(self) -> None:
+        self._send_receipt(final=True)
+        super().destroy_node()
 
     def _on_js(self, m) -> None:
         self.last_wall = time.perf_counter()
@@ -48,6 +74,10 @@ class StateProbe(Node):
         x, v = c.piston_measurement(m)
         s = self.samples.setdefault(c.stamp_ns(m.header.stamp), {})
         s.update(position=x, velocity=v, motor_angle=m.position[1], motor_speed=m.velocity[1])
+        self.receipt.hold(c.JOINT_STATES, c.stamp_ns(m.header.stamp))
+        self._since += 1
+        if self._since >= 10:
+            self._send_receipt()
 
     def trajectory(self) -> Trajectory:
         """The complete samples (see `complete`) in stamp order as a Trajectory, with the

@@ -10,6 +10,7 @@ only the chunk it was filling (`eha recover` makes a readable bag of the rest).
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 import struct
 from collections.abc import Iterator
@@ -67,6 +68,10 @@ class BagWriter:
     def write(self, topic: str, t_ns: int, data: bytes | memoryview) -> None:
         self._writer.write(self._connections[topic], t_ns, data)
         self.counts[topic] += 1
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """A key of metadata.yaml's custom_data (written when the bag is closed)."""
+        self._writer.set_custom_data(key, value)
 
     def sync(self) -> None:
         """Ask the OS to put what is written of the MCAP file on the disk (fsync)."""
@@ -142,6 +147,44 @@ def merge_bags(sources: dict[str, Path], dest: Path, compress: bool = True) -> d
     finally:
         out.close()
     return out.counts
+
+
+def recorded_losses(path: Path | str) -> list[tuple[str, int, int, int]]:
+    """The losses the recorder wrote into metadata.yaml's custom_data: (topic, messages
+    missed, stamp before, stamp after in ns) per gap, and (topic, missed, 0, 0) for what a
+    full queue dropped or was not placed in time; [] for a bag without that record."""
+    import json
+
+    import yaml
+
+    try:
+        meta = yaml.safe_load((Path(path) / "metadata.yaml").read_text())
+        custom = meta["rosbag2_bagfile_information"].get("custom_data") or {}
+        lost = json.loads(custom.get("eha.lost_messages", "{}"))
+        spans = [tuple(g) for g in json.loads(custom.get("eha.lost_spans", "[]"))]
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return []
+    in_spans = {t: 0 for t in lost}
+    for topic, n, _, _ in spans:
+        in_spans[topic] = in_spans.get(topic, 0) + n
+    return spans + [(t, n - in_spans[t], 0, 0) for t, n in lost.items() if n > in_spans[t]]
+
+
+def check_recorded(path: Path | str) -> None:
+    """BagError naming the topics and time spans the recorder said it lost."""
+    losses = recorded_losses(path)
+    if losses:
+        raise BagError(f"{path}: a recording with gaps (the recorder lost messages): " + "; ".join(
+            f"{t} {n} messages" + (f" between {a * 1e-9:.3f} s and {b * 1e-9:.3f} s" if b else "")
+            for t, n, a, b in losses))
+
+
+def check_grid(path: Path | str, topic: str, stamps: list[int], period_ns: int) -> None:
+    """BagError if the sorted stamps of a topic with one message a tick skip a tick."""
+    for a, b in itertools.pairwise(stamps):
+        if b - a > 1.5 * period_ns:
+            raise BagError(f"{path}: {topic} has a gap from {a * 1e-9:.3f} s to {b * 1e-9:.3f} s "
+                           f"({round((b - a) / period_ns) - 1} ticks missing)")
 
 
 def read_messages(path: Path | str, topics=None) -> Iterator[tuple[str, int, object]]:

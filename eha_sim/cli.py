@@ -71,7 +71,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
 
 def cmd_ros(args: argparse.Namespace) -> int:
     from .reference_bags import run_bag_name
-    from .ros_run import run_over_ros
+    from .ros_run import missing, run_over_ros
     from .scenarios import MEASURES
 
     scenarios = load_scenarios(args.scenarios)
@@ -86,7 +86,8 @@ def cmd_ros(args: argparse.Namespace) -> int:
             record = Path(args.record) / run_bag_name(name, run.name) if args.record else None
             if record is not None and record.exists():
                 shutil.rmtree(record)
-            tr, rtf = run_over_ros(s, run, args.params, record=record)
+            tr, rtf, held = run_over_ros(s, run, args.params, record=record)
+            lacking = missing(held)
             metrics[run.name] = MEASURES[s.kind](s, tr)
             ref = headless[run.name]
             k = np.rint(tr["t"] / s.control_period).astype(int)  # tick of each received sample
@@ -94,6 +95,10 @@ def cmd_ros(args: argparse.Namespace) -> int:
             print(f"  {run.name}: " + "; ".join(_fmt(k, v) for k, v in metrics[run.name].items()))
             print(f"  {run.name}: {len(k)} of {len(ref['t'])} ticks received, {rtf:.2f}x real time; "
                   f"max |x_ros - x_headless| = {diff:.3g} m")
+            print(f"  {run.name}: held of the plant's {held['plant']} ticks: " + ", ".join(
+                f"{t.removeprefix('/eha/')} {n}" for t, n in held.items() if t != "plant")
+                  + f"; missing: {lacking or 'none'}")
+            failed += bool(lacking) or len(k) != len(ref["t"])
         for text, ok in claims(s, metrics):
             failed += not ok
             print(f"  paper: {text}: {'holds' if ok else 'DOES NOT HOLD'}")

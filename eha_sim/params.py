@@ -23,7 +23,8 @@ PLANT_MODELS = ("nonlinear", "linear")  # the paper's model, or the conventional
 # Keys of the eha_plant section that configure the node, not the model.
 PLANT_NODE_KEYS = ("rate", "clock_mode", "real_time_factor", "wait_for_load", "stop_time", "model",
                    "initial_position", "republish_period", "start_subscribers",
-                   "clock_divider", "command_timeout", "max_external_force")
+                   "clock_divider", "command_timeout", "max_external_force", "discovery_time",
+                   "recorder_timeout")
 
 
 class ParameterError(ValueError):

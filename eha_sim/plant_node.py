@@ -10,8 +10,13 @@ within republish_period (wall) is published again, /clock included, so late join
 The pressure and current topics are published only while somebody subscribes (checked with
 the republish timer), which keeps the per-tick message count low.
 
-With start_subscribers > 0, tick 0 waits until that many subscribers of /eha/joint_states are
-matched, so that a recorder or probe started with the nodes misses nothing.
+Recorders (the bag_recorder, the probe of `eha ros`) are in the handshake (see
+eha_msgs_py/receipt.py): tick 0 comes discovery_time after the start (a node started before
+the plant is known by then) and once every recorder known says it is matched; tick k only
+while every recorder holds tick k - WINDOW. So a recorder that stalls makes simulated time
+wait, and loses nothing; one silent for recorder_timeout is dropped from the handshake and
+reported as ERROR. With start_subscribers > 0, tick 0 also waits for that many subscribers of
+/eha/joint_states (for subscribers outside the handshake).
 
 Real time (clock_mode: realtime): a thread steps the plant every 1/rate s of wall time with
 the latest commands, stamps with the wall clock and counts overruns; no /clock.
@@ -42,6 +47,7 @@ from eha_msgs_py.node_params import (
     split,
     warn_once,
 )
+from eha_msgs_py.receipt import RecorderTable
 from eha_msgs_py.start_gate import StartGate
 
 from .linear_model import LinearEhaPlant
@@ -70,6 +76,8 @@ _NODE_RULES = {
     "clock_divider": (integer(1), "an integer >= 1"),
     "command_timeout": (number(lambda x: x >= 0), ">= 0 s (0 = off)"),
     "max_external_force": (number(lambda x: x > 0), "> 0 N"),
+    "discovery_time": (number(lambda x: x >= 0), ">= 0 s"),
+    "recorder_timeout": (number(lambda x: x > 0), "> 0 s"),
 }
 # Conditions reported as WARN on /diagnostics (the others are normal operation).
 WARN_CONDITIONS = {"end_stop", "cavitation", "relief_open"}
@@ -104,12 +112,16 @@ class PlantNode(Node):
         self._clock_pub = self.create_publisher(Clock, c.CLOCK, c.QOS) if self.lockstep else None
         self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND, self._on_voltage, c.QOS)
         self.create_subscription(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, self._on_force, c.QOS)
+        self.recorders = RecorderTable(self.cfg["recorder_timeout"])
+        self._waiting_on: list[str] = []  # recorders the current tick waits for
+        if self.lockstep:
+            self.create_subscription(c.RECEIPT_TYPE, c.RECORDED, self._on_receipt, c.QOS)
 
         self.voltage = 0.0
         self.force = 0.0
         self.tick = 0
         self.counts = {"voltage": 0, "force": 0, "rejected": 0, "clamped": 0, "stale": 0,
-                       "overruns": 0, "retried_ticks": 0}
+                       "overruns": 0, "retried_ticks": 0, "recorder_holds": 0}
         self._periods = np.zeros(PERIOD_WINDOW)  # real time: ring of the last tick periods (s)
         self._n_periods = 0
         self.stopped = self.failed = False
@@ -186,6 +198,17 @@ class PlantNode(Node):
         self._force_until = max(self._force_until, ns)
         self._try_step()
 
+    def _on_receipt(self, msg) -> None:
+        name, known = msg.source, msg.source in self.recorders.holds
+        self.recorders.receipt(name, c.stamp_ns(msg.time_ref))
+        if not known and name in self.recorders.holds:
+            self._check_subscribers()  # it may want the pressures
+            self.get_logger().info(f"recorder {name} in the handshake")
+        if self.started:
+            self._try_step()
+        else:
+            self._start_if_ready()
+
     # --- lockstep -------------------------------------------------------------------
 
     def _tick_ns(self) -> int:
@@ -199,6 +222,10 @@ class PlantNode(Node):
             return
         tick_ns = self._tick_ns()
         if self.cfg["wait_for_load"] and self._force_until < tick_ns:
+            return
+        self._waiting_on = self.recorders.waiting_for(self.tick + 1, round(self.dt * 1e9))
+        if self._waiting_on:
+            self.counts["recorder_holds"] += 1
             return
         while self._forces and self._forces[0][0] <= tick_ns:
             self.force = self._forces.pop(0)[1]
@@ -245,21 +272,25 @@ class PlantNode(Node):
             self.stopped = True
             wall = time.monotonic() - self._t_start
             self.get_logger().info(f"stop_time {stop} s reached after {self.tick} ticks in "
-                                   f"{wall:.3f} s wall (real-time factor {stop / wall:.2f})")
+                                   f"{wall:.3f} s wall (real-time factor {stop / wall:.2f}); "
+                                   f"held back by recorders {self.counts['recorder_holds']} times")
         return True
 
     def _publish_tick(self) -> None:
         self._publish_state(c.to_stamp(self._tick_time()),
-                            clock=self.tick % self.cfg["clock_divider"] == 0)
+                            clock=self.tick % self.cfg["clock_divider"] == 0, current=True)
 
-    def _publish_state(self, stamp, clock: bool = False) -> None:
+    def _publish_state(self, stamp, clock: bool = False, current: bool = True) -> None:
+        """The state topics; a tick sent again leaves out the (unstamped) current, which a
+        reader could not tell from the next tick's."""
         s = self.plant.state
         # the controller's input first: it is the critical path of the lockstep loop
         self._pubs[0].publish(c.joint_state_message(s, stamp, self.params.piston_area,
                                                     self.params.torque_constant))
         if clock:
             self._clock_pub.publish(Clock(clock=stamp))
-        for pub, msg in zip(self._pubs[1:], c.optional_messages(s, stamp, self._optional), strict=True):
+        wanted = self._optional if current else self._optional[:3] + [False]
+        for pub, msg in zip(self._pubs[1:], c.optional_messages(s, stamp, wanted), strict=True):
             if msg is not None:
                 pub.publish(msg)
 
@@ -267,11 +298,25 @@ class PlantNode(Node):
         self._optional = [pub.get_subscription_count() > 0 for pub in self._pubs[1:]]
 
     def _start_if_ready(self) -> None:
-        """Publish tick 0 once enough subscribers (controller, recorders) are known. The graph
-        knows a subscriber a little before its data path is matched: with start_subscribers,
-        the count must hold over one more republish period."""
+        """Publish tick 0 once the nodes started before the plant are discovered
+        (discovery_time), every recorder among them is matched (its first receipt; at most
+        recorder_timeout) and start_subscribers subscribers are known (the graph knows a
+        subscriber a little before its data path is matched, so that count must hold over one
+        more republish period)."""
+        waited = time.monotonic() - self._t_start
+        if waited < self.cfg["discovery_time"]:
+            return
+        unheard = self.count_publishers(c.RECORDED) - len(self.recorders.holds)
+        if unheard > 0 and waited < self.cfg["discovery_time"] + self.cfg["recorder_timeout"]:
+            return
+        if unheard > 0:
+            self.get_logger().error(f"{unheard} recorder(s) never said they were matched: "
+                                    "starting without them")
         need = self.cfg["start_subscribers"]
         if self._gate.open(self._pubs[0].get_subscription_count() >= need) or need == 0:
+            self._check_subscribers()
+            self.get_logger().info("tick 0; recorders in the handshake: "
+                                   f"{', '.join(sorted(self.recorders.holds)) or 'none'}")
             self.started = True
             self._last_progress = self._t_start = time.monotonic()
             self._publish_tick()
@@ -284,15 +329,29 @@ class PlantNode(Node):
             if needed and not got]
 
     def _republish(self) -> None:
+        """Every republish_period: a tick that waits is sent again (without the current) for a
+        node that joined late, except when it waits only for recorders that already hold
+        ticks (they are behind, not missing it); those silent for recorder_timeout are
+        dropped from the handshake."""
         self._check_subscribers()
         if not self.started:
             self._start_if_ready()
             return
         if self.stopped or time.monotonic() - self._last_progress <= self.cfg["republish_period"]:
             return
-        warn_once(self, "waiting", f"tick {self.tick} waits for {self._missing()} (start the "
-                        "controller and the load node, or set wait_for_load:=false)")
-        self._publish_state(c.to_stamp(self._tick_time()), clock=True)
+        missing = self._missing()
+        if self._waiting_on and not missing:
+            for name in self.recorders.drop_silent(self._waiting_on, self._tick_ns()):
+                self.get_logger().error(
+                    f"recorder {name} silent for {self.cfg['recorder_timeout']} s at tick "
+                    f"{self.tick}: dropped from the handshake, its recording misses ticks from here")
+            self._try_step()
+            if not set(self._waiting_on) & set(self.recorders.fresh()):
+                return
+        elif missing:
+            warn_once(self, "waiting", f"tick {self.tick} waits for {missing} (start the "
+                            "controller and the load node, or set wait_for_load:=false)")
+        self._publish_state(c.to_stamp(self._tick_time()), clock=True, current=False)
 
     # --- real time ------------------------------------------------------------------
 
@@ -351,8 +410,11 @@ class PlantNode(Node):
             level, message = WARN, "running; " + (", ".join(warn) or "inputs rejected or late ticks")
         if self.lockstep and self.started and not self.stopped and \
                 time.monotonic() - self._last_progress > max(self.cfg["command_timeout"], 1.0):
-            level, message = ERROR, (f"waiting for {', '.join(self._missing()) or 'progress'}: "
-                                     "simulated time stops")
+            waits = self._missing() or [f"recorder {n}" for n in self._waiting_on]
+            level, message = ERROR, f"waiting for {', '.join(waits) or 'progress'}: simulated time stops"
+        if self.recorders.dropped:
+            at = ", ".join(f"{n} at {t * 1e-9:.3f} s" for n, t in self.recorders.dropped.items())
+            level, message = ERROR, f"recorder(s) dropped from the handshake, missing ticks: {at}"
         if self.watchdog:
             level, message = ERROR, "watchdog: no voltage command; safe state (0 V, motor braked)"
         if self.failed:
@@ -360,6 +422,8 @@ class PlantNode(Node):
         values = {"clock_mode": self.cfg["clock_mode"], "sim_time_s": f"{self.plant.time:.6f}",
                   "watchdog": "active" if self.watchdog else "ok",
                   "ticks": self.tick, "conditions": ",".join(conditions) or "none",
+                  "recorders": ",".join(sorted(self.recorders.holds)) or "none",
+                  "dropped_recorders": ",".join(sorted(self.recorders.dropped)) or "none",
                   "unknown_parameters": ",".join(self.unknown_parameters) or "none",
                   **{f"{k}_count": v for k, v in self.counts.items()}}
         if not self.lockstep:

@@ -31,7 +31,7 @@ from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import check_rules, declare_section, refuse_changes
 from eha_msgs_py.start_gate import StartGate
 
-from .bag import BagError, bag_index, read_raw
+from .bag import BagError, bag_index, check_recorded, read_raw
 
 RULES = {
     "bag": (lambda x: isinstance(x, str) and x != "", "a bag folder (-p bag:=path)"),
@@ -77,6 +77,7 @@ class PlayerNode(Node):
         self.need = v["wait_for_subscribers"]
         self.remaps = parse_remaps(list(v["remap"]))
         topics, first_ns = bag_index(self.bag)
+        check_recorded(self.bag)
         missing = [t for t in v["topics"] if t not in topics]
         if missing:
             raise BagError(f"{self.bag}: no topic {missing}; it has {sorted(topics)}")

@@ -1,31 +1,48 @@
 """ROS 2 node `eha_bag_recorder`: records topics into a rosbag2 bag (MCAP or sqlite3).
 
 Subscribes to the chosen topics (default: every topic of the contract) and writes the
-serialized messages as they arrive, without deserializing them. A message's timestamp is its
-header stamp (or, for /clock, its time): in lockstep that is the simulated tick. Unstamped
-messages (Float64) get their time of arrival on the node's clock, as `ros2 bag record` files
-every message: with use_sim_time the last /clock, which the plant sends every clock_divider
-ticks. Ctrl-C or SIGTERM closes the bag.
+serialized messages without deserializing them. A message's timestamp is its header stamp
+(or, for /clock, its time): in lockstep that is the simulated tick. Unstamped messages
+(Float64) get their time of arrival on the node's clock, as `ros2 bag record` files every
+message: with use_sim_time the last /clock, which the plant sends every clock_divider ticks.
+Ctrl-C or SIGTERM closes the bag.
+
+Nothing is lost without a word. Two threads of its own, off the executor:
+- intake: waits on the subscriptions and takes every message with its DDS publication
+  sequence number, so a message missed on any topic of one publisher is seen and counted
+  (`receipt.Sequence`); a tick sent again is filtered out (`receipt.Receipt`); the message
+  goes into a bounded queue (full: counted as lost, never waited for).
+- writer: takes the queue, writes, fsyncs once a second, and says which ticks it has
+  written on /eha/recorded, so a lockstep plant waits for it instead of overrunning it.
+The losses, per topic and with the stamps around each gap, go to /diagnostics (WARN) and into
+the bag's metadata.yaml (custom_data).
 """
 
 from __future__ import annotations
 
+import json
+import queue
 import sys
+import threading
 import time
 from pathlib import Path
 
-from rclpy.clock import Clock as RosClock
-from rclpy.clock import ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import check_rules, declare_section, is_bool, refuse_changes, strings
+from eha_msgs_py.receipt import GONE_NS, Receipt, Sequence
 
 from .bag import STAMPED, STORAGES, BagWriter, stamp_ns
 
 SYNC_PERIOD_S = 1.0
+QUEUE_MESSAGES = 20_000  # ~2.5 s of the whole contract at 1 kHz between intake and disk
+RECEIPT_EVERY = 10  # joint states written between receipts (well below receipt.WINDOW)
+RECEIPT_IDLE_S = 0.5  # a receipt at least this often while alive
+STOP = object()
 # A plant state stamped this far from the wall clock carries simulated time
 SIM_TIME_GAP_NS = 3600 * 10**9
 RULES = {
@@ -45,37 +62,75 @@ class RecorderNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("eha_bag_recorder", **kwargs)
         values = check_rules(declare_section(self, "eha_bag_recorder"), RULES)
-        topics = list(values["topics"]) or list(c.TYPES)
+        topics = list(dict.fromkeys(values["topics"])) or list(c.TYPES)
         out = values["output"] or f"eha_{time.strftime('%Y%m%d_%H%M%S')}"
         self.writer = BagWriter(Path(out), values["storage"], values["compress"])
         self.get_logger().info(f"recording {topics} into {self.writer.path} ({values['storage']})")
+        self._subs = []  # (topic, handle, class, stamped): taken by the intake thread only
         for topic in topics:
             cls = c.TYPES[topic]
             name = msgtype_name(cls)
             self.writer.add_topic(topic, name)
-            stamped = name in STAMPED
-            self.create_subscription(cls, topic, lambda data, t=topic, s=stamped: self._on(t, s, data),
-                                     c.QOS_KEEP, raw=True)
-        self.failed, self.lost = "", 0  # why recording stopped; messages not written
+            cls.__class__.__import_type_support__()  # as create_subscription does
+            with self.handle:
+                handle = _rclpy.Subscription(self.handle, cls, topic, c.QOS_KEEP.get_c_qos_profile())
+            self._subs.append((topic, handle, cls, name in STAMPED))
+        tick_topics = [t for t in topics if t in c.TICK_TOPICS]
+        self.receipt = Receipt(tick_topics)
+        self._states = [h for t, h, _, _ in self._subs if t in c.STATE_TOPICS]
+        # in the lockstep handshake only if it records a tick topic
+        self._receipt_pub = self.create_publisher(c.RECEIPT_TYPE, c.RECORDED, c.QOS) \
+            if tick_topics else None
+        self.sequences = {t: Sequence() for t in topics if t not in c.SHARED_TOPICS}
+        self.untracked: set[str] = set()  # topics with several publishers: no sequence
+        self.dropped = dict.fromkeys(topics, 0)  # queue full
+        self.failed, self.lost_failed = "", 0  # why recording stopped; messages not written since
         # whether the plant's stamps and this node's clock agree (checked on the first state)
         self.sim_time = self.get_parameter("use_sim_time").value
         self.clock_check = "not yet"
+        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_MESSAGES)
+        self._stop = threading.Event()
+        self._intake = threading.Thread(target=self._intake_loop, name="intake", daemon=True)
+        self._writer = threading.Thread(target=self._writer_loop, name="writer", daemon=True)
+        self._writer.start()
+        self._intake.start()
         publish_status(self, self.status)
-        self.create_timer(SYNC_PERIOD_S, self._sync, clock=RosClock(clock_type=ClockType.STEADY_TIME))
         refuse_changes(self)
 
-    def _on(self, topic: str, stamped: bool, data: bytes) -> None:
-        if self.failed:
-            self.lost += 1
-            return
+    # --- intake thread ----------------------------------------------------------------
+
+    def _intake_loop(self) -> None:
+        ws = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.context.handle)
+        while not self._stop.is_set():
+            ws.clear_entities()
+            for _, handle, _, _ in self._subs:
+                ws.add_subscription(handle)
+            ws.wait(50_000_000)  # 50 ms: the stop flag is seen that often
+            for topic, handle, cls, stamped in self._subs:
+                while not self._stop.is_set():
+                    with handle:
+                        taken = handle.take_message(cls, True)
+                    if taken is None:
+                        break
+                    self._take(topic, handle, stamped, *taken)
+
+    def _take(self, topic: str, handle, stamped: bool, data: bytes, info: dict) -> None:
         t_ns = stamp_ns(data) if stamped else self.get_clock().now().nanoseconds
         if topic == c.JOINT_STATES and self.clock_check == "not yet":
             self._check_stamp(t_ns)
+        seq = self.sequences.get(topic)
+        if seq is not None:
+            restarts = seq.restarts
+            seq.see(info.get("publication_sequence_number"), t_ns)
+            if seq.restarts > restarts and topic not in self.untracked and \
+                    handle.get_publisher_count() > 1:  # several publishers: no one sequence
+                self.untracked.add(topic)
+        if stamped and self.receipt.is_repeat(topic, t_ns, data):
+            return
         try:
-            self.writer.write(topic, t_ns, data)
-        except OSError as exc:
-            self.lost += 1
-            self._fail(exc)
+            self._queue.put_nowait((topic, t_ns, data))
+        except queue.Full:  # the disk is behind: real time cannot wait, so it counts
+            self.dropped[topic] += 1
 
     def _check_stamp(self, t_ns: int) -> None:
         """Unstamped topics get this node's clock: warn once if the plant's stamps are on
@@ -92,6 +147,44 @@ class RecorderNode(Node):
             return
         self.get_logger().warning(f"{self.clock_check}; unstamped topics (motor current, "
                                   "position commands) are filed on this recorder's clock")
+
+    # --- writer thread ----------------------------------------------------------------
+
+    def _writer_loop(self) -> None:
+        synced = sent_at = time.monotonic()
+        since, sent = 0, None
+        while True:
+            try:
+                item = self._queue.get(timeout=0.05)
+            except queue.Empty:
+                item = None
+            if item is STOP:
+                return
+            if item is not None:
+                self._write(*item)
+                since += item[0] == c.JOINT_STATES
+            now = time.monotonic()
+            holds = self.receipt.holds_before()
+            if self._receipt_pub is not None and (since >= RECEIPT_EVERY or (
+                    self._queue.empty() and (holds != sent or now - sent_at > RECEIPT_IDLE_S))):
+                if holds or all(h.get_publisher_count() for h in self._states):  # hello: matched
+                    self._receipt_pub.publish(c.receipt_message(self.get_fully_qualified_name(), holds))
+                    since, sent, sent_at = 0, holds, now
+            if now - synced >= SYNC_PERIOD_S:
+                synced = now
+                self._sync()
+
+    def _write(self, topic: str, t_ns: int, data) -> None:
+        if self.failed:
+            self.lost_failed += 1
+            return
+        try:
+            self.writer.write(topic, t_ns, data)
+        except OSError as exc:
+            self.lost_failed += 1
+            self._fail(exc)
+            return
+        self.receipt.hold(topic, t_ns)
 
     def _fail(self, exc: OSError) -> None:
         """A write failed (a full disk, a file size limit, a vanished drive): stop recording
@@ -112,9 +205,35 @@ class RecorderNode(Node):
         except OSError as exc:
             self._fail(exc)
 
+    # --- losses and diagnostics -----------------------------------------------------
+
+    def losses(self) -> dict[str, int]:
+        """Messages not recorded per topic after its first one: missed on the way (by the
+        sequence numbers) and dropped by a full queue."""
+        out = {}
+        for topic, dropped in self.dropped.items():
+            seq = self.sequences.get(topic)
+            missed = seq.lost if seq is not None and topic not in self.untracked else 0
+            if missed + dropped:
+                out[topic] = missed + dropped
+        return out
+
+    def joined_after(self) -> dict[str, int]:
+        """Messages sent on each topic before this recorder matched its publisher."""
+        return {t: s.joined_after for t, s in self.sequences.items() if s.joined_after}
+
+    def gap_spans(self) -> list[list]:
+        """[topic, messages missed, stamp before (ns), stamp after (ns)] of each gap seen."""
+        return [[t, *g] for t, s in self.sequences.items() if t not in self.untracked
+                for g in s.gaps]
+
     def status(self) -> Status:
+        lost = self.losses()
         if self.failed:
             level, message = ERROR, f"recording stopped: {self.failed}"
+        elif lost:
+            level, message = WARN, f"recording; {sum(lost.values())} messages lost: " + ", ".join(
+                f"{t} {n}" for t, n in lost.items())
         elif self.clock_check not in ("ok", "not yet"):
             level, message = WARN, f"recording; {self.clock_check}"
         else:
@@ -122,17 +241,38 @@ class RecorderNode(Node):
         mcap = list(self.writer.path.glob("*.mcap"))
         return level, message, {
             "output": str(self.writer.path), "written_count": sum(self.writer.counts.values()),
-            "lost_count": self.lost, "topics": len(self.writer.counts),
-            "clock_check": self.clock_check,
+            "lost_count": sum(lost.values()) + self.lost_failed,
+            "lost": json.dumps(lost), "joined_after": json.dumps(self.joined_after()),
+            "repeats_skipped_count": self.receipt.repeats, "queue": self._queue.qsize(),
+            "loss_not_counted_on": ",".join(sorted(self.untracked)) or "none",
+            "topics": len(self.writer.counts), "clock_check": self.clock_check,
             "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
 
+    def _stop_threads(self) -> None:
+        self._stop.set()
+        self._intake.join(timeout=2.0)
+        self._queue.put(STOP)  # after everything taken: the writer drains the queue first
+        self._writer.join(timeout=30.0)
+
     def destroy_node(self) -> None:
+        self._stop_threads()
+        if self._receipt_pub is not None:  # gone: no plant waits for it any more
+            self._receipt_pub.publish(c.receipt_message(self.get_fully_qualified_name(), GONE_NS))
         if not self.failed:
+            for key, value in (("lost_messages", self.losses()), ("lost_spans", self.gap_spans()),
+                               ("joined_after", self.joined_after()),
+                               ("repeats_skipped", self.receipt.repeats),
+                               ("loss_not_counted_on", sorted(self.untracked))):
+                self.writer.set_custom_data(f"eha.{key}", json.dumps(value))
             try:
                 self.writer.close()
-                self.get_logger().info(f"bag closed: {self.writer.path} {self.writer.counts}")
+                lost = self.losses()
+                log = self.get_logger().warning if lost else self.get_logger().info
+                log(f"bag closed: {self.writer.path} {self.writer.counts}; lost {lost or 'none'}")
             except OSError as exc:
                 self._fail(exc)
+        for _, handle, _, _ in self._subs:
+            handle.destroy_when_not_in_use()
         super().destroy_node()
 
 

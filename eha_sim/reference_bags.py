@@ -9,13 +9,15 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .bag import BagError, merge_bags, read_messages
+from .bag import BagError, check_grid, check_recorded, merge_bags, read_messages
 from .closed_loop import Trajectory
 from .params import config_dir
 from .scenarios import Scenario, load_scenarios
 
 _PRESSURES = {"/eha/chamber1_pressure": "p1", "/eha/chamber2_pressure": "p2",
               "/eha/accumulator_pressure": "p_acc"}
+_TICK_TOPICS = ("joint_states", "chamber1_pressure", "chamber2_pressure", "accumulator_pressure",
+                "voltage_command")
 
 
 def bag_specs(path: Path | str | None = None) -> dict[str, dict]:
@@ -29,7 +31,7 @@ def bags_dir() -> Path:
 
 def make_reference_bags(out: Path | None = None, log=print) -> dict[str, Path]:
     """Record every reference bag anew (replacing the old one); the paths by name."""
-    from .ros_run import run_over_ros
+    from .ros_run import missing, run_over_ros
 
     out = Path(out or bags_dir())
     scenarios = load_scenarios()
@@ -41,7 +43,9 @@ def make_reference_bags(out: Path | None = None, log=print) -> dict[str, Path]:
             recorded = {}
             for run_name in spec["runs"]:
                 recorded[run_name] = Path(tmp) / run_name
-                _, rtf = run_over_ros(s, runs[run_name], record=recorded[run_name])
+                _, rtf, held = run_over_ros(s, runs[run_name], record=recorded[run_name])
+                if missing(held):
+                    raise RuntimeError(f"{name}: {s.name}/{run_name} misses {missing(held)}")
                 log(f"{name}: recorded {s.name}/{run_name} at {rtf:.2f}x real time")
             dest = out / name
             if dest.exists():
@@ -79,9 +83,13 @@ def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Traje
     Columns: t, position, velocity, motor_angle, motor_speed from /eha/joint_states, the
     pressures, voltage (the command answering each state), force (the load in force at each
     tick) and, given the scenario, its setpoint."""
+    check_recorded(path)
     rows: dict[str, dict[int, dict[str, float]]] = {}
     forces: dict[str, list[tuple[int, float]]] = {}
+    stamps_of: dict[str, list[int]] = {}  # per topic with one message a tick
     for topic, t_ns, msg in read_messages(path):
+        if topic.rpartition("/eha/")[2] in _TICK_TOPICS:
+            stamps_of.setdefault(topic, []).append(t_ns)
         run, _, base = topic.rpartition("/eha/")
         base = "/eha/" + base
         row = rows.setdefault(run.strip("/"), {}).setdefault(t_ns, {})
@@ -96,6 +104,11 @@ def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Traje
             forces.setdefault(run.strip("/"), []).append((t_ns, msg.wrench.force.x))
     if not rows:
         raise BagError(f"{path}: no EHA topics in this bag")
+    for topic, stamps in stamps_of.items():
+        if len(stamps) < 2:
+            continue
+        period = round(s.control_period * 1e9) if s is not None else int(np.median(np.diff(stamps)))
+        check_grid(path, topic, stamps, period)
     out = {}
     for run, by_t in rows.items():
         stamps = sorted(t for t, r in by_t.items() if "position" in r)

@@ -3,6 +3,7 @@ tick period of the real-time mode (printed by `eha bench` as name=value lines)."
 
 from __future__ import annotations
 
+import os
 import re
 import tempfile
 import time
@@ -10,7 +11,7 @@ from pathlib import Path
 
 import yaml
 
-from .ros_run import node_env, params_for, start_nodes, stop_nodes
+from .ros_run import NODES, node_env, params_for, start_nodes, stop_nodes
 from .scenarios import load_scenarios
 
 REALTIME_S = 10.0  # the plant's statistics cover its last 10 000 ticks
@@ -54,25 +55,28 @@ def lockstep_inprocess(duration: float) -> float:
         rclpy.try_shutdown(context=ctx)
 
 
-def lockstep_multiprocess(executor: str = "events") -> float:
+def lockstep_multiprocess(executor: str = "events", record: bool = False) -> float:
     """Real-time factor of the step-and-load scenario, three node processes spinning the
     given executor (EHA_EXECUTOR), as the plant reports it at stop_time (tick 0 to the last
-    tick, start-up excluded)."""
+    tick, start-up excluded); with `record`, a bag_recorder process records the run."""
     s = load_scenarios()["step_load"]
-    doc = params_for(s, s.runs[0])
-    doc["eha_plant"]["ros__parameters"]["start_subscribers"] = 1  # the controller only
     with tempfile.TemporaryDirectory(prefix="eha_bench_") as tmp:
+        doc = params_for(s, s.runs[0], record=Path(tmp) / "bag" if record else None)
+        doc["eha_plant"]["ros__parameters"]["start_subscribers"] = 1  # the controller
         path = Path(tmp) / "params.yaml"
         path.write_text(yaml.safe_dump(doc))
-        procs = start_nodes(path, {**node_env(), "EHA_EXECUTOR": executor}, Path(tmp))
+        names = NODES + ("bag_recorder",) if record else NODES
+        procs = start_nodes(path, {**node_env(), "EHA_EXECUTOR": executor}, Path(tmp), names)
         try:
             log = Path(tmp) / "plant_node.log"
             deadline = time.monotonic() + 600
             while time.monotonic() < deadline:
-                m = re.search(r"real-time factor ([0-9.]+)", log.read_text())
+                m = re.search(r"real-time factor ([0-9.]+).*", log.read_text())
                 if m:
+                    if os.environ.get("EHA_BENCH_VERBOSE"):
+                        print(m.group(0))
                     return float(m.group(1))
-                if procs[-1].poll() is not None:  # the plant
+                if procs[-1].poll() is not None:  # the plant (started last)
                     raise RuntimeError(f"plant_node exited: {log.read_text()[-2000:]}")
                 time.sleep(0.2)
             raise TimeoutError("the lockstep run did not finish")

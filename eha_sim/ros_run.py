@@ -10,6 +10,7 @@ node until the plant's stop_time.
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -22,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from .bag import bag_index
 from .closed_loop import Trajectory
 from .params import config_dir, read_ros_params
 from .scenarios import Run, Scenario
@@ -31,6 +33,7 @@ NODES = ("plant_node", "controller_node", "load_node")
 RECORDED = ["/eha/joint_states", "/eha/chamber1_pressure", "/eha/chamber2_pressure",
             "/eha/accumulator_pressure", "/eha/motor_current", "/eha/voltage_command",
             "/eha/external_force"]
+TICK_RECORDED = RECORDED[:-1]  # one message a tick (the load is announced where it changes)
 
 
 def rss_mb(pid: int | str = "self") -> float:
@@ -66,8 +69,7 @@ def params_for(s: Scenario, run: Run, params_file: Path | str | None = None,
     src = params_file or config_dir() / "eha.yaml"
     plant = read_ros_params(src, "eha_plant")
     plant.update({**s.plant, **run.plant, "stop_time": s.duration, "model": run.model,
-                  "rate": 1.0 / s.control_period, "clock_mode": "lockstep",
-                  "start_subscribers": 3 if record else 2})  # controller, probe, recorder
+                  "rate": 1.0 / s.control_period, "clock_mode": "lockstep"})
     ctrl = read_ros_params(src, "eha_controller")
     ctrl.update({**s.controller, **run.controller, "rate": 1.0 / s.control_period,
                  "setpoint": asdict(s.setpoint), "use_sim_time": True})
@@ -107,13 +109,30 @@ def stop_nodes(procs: list[subprocess.Popen], timeout: float = 5.0) -> list[int]
     return codes
 
 
+def held_counts(plant_log: str, probe: int, bag: Path | None) -> dict[str, int]:
+    """What a run holds, by the plant's own count: `plant` ticks published (from its log),
+    `probe` complete samples, and the messages of each recorded topic in the bag."""
+    m = re.search(r"after (\d+) ticks", plant_log)
+    held = {"plant": int(m.group(1)) + 1 if m else 0, "probe": probe}
+    if bag is not None:
+        held.update({t: n for t, (_, n) in bag_index(bag)[0].items()})
+    return held
+
+
+def missing(held: dict[str, int]) -> dict[str, int]:
+    """Per probe and per topic with one message a tick: how many of the plant's ticks lack."""
+    ticks = held["plant"]
+    return {k: ticks - n for k, n in held.items()
+            if (k == "probe" or k in TICK_RECORDED) and n != ticks}
+
+
 def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0,
-                 record: Path | None = None) -> tuple[Trajectory, float]:
-    """(recorded trajectory, real-time factor) of one run with the nodes as processes; with
-    `record`, a bag_recorder process records the run into a bag at that path.
+                 record: Path | None = None) -> tuple[Trajectory, float, dict[str, int]]:
+    """(recorded trajectory, real-time factor, what was held) of one run with the nodes as
+    processes; with `record`, a bag_recorder process records the run into a bag at that path.
 
     The real-time factor is simulated time over the wall time from the first state received
-    to the last (node start-up excluded)."""
+    to the last (node start-up excluded); what was held is `held_counts`."""
     import rclpy
     from rclpy.context import Context
 
@@ -152,6 +171,7 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
             ex.shutdown()
             probe.destroy_node()
             rclpy.try_shutdown(context=ctx)
-    tr = probe.trajectory()
+        tr = probe.trajectory()
+        held = held_counts((Path(tmp) / "plant_node.log").read_text(), len(tr["t"]), record)
     tr.data["setpoint"] = np.array([s.setpoint(t) for t in tr["t"]])
-    return tr, rtf
+    return tr, rtf, held

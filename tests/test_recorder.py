@@ -126,12 +126,12 @@ def test_a_stop_mid_run_leaves_a_readable_bag(tmp_path, sig, storage):
              start("plant_node", "wait_for_load:=false", "start_subscribers:=2",
                    "real_time_factor:=1.0")]
     try:
-        time.sleep(4.0)  # discovery, then about 2 s of a run that would go on for ever
+        time.sleep(6.0)  # the plant's discovery_time (3 s), then about 2 s of a run without end
         assert stop(rec, sig=sig) == [0], output(rec)
     finally:
         stop(rec, *nodes)
     check_metadata(out, storage)
-    stamps = sorted({t for _, t, _ in read_messages(out)})  # a tick sent again counts once
+    stamps = sorted(t for _, t, _ in read_messages(out))  # a tick sent again is filtered out
     assert len(stamps) > 500
     assert stamps == [k * 1_000_000 for k in range(len(stamps))]  # a gap-free prefix
 
