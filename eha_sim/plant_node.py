@@ -61,6 +61,7 @@ PERIOD_WINDOW = 10_000  # real time: tick periods kept for the statistics
 RT_PRIORITY = 50  # real time: SCHED_FIFO priority of the tick thread, where allowed
 RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
 FORCE_HORIZON_NS = 1_000_000_000  # lockstep: forces announced further ahead are refused
+HELLO_S = 2.0  # lockstep: a recorder in the graph says it is matched within this, or is left out
 
 
 _NODE_RULES = {
@@ -300,14 +301,14 @@ class PlantNode(Node):
     def _start_if_ready(self) -> None:
         """Publish tick 0 once the nodes started before the plant are discovered
         (discovery_time), every recorder among them is matched (its first receipt; at most
-        recorder_timeout) and start_subscribers subscribers are known (the graph knows a
-        subscriber a little before its data path is matched, so that count must hold over one
-        more republish period)."""
+        HELLO_S more: a recorder killed a moment ago stays in the graph for a while) and
+        start_subscribers subscribers are known (the graph knows a subscriber a little before
+        its data path is matched, so that count must hold over one more republish period)."""
         waited = time.monotonic() - self._t_start
         if waited < self.cfg["discovery_time"]:
             return
         unheard = self.count_publishers(c.RECORDED) - len(self.recorders.holds)
-        if unheard > 0 and waited < self.cfg["discovery_time"] + self.cfg["recorder_timeout"]:
+        if unheard > 0 and waited < self.cfg["discovery_time"] + HELLO_S:
             return
         if unheard > 0:
             self.get_logger().error(f"{unheard} recorder(s) never said they were matched: "

@@ -20,6 +20,7 @@ the bag's metadata.yaml (custom_data).
 
 from __future__ import annotations
 
+import collections
 import json
 import queue
 import sys
@@ -42,6 +43,7 @@ SYNC_PERIOD_S = 1.0
 QUEUE_MESSAGES = 20_000  # ~2.5 s of the whole contract at 1 kHz between intake and disk
 RECEIPT_EVERY = 10  # joint states written between receipts (well below receipt.WINDOW)
 RECEIPT_IDLE_S = 0.5  # a receipt at least this often while alive
+SWITCH_S = 5e-4
 STOP = object()
 # A plant state stamped this far from the wall clock carries simulated time
 SIM_TIME_GAP_NS = 3600 * 10**9
@@ -64,13 +66,24 @@ class RecorderNode(Node):
         values = check_rules(declare_section(self, "eha_bag_recorder"), RULES)
         topics = list(dict.fromkeys(values["topics"])) or list(c.TYPES)
         out = values["output"] or f"eha_{time.strftime('%Y%m%d_%H%M%S')}"
-        self.writer = BagWriter(Path(out), values["storage"], values["compress"])
+        # the writer thread owns the bag (sqlite3 is used from the thread that opened it)
+        self._opened, self._ready, self.writer = threading.Event(), threading.Event(), None
+        recorded = [(t, msgtype_name(c.TYPES[t])) for t in topics]
+        self._writer = threading.Thread(target=self._writer_loop, name="writer", daemon=True,
+                                        args=(Path(out), values["storage"], values["compress"], recorded))
+        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_MESSAGES)
+        self._writer.start()
+        self._opened.wait()
+        if isinstance(self.writer, Exception):
+            raise self.writer
         self.get_logger().info(f"recording {topics} into {self.writer.path} ({values['storage']})")
         self._subs = []  # (topic, handle, class, stamped): taken by the intake thread only
-        for topic in topics:
+        self.sim_time = self.get_parameter("use_sim_time").value
+        # with simulated time, /clock is taken too (recorded or not): it dates the unstamped
+        taken = [c.CLOCK] * (self.sim_time and c.CLOCK not in topics) + topics
+        for topic in sorted(taken, key=lambda t: t != c.CLOCK):  # /clock first in each round
             cls = c.TYPES[topic]
             name = msgtype_name(cls)
-            self.writer.add_topic(topic, name)
             cls.__class__.__import_type_support__()  # as create_subscription does
             with self.handle:
                 handle = _rclpy.Subscription(self.handle, cls, topic, c.QOS_KEEP.get_c_qos_profile())
@@ -85,17 +98,19 @@ class RecorderNode(Node):
         self.untracked: set[str] = set()  # topics with several publishers: no sequence
         self.dropped = dict.fromkeys(topics, 0)  # queue full
         self.failed, self.lost_failed = "", 0  # why recording stopped; messages not written since
+        self._topics = set(topics)
+        self._clocks: collections.deque = collections.deque(maxlen=1000)  # (sent ns, /clock ns)
         # whether the plant's stamps and this node's clock agree (checked on the first state)
-        self.sim_time = self.get_parameter("use_sim_time").value
         self.clock_check = "not yet"
-        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_MESSAGES)
+        # the intake thread takes the GIL within 0.5 ms (Python's default is 5 ms): an
+        # unstamped message is filed on the clock when it arrives, not ticks later
+        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_S))
         self._stop = threading.Event()
         self._intake = threading.Thread(target=self._intake_loop, name="intake", daemon=True)
-        self._writer = threading.Thread(target=self._writer_loop, name="writer", daemon=True)
-        self._writer.start()
         self._intake.start()
         publish_status(self, self.status)
         refuse_changes(self)
+        self._ready.set()
 
     # --- intake thread ----------------------------------------------------------------
 
@@ -114,8 +129,24 @@ class RecorderNode(Node):
                         break
                     self._take(topic, handle, stamped, *taken)
 
+    def _time_of(self, info: dict) -> int:
+        """When an unstamped message was sent, on this node's clock: the wall time it was
+        sent, or with simulated time the last /clock sent before it (as the node's clock
+        read then, but not later for the time this thread waited)."""
+        sent = info.get("source_timestamp") or time.time_ns()
+        if not self.sim_time:
+            return sent
+        for sent_clock, clock_ns in reversed(self._clocks):
+            if sent_clock <= sent:
+                return clock_ns
+        return self.get_clock().now().nanoseconds
+
     def _take(self, topic: str, handle, stamped: bool, data: bytes, info: dict) -> None:
-        t_ns = stamp_ns(data) if stamped else self.get_clock().now().nanoseconds
+        t_ns = stamp_ns(data) if stamped else self._time_of(info)
+        if topic == c.CLOCK:
+            self._clocks.append((info.get("source_timestamp", 0), t_ns))
+            if topic not in self._topics:
+                return
         if topic == c.JOINT_STATES and self.clock_check == "not yet":
             self._check_stamp(t_ns)
         seq = self.sequences.get(topic)
@@ -150,7 +181,26 @@ class RecorderNode(Node):
 
     # --- writer thread ----------------------------------------------------------------
 
-    def _writer_loop(self) -> None:
+    def _writer_loop(self, path: Path, storage: str, compress: bool, topics) -> None:
+        try:
+            self.writer = BagWriter(path, storage, compress)
+            for topic, msgtype in topics:
+                self.writer.add_topic(topic, msgtype)
+        except Exception as exc:  # noqa: BLE001 - raised by the constructor
+            self.writer = exc
+            return
+        finally:
+            self._opened.set()
+        self._ready.wait()  # the node's set-up done
+        try:
+            self._write_all()
+        except Exception as exc:  # noqa: BLE001 - the thread must not end silently
+            self.failed = f"{type(exc).__name__}: {exc}"
+            self.get_logger().error(f"the bag writer stopped: {self.failed}")
+            return
+        self._close()
+
+    def _write_all(self) -> None:
         synced = sent_at = time.monotonic()
         since, sent = 0, None
         while True:
@@ -168,11 +218,18 @@ class RecorderNode(Node):
             if self._receipt_pub is not None and (since >= RECEIPT_EVERY or (
                     self._queue.empty() and (holds != sent or now - sent_at > RECEIPT_IDLE_S))):
                 if holds or all(h.get_publisher_count() for h in self._states):  # hello: matched
-                    self._receipt_pub.publish(c.receipt_message(self.get_fully_qualified_name(), holds))
+                    self._send_receipt(holds)
                     since, sent, sent_at = 0, holds, now
             if now - synced >= SYNC_PERIOD_S:
                 synced = now
                 self._sync()
+
+    def _send_receipt(self, holds: int) -> None:
+        try:
+            self._receipt_pub.publish(c.receipt_message(self.get_fully_qualified_name(), holds))
+        except Exception:  # noqa: BLE001 - the context shut down under the thread: no plant to tell
+            if self.context.ok():
+                raise
 
     def _write(self, topic: str, t_ns: int, data) -> None:
         if self.failed:
@@ -249,6 +306,7 @@ class RecorderNode(Node):
             "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
 
     def _stop_threads(self) -> None:
+        self._ready.set()
         self._stop.set()
         self._intake.join(timeout=2.0)
         self._queue.put(STOP)  # after everything taken: the writer drains the queue first
@@ -257,7 +315,13 @@ class RecorderNode(Node):
     def destroy_node(self) -> None:
         self._stop_threads()
         if self._receipt_pub is not None:  # gone: no plant waits for it any more
-            self._receipt_pub.publish(c.receipt_message(self.get_fully_qualified_name(), GONE_NS))
+            self._send_receipt(GONE_NS)
+        for _, handle, _, _ in self._subs:
+            handle.destroy_when_not_in_use()
+        super().destroy_node()
+
+    def _close(self) -> None:
+        """The writer thread, at the end: the losses into metadata.yaml, the bag closed."""
         if not self.failed:
             for key, value in (("lost_messages", self.losses()), ("lost_spans", self.gap_spans()),
                                ("joined_after", self.joined_after()),
@@ -271,9 +335,6 @@ class RecorderNode(Node):
                 log(f"bag closed: {self.writer.path} {self.writer.counts}; lost {lost or 'none'}")
             except OSError as exc:
                 self._fail(exc)
-        for _, handle, _, _ in self._subs:
-            handle.destroy_when_not_in_use()
-        super().destroy_node()
 
 
 def main(args=None) -> int:

@@ -62,8 +62,9 @@ def test_the_recorder_reports_a_failing_disk(tmp_path):
 
         rec.writer.write = full
         for k in range(3):  # the first fails, the others are not tried
-            rec._on("/clock", True, clock_cdr(k))
+            rec._write("/clock", k * 10**9, clock_cdr(k))
         level, message, values = rec.status()
+        rec.destroy_node()
     assert level == ERROR and "No space left" in message and values["lost_count"] == 3
 
 
@@ -89,7 +90,7 @@ def test_the_recorder_says_when_its_clock_is_not_the_plants(tmp_path, sim_time, 
         rec = RecorderNode(context=ctx, parameter_overrides=overrides(
             output=str(tmp_path / "r"), use_sim_time=sim_time))
         assert rec.status()[2]["clock_check"] == "not yet"
-        rec._on(c.JOINT_STATES, True, serialize_message(js))
+        rec._take(c.JOINT_STATES, None, True, serialize_message(js), {})
         level, message, values = rec.status()
         rec.destroy_node()
     assert check in values["clock_check"]

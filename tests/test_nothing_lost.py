@@ -41,6 +41,13 @@ def wait_for(log, text, proc, timeout=60.0):
         time.sleep(0.02)
 
 
+def wait_for_output(proc, text, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while text not in output(proc):
+        assert proc.poll() is None and time.monotonic() < deadline, output(proc)
+        time.sleep(0.05)
+
+
 def lockstep_nodes(tmp_path, *plant_overrides):
     """Controller, load and plant (the step and load over DURATION s, 1 kHz lockstep, paced at
     real time so that there is a middle of the run to stall in)."""
@@ -82,6 +89,7 @@ def test_a_stopped_recorder_makes_lockstep_wait_and_loses_nothing(tmp_path):
     bag = tmp_path / "bag"
     # started before the plant, with nothing set: it gets tick 0 and every tick after it
     rec = start("bag_recorder", f"output:={bag}", "use_sim_time:=true")
+    wait_for_output(rec, "recording [")
     nodes, log = lockstep_nodes(tmp_path)
     echo = None
     try:
@@ -165,7 +173,9 @@ def test_a_recorder_gone_for_good_is_dropped_and_its_loss_counted(tmp_path):
         rec.send_signal(signal.SIGSTOP)
         wait_for(log, "stop_time", nodes[-1], timeout=60)  # the plant went on without it
         rec.send_signal(signal.SIGCONT)
-        time.sleep(1.0)
+        # what the publishers still hold comes with their next heartbeat (Fast DDS: 3 s), and
+        # with it the gap before it
+        time.sleep(4.0)
         assert stop(rec) == [0], output(rec)
     finally:
         rec.send_signal(signal.SIGCONT)
@@ -173,10 +183,12 @@ def test_a_recorder_gone_for_good_is_dropped_and_its_loss_counted(tmp_path):
     assert "eha_bag_recorder silent for 1.0 s" in log.read_text()
     got = bag_messages(bag)
     lost = custom_data(bag)["eha.lost_messages"]
-    for topic in TICK_TOPICS:  # what is not in the bag is what the recorder says it lost
-        assert len(got[topic]) + lost.get(topic, 0) == TICKS, (topic, len(got[topic]), lost)
+    for topic in TICK_TOPICS:  # what is not in the bag, the recorder says it lost (a tick
+        # sent again for a node that joined is a message more)
+        extra = lost.get(topic, 0) - (TICKS - len(got[topic]))
+        assert 0 <= extra <= 10, (topic, len(got[topic]), lost)
     assert lost["/eha/joint_states"] > 0
-    assert "messages lost" in output(rec)
+    assert "[WARN]" in output(rec) and "; lost {'/eha/joint_states'" in output(rec)
 
 
 def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
