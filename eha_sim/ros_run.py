@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .bag import bag_index
+from .bag import bag_index, recorded_losses
 from .closed_loop import Trajectory
 from .params import config_dir, read_ros_params
 from .scenarios import Run, Scenario
@@ -116,14 +116,18 @@ def held_counts(plant_log: str, probe: int, bag: Path | None) -> dict[str, int]:
     held = {"plant": int(m.group(1)) + 1 if m else 0, "probe": probe}
     if bag is not None:
         held.update({t: n for t, (_, n) in bag_index(bag)[0].items()})
+        held["recorder_lost"] = sum(n for _, n, _, _ in recorded_losses(bag))
     return held
 
 
 def missing(held: dict[str, int]) -> dict[str, int]:
     """Per probe and per topic with one message a tick: how many of the plant's ticks lack."""
     ticks = held["plant"]
-    return {k: ticks - n for k, n in held.items()
-            if (k == "probe" or k in TICK_RECORDED) and n != ticks}
+    out = {k: ticks - n for k, n in held.items()
+           if (k == "probe" or k in TICK_RECORDED) and n != ticks}
+    if held.get("recorder_lost"):
+        out["recorder_lost"] = held["recorder_lost"]
+    return out
 
 
 def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0,
