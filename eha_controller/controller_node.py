@@ -14,6 +14,7 @@ import sys
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
+from eha_msgs_py import cdr
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
@@ -39,7 +40,8 @@ class ControllerNode(Node):
         self.controller = PositionController(_law(self.values))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pub = self.create_publisher(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND, c.QOS)
-        self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_state, c.QOS)
+        self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_state, c.QOS,
+                                 raw=True)
         self.create_subscription(c.TYPES[c.POSITION_COMMAND], c.POSITION_COMMAND, self._on_command,
                                  c.QOS)
         self.command: float | None = None
@@ -81,8 +83,8 @@ class ControllerNode(Node):
                             f"end +/-{limit} m")
         self.command = min(max(msg.data, -limit), limit)
 
-    def _on_state(self, js) -> None:
-        ns = c.stamp_ns(js.header.stamp)
+    def _on_state(self, data: bytes) -> None:
+        ns = cdr.stamp_ns(data)
         if self._last_ns is not None and ns == self._last_ns:
             if self._last_msg is not None:
                 self.counts["repeated"] += 1
@@ -94,7 +96,7 @@ class ControllerNode(Node):
             self.controller.reset()
             self._last_ns = None
         try:
-            x, v = c.piston_measurement(js)
+            _, x, v = c.piston_measurement(data)
         except c.MessageError as exc:
             self.counts["rejected"] += 1
             warn_once(self, "state", f"joint state refused: {exc}")
@@ -109,7 +111,7 @@ class ControllerNode(Node):
             setpoint = self.command
         u = self.controller.update(setpoint, x, v, dt)
         self._last_ns = ns
-        self._last_msg = c.voltage_message(u, js.header.stamp)
+        self._last_msg = c.voltage_message(u, ns)
         self.counts["states"] += 1
         self._pub.publish(self._last_msg)
 

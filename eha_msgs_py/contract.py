@@ -23,7 +23,6 @@ no history overflows while one stalls.
 from __future__ import annotations
 
 import math
-from array import array
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
@@ -34,6 +33,8 @@ from sensor_msgs.msg import FluidPressure, JointState, TimeReference
 from std_msgs.msg import Float64
 
 from eha_sim.plant import PlantState
+
+from . import cdr
 
 JOINT_STATES = "/eha/joint_states"
 CHAMBER1_PRESSURE = "/eha/chamber1_pressure"
@@ -98,70 +99,65 @@ def stamp_ns(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def joint_state_message(s: PlantState, stamp: Time, area: float, torque_constant: float) -> JointState:
-    """/eha/joint_states of a plant state: piston and motor joints."""
-    js = JointState()
-    js.header.stamp = stamp
-    js.header.frame_id = FRAME_ID
-    js.name = list(JOINTS)
-    # array('d') skips the per-element checks of a list: this is on the lockstep critical path
-    js.position = array("d", (s.position, s.motor_angle))
-    js.velocity = array("d", (s.velocity, s.motor_speed))
-    js.effort = array("d", (area * (s.p1 - s.p2), torque_constant * s.current))
-    return js
+def joint_state_message(s: PlantState, stamp_ns: int, area: float, torque_constant: float) -> bytes:
+    """/eha/joint_states of a plant state (serialized): piston and motor joints."""
+    return cdr.joint_state(stamp_ns, (s.position, s.motor_angle), (s.velocity, s.motor_speed),
+                           (area * (s.p1 - s.p2), torque_constant * s.current), JOINTS, FRAME_ID)
 
 
-def pressure_message(p: float, stamp: Time) -> FluidPressure:
-    fp = FluidPressure()
-    fp.header.stamp = stamp
-    fp.header.frame_id = FRAME_ID
-    fp.fluid_pressure = p
-    fp.variance = 0.0  # unknown
-    return fp
-
-
-def optional_messages(s: PlantState, stamp: Time, wanted) -> list:
-    """P1, P2, P_ac (FluidPressure) and the current (Float64), None where not wanted."""
-    values = (s.p1, s.p2, s.p_acc)
-    out = [pressure_message(p, stamp) if w else None for p, w in zip(values, wanted[:3], strict=True)]
-    out.append(Float64(data=s.current) if wanted[3] else None)
+def optional_messages(s: PlantState, stamp_ns: int, wanted) -> list:
+    """P1, P2, P_ac (FluidPressure) and the current (Float64), serialized; None where not wanted."""
+    out = [cdr.fluid_pressure(stamp_ns, p, FRAME_ID) if w else None
+           for p, w in zip((s.p1, s.p2, s.p_acc), wanted[:3], strict=True)]
+    out.append(cdr.float64(s.current) if wanted[3] else None)
     return out
 
 
-def piston_measurement(js: JointState) -> tuple[float, float]:
-    """(position m, velocity m/s) of the piston from a JointState; MessageError if unusable."""
+def _joint_state(data) -> tuple[int, list[str], tuple, tuple, tuple]:
     try:
-        i = list(js.name).index(JOINTS[0])
-        x, v = float(js.position[i]), float(js.velocity[i])
+        return cdr.read_joint_state(data)
+    except cdr.CdrError as exc:
+        raise MessageError(str(exc)) from None
+
+
+def piston_measurement(data) -> tuple[int, float, float]:
+    """(stamp ns, position m, velocity m/s) of the piston from a serialized JointState;
+    MessageError if unusable."""
+    t, names, pos, vel, _ = _joint_state(data)
+    try:
+        i = names.index(JOINTS[0])
+        x, v = pos[i], vel[i]
     except (ValueError, IndexError):
-        raise MessageError(
-            f"joint_states without piston position and velocity (names {list(js.name)}, "
-            f"{len(js.position)} positions, {len(js.velocity)} velocities)") from None
+        raise MessageError(f"joint_states without piston position and velocity (names {names}, "
+                           f"{len(pos)} positions, {len(vel)} velocities)") from None
     if not (math.isfinite(x) and math.isfinite(v)):
         raise MessageError(f"non-finite piston state x={x!r}, v={v!r}")
-    return x, v
+    return t, x, v
 
 
-def voltage_message(voltage: float, stamp: Time) -> JointState:
-    """The motor voltage command (V) answering the state stamped `stamp`."""
-    js = JointState()
-    js.header.stamp = stamp
-    js.header.frame_id = FRAME_ID
-    js.name = [JOINTS[1]]
-    js.effort = array("d", (voltage,))
-    return js
+def motor_measurement(data) -> tuple[float, float]:
+    """(angle rad, speed rad/s) of the motor from a serialized JointState of the plant."""
+    _, names, pos, vel, _ = _joint_state(data)
+    i = names.index(JOINTS[1])
+    return pos[i], vel[i]
 
 
-def voltage_of(js: JointState) -> float:
-    """The voltage command (V) of a command JointState; MessageError if unusable."""
+def voltage_message(voltage: float, stamp_ns: int) -> bytes:
+    """The motor voltage command (V) answering the state stamped `stamp_ns`, serialized."""
+    return cdr.joint_state(stamp_ns, (), (), (voltage,), JOINTS[1:], FRAME_ID)
+
+
+def voltage_of(data) -> tuple[int, float]:
+    """(stamp ns, voltage V) of a serialized voltage command; MessageError if unusable."""
+    t, names, _, _, effort = _joint_state(data)
     try:
-        u = float(js.effort[list(js.name).index(JOINTS[1])])
+        u = effort[names.index(JOINTS[1])]
     except (ValueError, IndexError):
-        raise MessageError(f"voltage command without a motor effort (names {list(js.name)}, "
-                           f"{len(js.effort)} efforts)") from None
+        raise MessageError(f"voltage command without a motor effort (names {names}, "
+                           f"{len(effort)} efforts)") from None
     if not math.isfinite(u):
         raise MessageError(f"non-finite voltage command {u!r}")
-    return u
+    return t, u
 
 
 def force_message(force: float, stamp: Time) -> WrenchStamped:

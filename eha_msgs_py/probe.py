@@ -26,19 +26,19 @@ class StateProbe(Node):
         self.first_wall: float | None = None  # perf_counter at the first and latest state
         self.last_wall: float | None = None
         self._js = self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_js,
-                                            c.QOS_KEEP)
+                                            c.QOS_KEEP, raw=True)
         topics = [c.JOINT_STATES]
         for topic, key in ((c.CHAMBER1_PRESSURE, "p1"), (c.CHAMBER2_PRESSURE, "p2"),
                            (c.ACCUMULATOR_PRESSURE, "p_acc")) if pressures else ():
             self.create_subscription(
                 c.TYPES[topic], topic,
-                lambda m, k=key, t=topic: self._put(t, m.header.stamp, k, m.fluid_pressure), c.QOS_KEEP)
+                lambda m, k=key, t=topic: self._put(t, c.stamp_ns(m.header.stamp), m.fluid_pressure, k),
+                c.QOS_KEEP)
             topics.append(topic)
         if voltage:
-            self.create_subscription(
-                c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND,
-                lambda m: self._put(c.VOLTAGE_COMMAND, m.header.stamp, "voltage", c.voltage_of(m)),
-                c.QOS_KEEP)
+            self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND,
+                                     lambda d: self._put(c.VOLTAGE_COMMAND, *c.voltage_of(d), "voltage"),
+                                     c.QOS_KEEP, raw=True)
             topics.append(c.VOLTAGE_COMMAND)
         self.receipt = Receipt(topics)
         self._receipts = self.create_publisher(c.RECEIPT_TYPE, c.RECORDED, c.QOS)
@@ -51,8 +51,7 @@ class StateProbe(Node):
         """All wanted samples of the state stamped ns have arrived."""
         return self.wanted <= set(self.samples.get(ns, {}))
 
-    def _put(self, topic: str, stamp, key: str, value: float) -> None:
-        ns = c.stamp_ns(stamp)
+    def _put(self, topic: str, ns: int, value: float, key: str) -> None:
         self.samples.setdefault(ns, {})[key] = value
         self.receipt.hold(topic, ns)
 
@@ -67,14 +66,15 @@ class StateProbe(Node):
         self._send_receipt(final=True)
         super().destroy_node()
 
-    def _on_js(self, m) -> None:
+    def _on_js(self, data: bytes) -> None:
         self.last_wall = time.perf_counter()
         if self.first_wall is None:
             self.first_wall = self.last_wall
-        x, v = c.piston_measurement(m)
-        s = self.samples.setdefault(c.stamp_ns(m.header.stamp), {})
-        s.update(position=x, velocity=v, motor_angle=m.position[1], motor_speed=m.velocity[1])
-        self.receipt.hold(c.JOINT_STATES, c.stamp_ns(m.header.stamp))
+        ns, x, v = c.piston_measurement(data)
+        angle, speed = c.motor_measurement(data)
+        self.samples.setdefault(ns, {}).update(position=x, velocity=v, motor_angle=angle,
+                                               motor_speed=speed)
+        self.receipt.hold(c.JOINT_STATES, ns)
         self._since += 1
         if self._since >= 10:
             self._send_receipt()

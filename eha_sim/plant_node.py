@@ -32,8 +32,8 @@ import time
 
 import numpy as np
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 
+from eha_msgs_py import cdr
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
@@ -110,8 +110,9 @@ class PlantNode(Node):
         self._pubs = [self.create_publisher(c.TYPES[t], t, c.QOS) for t in
                       (c.JOINT_STATES, c.CHAMBER1_PRESSURE, c.CHAMBER2_PRESSURE,
                        c.ACCUMULATOR_PRESSURE, c.MOTOR_CURRENT)]
-        self._clock_pub = self.create_publisher(Clock, c.CLOCK, c.QOS) if self.lockstep else None
-        self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND, self._on_voltage, c.QOS)
+        self._clock_pub = self.create_publisher(c.TYPES[c.CLOCK], c.CLOCK, c.QOS) if self.lockstep else None
+        self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND, self._on_voltage, c.QOS,
+                                 raw=True)
         self.create_subscription(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, self._on_force, c.QOS)
         self.recorders = RecorderTable(self.cfg["recorder_timeout"])
         self._waiting_on: list[str] = []  # recorders the current tick waits for
@@ -150,14 +151,14 @@ class PlantNode(Node):
 
     # --- inputs ---------------------------------------------------------------------
 
-    def _on_voltage(self, msg) -> None:
+    def _on_voltage(self, data: bytes) -> None:
         try:
-            u = c.voltage_of(msg)
+            t_ns, u = c.voltage_of(data)
         except c.MessageError as exc:
             self.counts["rejected"] += 1
             warn_once(self, "voltage", f"voltage command refused: {exc}")
             return
-        if self.lockstep and c.stamp_ns(msg.header.stamp) != self._tick_ns():
+        if self.lockstep and t_ns != self._tick_ns():
             self.counts["stale"] += 1
             return
         self.counts["voltage"] += 1
@@ -278,20 +279,19 @@ class PlantNode(Node):
         return True
 
     def _publish_tick(self) -> None:
-        self._publish_state(c.to_stamp(self._tick_time()),
-                            clock=self.tick % self.cfg["clock_divider"] == 0, current=True)
+        self._publish_state(self._tick_ns(), clock=self.tick % self.cfg["clock_divider"] == 0)
 
-    def _publish_state(self, stamp, clock: bool = False, current: bool = True) -> None:
+    def _publish_state(self, stamp_ns: int, clock: bool = False, current: bool = True) -> None:
         """The state topics; a tick sent again leaves out the (unstamped) current, which a
         reader could not tell from the next tick's."""
         s = self.plant.state
         # the controller's input first: it is the critical path of the lockstep loop
-        self._pubs[0].publish(c.joint_state_message(s, stamp, self.params.piston_area,
+        self._pubs[0].publish(c.joint_state_message(s, stamp_ns, self.params.piston_area,
                                                     self.params.torque_constant))
         if clock:
-            self._clock_pub.publish(Clock(clock=stamp))
+            self._clock_pub.publish(cdr.clock(stamp_ns))
         wanted = self._optional if current else self._optional[:3] + [False]
-        for pub, msg in zip(self._pubs[1:], c.optional_messages(s, stamp, wanted), strict=True):
+        for pub, msg in zip(self._pubs[1:], c.optional_messages(s, stamp_ns, wanted), strict=True):
             if msg is not None:
                 pub.publish(msg)
 
@@ -352,7 +352,7 @@ class PlantNode(Node):
         elif missing:
             warn_once(self, "waiting", f"tick {self.tick} waits for {missing} (start the "
                             "controller and the load node, or set wait_for_load:=false)")
-        self._publish_state(c.to_stamp(self._tick_time()), clock=True, current=False)
+        self._publish_state(self._tick_ns(), clock=True, current=False)
 
     # --- real time ------------------------------------------------------------------
 
@@ -390,7 +390,7 @@ class PlantNode(Node):
             self._check_watchdog(time.monotonic())
             if not self._step(0.0 if self.watchdog else self.voltage):
                 break
-            self._publish_state(self.get_clock().now().to_msg())
+            self._publish_state(self.get_clock().now().nanoseconds)
 
     def period_stats(self) -> dict[str, float]:
         """Tick period statistics in ms (mean, p99, max, overruns: periods over twice the

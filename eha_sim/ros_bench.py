@@ -167,6 +167,7 @@ def bare_loop_overruns(seconds: float = REALTIME_S) -> int:
 
 ROUNDTRIP = """
 import sys, time, rclpy
+from eha_msgs_py import cdr
 from eha_msgs_py import contract as c
 from eha_msgs_py.node_main import make_executor
 from eha_sim.plant import PlantState
@@ -178,16 +179,17 @@ ex.add_node(node)
 if role == "echo":  # the controller's part: a command stamped with the state it answers
     pub = node.create_publisher(c.TYPES[c.VOLTAGE_COMMAND], "/eha_bench/command", c.QOS)
     node.create_subscription(c.TYPES[c.JOINT_STATES], "/eha_bench/state",
-                             lambda m: pub.publish(c.voltage_message(0.0, m.header.stamp)), c.QOS)
+                             lambda d: pub.publish(c.voltage_message(0.0, cdr.stamp_ns(d))), c.QOS,
+                             raw=True)
     while True:
         ex.spin_once(timeout_sec=1.0)
 answers = []  # the plant's part: a state, then wait for its answer
 pub = node.create_publisher(c.TYPES[c.JOINT_STATES], "/eha_bench/state", c.QOS)
 node.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], "/eha_bench/command",
-                         lambda m: answers.append(c.stamp_ns(m.header.stamp)), c.QOS)
+                         lambda d: answers.append(cdr.stamp_ns(d)), c.QOS, raw=True)
 state = PlantState(*[0.0] * 10)
 def tick(k):
-    pub.publish(c.joint_state_message(state, c.to_stamp(k * 1e-3), 1e-3, 0.2))
+    pub.publish(c.joint_state_message(state, round(k * 1e6), 1e-3, 0.2))
     end = time.monotonic() + 1.0
     while (not answers or answers[-1] != round(k * 1e6)) and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.1)

@@ -20,7 +20,8 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
             probe = DiagnosticsProbe(context=ctx)
             ex.add_node(probe)
             probe.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES,
-                                      lambda m: states.append(c.piston_measurement(m)[0]), c.QOS)
+                                      lambda d: states.append(c.piston_measurement(d)[1]), c.QOS,
+                                      raw=True)
             t_end = None
             deadline = time.monotonic() + RUN_S + 60
             while time.monotonic() < deadline:
