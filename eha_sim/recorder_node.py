@@ -110,6 +110,7 @@ class RecorderNode(Node):
         self._intake.start()
         publish_status(self, self.status)
         refuse_changes(self)
+        self.context.on_shutdown(self._stop_threads)
         self._ready.set()
 
     # --- intake thread ----------------------------------------------------------------
@@ -306,11 +307,14 @@ class RecorderNode(Node):
             "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
 
     def _stop_threads(self) -> None:
+        """End intake, then the writer once it has written what was taken (the bag closed).
+        Also when the context shuts down with the node not destroyed: no thread outlives it."""
         self._ready.set()
         self._stop.set()
         self._intake.join(timeout=2.0)
-        self._queue.put(STOP)  # after everything taken: the writer drains the queue first
-        self._writer.join(timeout=30.0)
+        if self._writer.is_alive():
+            self._queue.put(STOP)  # after everything taken: the writer drains the queue first
+            self._writer.join(timeout=30.0)
 
     def destroy_node(self) -> None:
         self._stop_threads()

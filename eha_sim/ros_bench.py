@@ -224,11 +224,56 @@ def bare_roundtrip_rtf(ticks: int = 5000) -> float:
     return float(out.stdout.split()[-1])
 
 
+TAKER = """
+import rclpy
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from eha_msgs_py import contract as c
+rclpy.init()
+node = rclpy.create_node("eha_bench_taker")
+subs = []
+for t in c.STATE_TOPICS + (c.VOLTAGE_COMMAND, c.EXTERNAL_FORCE, c.CLOCK):
+    c.TYPES[t].__class__.__import_type_support__()
+    subs.append((_rclpy.Subscription(node.handle, c.TYPES[t], t, c.QOS_KEEP.get_c_qos_profile()), c.TYPES[t]))
+ws = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, node.context.handle)
+while True:
+    ws.clear_entities()
+    for h, _ in subs:
+        ws.add_subscription(h)
+    ws.wait(50_000_000)
+    for h, cls in subs:
+        while h.take_message(cls, True) is not None:
+            pass
+"""
+
+
+def lockstep_taken() -> float:
+    """lockstep_multiprocess with a bare process taking every topic the recorder records and
+    keeping nothing (the recorder's intake, no disk, no receipts): what the plant's publishing
+    to a second reader of everything costs by itself, the floor under lockstep_rtf_recorded."""
+    import subprocess
+    import sys
+
+    taker = subprocess.Popen([sys.executable, "-c", TAKER], env=node_env(),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        return lockstep_multiprocess("events")
+    finally:
+        taker.kill()
+        taker.wait()
+
+
 def run_ros_bench() -> dict[str, float]:
-    events, single = lockstep_multiprocess("events"), lockstep_multiprocess("single")
-    floor = bare_roundtrip_rtf()
+    # interleaved, against the drift of a shared machine: the ratios are the figures
+    first, recorded, taken = lockstep_multiprocess("events"), lockstep_multiprocess(
+        "events", record=True), lockstep_taken()
+    floor, single = bare_roundtrip_rtf(), lockstep_multiprocess("single")
+    events = (first + lockstep_multiprocess("events")) / 2
     return {"lockstep_rtf_inprocess": round(lockstep_inprocess(5.0), 2),
             "lockstep_rtf_multiprocess": round(events, 2),
+            "lockstep_rtf_recorded": round(recorded, 2),
+            "recorded_over_multiprocess": round(recorded / events, 2),
+            "lockstep_rtf_all_taken": round(taken, 2),
+            "all_taken_over_multiprocess": round(taken / events, 2),
             "lockstep_rtf_multiprocess_single_executor": round(single, 2),
             "events_over_single_executor": round(events / single, 2),
             "bare_roundtrip_rtf": round(floor, 2),

@@ -218,19 +218,27 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     assert sum(s[1] for s in spans) == lost and all(s[2] < s[3] for s in spans)
 
 
-def test_eha_ros_waits_for_its_stopped_probe():
-    run = subprocess.Popen([EHA, "ros", "step_load"], stdout=subprocess.PIPE, text=True,
-                           env={**os.environ, "ROS_DOMAIN_ID": str(DOMAIN)})
+def test_eha_ros_waits_for_its_stopped_probe(tmp_path):
+    from eha_sim.params import config_dir
+
+    scenarios = yaml.safe_load((config_dir() / "scenarios.yaml").read_text())
+    scenarios["step_load"]["duration"] = 12.0  # a run long enough to stop it in the middle
+    path = tmp_path / "scenarios.yaml"
+    path.write_text(yaml.safe_dump({"step_load": scenarios["step_load"]}))
+    run = subprocess.Popen([EHA, "ros", "step_load", "--scenarios", str(path)],
+                           stdout=subprocess.PIPE, text=True, env={
+                               **os.environ, "ROS_DOMAIN_ID": str(DOMAIN), "PYTHONUNBUFFERED": "1"})
     try:
-        time.sleep(5.0)  # the headless run, the nodes' start and discovery: into the run
+        assert "== step_load" in run.stdout.readline()  # the nodes start now
+        time.sleep(7.0)  # their start, the plant's discovery_time (3.5 s), into the run
         run.send_signal(signal.SIGSTOP)
         time.sleep(2.0)
         run.send_signal(signal.SIGCONT)
-        out, _ = run.communicate(timeout=120)
+        out, _ = run.communicate(timeout=180)
     finally:
         run.kill()
     assert run.returncode == 0, out
-    assert "5001 of 5001 ticks received" in out and "missing: none" in out, out
+    assert "12001 of 12001 ticks received" in out and "missing: none" in out, out
 
 
 def gapped_copy(src, dest, topic, start_s, end_s, lost=None):
