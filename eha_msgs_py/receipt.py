@@ -47,8 +47,9 @@ class Receipt:
             self.held[topic] = t_ns
 
     def holds_before(self) -> int:
-        """Every tick stamped before this (ns) is held on every tick topic; 0 = none yet."""
-        return min(self.held.values(), default=-1) + 1 if self.held else GONE_NS
+        """Every tick stamped before this (ns) is held on every tick topic (the latest of
+        each topic, that is: a tick lost on the way is not waited for); 0 = none yet."""
+        return min(self.held.values()) + 1 if self.held else GONE_NS
 
 
 class Sequence:
@@ -95,8 +96,7 @@ class RecorderTable:
             self.heard.pop(name, None)
             return
         self.holds[name] = max(holds_before_ns, self.holds.get(name, 0))
-        self.heard[name] = time.monotonic()
-        self.dropped.pop(name, None)  # back: in the handshake again
+        self.heard[name] = time.monotonic()  # (one dropped and back stays in `dropped`: its gap)
 
     def waiting_for(self, tick: int, dt_ns: int) -> list[str]:
         """The recorders that do not hold tick max(0, tick - WINDOW) yet."""

@@ -115,7 +115,10 @@ class PlantNode(Node):
                                  raw=True)
         self.create_subscription(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, self._on_force, c.QOS)
         self.recorders = RecorderTable(self.cfg["recorder_timeout"])
+        self._left_out = False  # recorders in the graph that never spoke were left out
         self._waiting_on: list[str] = []  # recorders the current tick waits for
+        self._held_since: float | None = None  # since when (monotonic s), and the longest (s)
+        self.longest_hold = 0.0
         if self.lockstep:
             self.create_subscription(c.RECEIPT_TYPE, c.RECORDED, self._on_receipt, c.QOS)
 
@@ -228,7 +231,12 @@ class PlantNode(Node):
         self._waiting_on = self.recorders.waiting_for(self.tick + 1, round(self.dt * 1e9))
         if self._waiting_on:
             self.counts["recorder_holds"] += 1
+            if self._held_since is None:
+                self._held_since = time.monotonic()
             return
+        if self._held_since is not None:
+            self.longest_hold = max(self.longest_hold, time.monotonic() - self._held_since)
+            self._held_since = None
         while self._forces and self._forces[0][0] <= tick_ns:
             self.force = self._forces.pop(0)[1]
         rtf = self.cfg["real_time_factor"]
@@ -275,7 +283,8 @@ class PlantNode(Node):
             wall = time.monotonic() - self._t_start
             self.get_logger().info(f"stop_time {stop} s reached after {self.tick} ticks in "
                                    f"{wall:.3f} s wall (real-time factor {stop / wall:.2f}); "
-                                   f"held back by recorders {self.counts['recorder_holds']} times")
+                                   f"held back by recorders {self.counts['recorder_holds']} times, "
+                                   f"longest {self.longest_hold:.3f} s")
         return True
 
     def _publish_tick(self) -> None:
@@ -310,7 +319,8 @@ class PlantNode(Node):
         unheard = self.count_publishers(c.RECORDED) - len(self.recorders.holds)
         if unheard > 0 and waited < self.cfg["discovery_time"] + HELLO_S:
             return
-        if unheard > 0:
+        if unheard > 0 and not self._left_out:
+            self._left_out = True
             self.get_logger().error(f"{unheard} recorder(s) never said they were matched: "
                                     "starting without them")
         need = self.cfg["start_subscribers"]

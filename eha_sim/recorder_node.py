@@ -43,6 +43,7 @@ SYNC_PERIOD_S = 1.0
 QUEUE_MESSAGES = 20_000  # ~2.5 s of the whole contract at 1 kHz between intake and disk
 RECEIPT_EVERY = 10  # joint states written between receipts (well below receipt.WINDOW)
 RECEIPT_IDLE_S = 0.5  # a receipt at least this often while alive
+RECEIPT_CAUGHT_UP_S = 0.01  # and one this soon after the queue ran empty
 SWITCH_S = 5e-4
 STOP = object()
 # A plant state stamped this far from the wall clock carries simulated time
@@ -98,6 +99,7 @@ class RecorderNode(Node):
         self.untracked: set[str] = set()  # topics with several publishers: no sequence
         self.dropped = dict.fromkeys(topics, 0)  # queue full
         self.failed, self.lost_failed = "", 0  # why recording stopped; messages not written since
+        self.intake_error = ""  # why taking messages stopped
         self._topics = set(topics)
         self._clocks: collections.deque = collections.deque(maxlen=1000)  # (sent ns, /clock ns)
         # whether the plant's stamps and this node's clock agree (checked on the first state)
@@ -116,19 +118,31 @@ class RecorderNode(Node):
     # --- intake thread ----------------------------------------------------------------
 
     def _intake_loop(self) -> None:
-        ws = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.context.handle)
-        while not self._stop.is_set():
-            ws.clear_entities()
-            for _, handle, _, _ in self._subs:
-                ws.add_subscription(handle)
-            ws.wait(50_000_000)  # 50 ms: the stop flag is seen that often
-            for topic, handle, cls, stamped in self._subs:
-                while not self._stop.is_set():
-                    with handle:
-                        taken = handle.take_message(cls, True)
-                    if taken is None:
-                        break
-                    self._take(topic, handle, stamped, *taken)
+        try:
+            ws = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.context.handle)
+            while not self._stop.is_set():
+                ws.clear_entities()
+                for _, handle, _, _ in self._subs:
+                    ws.add_subscription(handle)
+                ws.wait(50_000_000)  # 50 ms: the stop flag is seen that often
+                self._take_all()
+            self._take_all()  # what arrived before the stop goes into the bag too
+        except Exception as exc:  # noqa: BLE001 - the thread must not end silently
+            # what is queued is still written and the bag closed; no plant waits any more
+            self.intake_error = f"{type(exc).__name__}: {exc}"
+            if self._receipt_pub is not None:
+                self._send_receipt(GONE_NS)
+            self.get_logger().error(f"taking messages stopped: {self.intake_error}; the bag "
+                                    "keeps what was taken, and is closed at the end")
+
+    def _take_all(self) -> None:
+        for topic, handle, cls, stamped in self._subs:
+            while True:
+                with handle:
+                    taken = handle.take_message(cls, True)
+                if taken is None:
+                    break
+                self._take(topic, handle, stamped, *taken)
 
     def _time_of(self, info: dict) -> int:
         """When an unstamped message was sent, on this node's clock: the wall time it was
@@ -196,8 +210,7 @@ class RecorderNode(Node):
         try:
             self._write_all()
         except Exception as exc:  # noqa: BLE001 - the thread must not end silently
-            self.failed = f"{type(exc).__name__}: {exc}"
-            self.get_logger().error(f"the bag writer stopped: {self.failed}")
+            self._fail(f"the bag writer stopped: {type(exc).__name__}: {exc}")
             return
         self._close()
 
@@ -216,8 +229,11 @@ class RecorderNode(Node):
                 since += item[0] == c.JOINT_STATES
             now = time.monotonic()
             holds = self.receipt.holds_before()
-            if self._receipt_pub is not None and (since >= RECEIPT_EVERY or (
-                    self._queue.empty() and (holds != sent or now - sent_at > RECEIPT_IDLE_S))):
+            # every RECEIPT_EVERY states, once caught up (at most every RECEIPT_CAUGHT_UP_S),
+            # and at least every RECEIPT_IDLE_S while alive; none once recording stopped
+            due = since >= RECEIPT_EVERY or self._queue.empty() and (
+                holds != sent and now - sent_at > RECEIPT_CAUGHT_UP_S or now - sent_at > RECEIPT_IDLE_S)
+            if due and self._receipt_pub is not None and not (self.failed or self.intake_error):
                 if holds or all(h.get_publisher_count() for h in self._states):  # hello: matched
                     self._send_receipt(holds)
                     since, sent, sent_at = 0, holds, now
@@ -229,8 +245,7 @@ class RecorderNode(Node):
         try:
             self._receipt_pub.publish(c.receipt_message(self.get_fully_qualified_name(), holds))
         except Exception:  # noqa: BLE001 - the context shut down under the thread: no plant to tell
-            if self.context.ok():
-                raise
+            pass
 
     def _write(self, topic: str, t_ns: int, data) -> None:
         if self.failed:
@@ -240,18 +255,22 @@ class RecorderNode(Node):
             self.writer.write(topic, t_ns, data)
         except OSError as exc:
             self.lost_failed += 1
-            self._fail(exc)
+            self._fail(f"cannot write to {self.writer.path}: {exc}")
             return
         self.receipt.hold(topic, t_ns)
 
-    def _fail(self, exc: OSError) -> None:
-        """A write failed (a full disk, a file size limit, a vanished drive): stop recording
-        and leave the file as it is, every complete chunk in it; the node stays up."""
-        self.failed = str(exc)
+    def _fail(self, why: str) -> None:
+        """Recording cannot go on (a full disk, a file size limit, a vanished drive, a thread
+        that died): leave the file as it is, every complete chunk in it, and tell a lockstep
+        plant not to wait; the node stays up."""
+        if self.failed:
+            return
+        self.failed = why
+        if self._receipt_pub is not None:
+            self._send_receipt(GONE_NS)
         self.writer.abort()
-        self.get_logger().error(
-            f"cannot write to {self.writer.path}: {exc}; recording stopped, the bag keeps its "
-            f"complete chunks (eha recover {self.writer.path})")
+        self.get_logger().error(f"{why}; recording stopped, the bag keeps its complete chunks "
+                                f"(eha recover {self.writer.path})")
 
     def _sync(self) -> None:
         """Once a second: what is written goes from the OS to the disk (a power loss then
@@ -261,7 +280,7 @@ class RecorderNode(Node):
         try:
             self.writer.sync()
         except OSError as exc:
-            self._fail(exc)
+            self._fail(f"cannot write to {self.writer.path}: {exc}")
 
     # --- losses and diagnostics -----------------------------------------------------
 
@@ -287,8 +306,8 @@ class RecorderNode(Node):
 
     def status(self) -> Status:
         lost = self.losses()
-        if self.failed:
-            level, message = ERROR, f"recording stopped: {self.failed}"
+        if self.failed or self.intake_error:
+            level, message = ERROR, f"recording stopped: {self.failed or self.intake_error}"
         elif lost:
             level, message = WARN, f"recording; {sum(lost.values())} messages lost: " + ", ".join(
                 f"{t} {n}" for t, n in lost.items())
@@ -302,7 +321,7 @@ class RecorderNode(Node):
             "lost_count": sum(lost.values()) + self.lost_failed,
             "lost": json.dumps(lost), "joined_after": json.dumps(self.joined_after()),
             "repeats_skipped_count": self.receipt.repeats, "queue": self._queue.qsize(),
-            "loss_not_counted_on": ",".join(sorted(self.untracked)) or "none",
+            "loss_not_counted_on": ",".join(sorted(list(self.untracked))) or "none",
             "topics": len(self.writer.counts), "clock_check": self.clock_check,
             "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
 
@@ -338,7 +357,7 @@ class RecorderNode(Node):
                 log = self.get_logger().warning if lost else self.get_logger().info
                 log(f"bag closed: {self.writer.path} {self.writer.counts}; lost {lost or 'none'}")
             except OSError as exc:
-                self._fail(exc)
+                self._fail(f"cannot close {self.writer.path}: {exc}")
 
 
 def main(args=None) -> int:

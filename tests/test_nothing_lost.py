@@ -60,6 +60,11 @@ def lockstep_nodes(tmp_path, *plant_overrides):
     return nodes, log
 
 
+def longest_hold(log) -> float:
+    """The longest time (s) the plant held a tick back for a recorder, from its last line."""
+    return float(log.read_text().split("held back by recorders ")[1].split("longest ")[1].split()[0])
+
+
 def bag_messages(bag):
     out = {}
     for topic, _, t_ns, data in read_raw(bag):
@@ -110,8 +115,7 @@ def test_a_stopped_recorder_makes_lockstep_wait_and_loses_nothing(tmp_path):
         if echo is not None:
             echo.kill()
             echo.wait()
-    held_back = int(log.read_text().split("held back by recorders ")[1].split()[0])
-    assert held_back > 0  # the stall made simulated time wait
+    assert longest_hold(log) > 1.5  # the stall made simulated time wait
     assert_every_tick_once(bag)
 
 
@@ -160,6 +164,7 @@ def test_a_blocked_bag_writer_makes_lockstep_wait(tmp_path, monkeypatch):
         rec.destroy_node()
         rclpy.try_shutdown(context=ctx)
     assert calls["n"] > 8000
+    assert longest_hold(log) > 0.4  # the blocked writer made simulated time wait
     assert_every_tick_once(bag)
 
 
@@ -195,9 +200,9 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     bag, log = tmp_path / "bag", tmp_path / "plant.log"
     rec = start("bag_recorder", f"output:={bag}")
     nodes = [start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.01"),
-             start("plant_node", "clock_mode:=realtime", "stop_time:=3.0", log=log)]
+             start("plant_node", "clock_mode:=realtime", "stop_time:=6.0", log=log)]
     try:
-        time.sleep(1.5)
+        time.sleep(4.5)  # start-up and discovery (up to 3 s): the states reach the recorder
         rec.send_signal(signal.SIGSTOP)
         time.sleep(0.5)
         rec.send_signal(signal.SIGCONT)

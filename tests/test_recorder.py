@@ -126,7 +126,7 @@ def test_a_stop_mid_run_leaves_a_readable_bag(tmp_path, sig, storage):
              start("plant_node", "wait_for_load:=false", "start_subscribers:=2",
                    "real_time_factor:=1.0")]
     try:
-        time.sleep(6.0)  # the plant's discovery_time (3 s), then about 2 s of a run without end
+        time.sleep(8.0)  # start-up, the plant's discovery_time (3.5 s), then about 2 s of a run
         assert stop(rec, sig=sig) == [0], output(rec)
     finally:
         stop(rec, *nodes)
