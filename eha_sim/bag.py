@@ -12,13 +12,14 @@ from __future__ import annotations
 import contextlib
 import itertools
 import os
-import struct
 from collections.abc import Iterator
 from pathlib import Path
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
+
+from eha_msgs_py.cdr import stamp_ns  # noqa: F401 - the leading time of a stamped message
 
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -33,12 +34,6 @@ STAMPED = {"sensor_msgs/msg/JointState", "sensor_msgs/msg/FluidPressure",
 
 class BagError(RuntimeError):
     """A bag that cannot be written or read (with the path and the reason)."""
-
-
-def stamp_ns(data: bytes | memoryview) -> int:
-    """The leading time of a CDR-serialized stamped message (after the 4-byte encapsulation)."""
-    sec, nsec = struct.unpack_from("<iI", data, 4)
-    return sec * 1_000_000_000 + nsec
 
 
 class BagWriter:
