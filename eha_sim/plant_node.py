@@ -230,8 +230,8 @@ class PlantNode(Node):
             return
         self._waiting_on = self.recorders.waiting_for(self.tick + 1, round(self.dt * 1e9))
         if self._waiting_on:
-            self.counts["recorder_holds"] += 1
-            if self._held_since is None:
+            if self._held_since is None:  # a tick held back (counted once, however long)
+                self.counts["recorder_holds"] += 1
                 self._held_since = time.monotonic()
             return
         if self._held_since is not None:
