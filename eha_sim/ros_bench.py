@@ -171,29 +171,38 @@ from eha_msgs_py import cdr
 from eha_msgs_py import contract as c
 from eha_msgs_py.node_main import make_executor
 from eha_sim.plant import PlantState
-role, n = sys.argv[1], int(sys.argv[2])
+from eha_sim.scenarios import build, load_scenarios
+role, n, work = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "work"
 rclpy.init()
 node = rclpy.create_node("eha_bench_" + role)
 ex = make_executor()
 ex.add_node(node)
+plant, law = build(s := load_scenarios()["step_load"], s.runs[0]) if work else (None, None)
 if role == "echo":  # the controller's part: a command stamped with the state it answers
     pub = node.create_publisher(c.TYPES[c.VOLTAGE_COMMAND], "/eha_bench/command", c.QOS)
-    node.create_subscription(c.TYPES[c.JOINT_STATES], "/eha_bench/state",
-                             lambda d: pub.publish(c.voltage_message(0.0, cdr.stamp_ns(d))), c.QOS,
-                             raw=True)
+    def answer(d):
+        if work:  # the controller's law on the measured piston
+            ns, x, v = c.piston_measurement(d)
+            u = law.update(0.01, x, v, 1e-3)
+        else:
+            ns, u = cdr.stamp_ns(d), 0.0
+        pub.publish(c.voltage_message(u, ns))
+    node.create_subscription(c.TYPES[c.JOINT_STATES], "/eha_bench/state", answer, c.QOS, raw=True)
     while True:
         ex.spin_once(timeout_sec=1.0)
 answers = []  # the plant's part: a state, then wait for its answer
 pub = node.create_publisher(c.TYPES[c.JOINT_STATES], "/eha_bench/state", c.QOS)
 node.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], "/eha_bench/command",
-                         lambda d: answers.append(cdr.stamp_ns(d)), c.QOS, raw=True)
+                         lambda d: answers.append(c.voltage_of(d)), c.QOS, raw=True)
 state = PlantState(*[0.0] * 10)
 def tick(k):
-    pub.publish(c.joint_state_message(state, round(k * 1e6), 1e-3, 0.2))
+    if work:  # the plant's step with the last answer
+        plant.step(1e-3, answers[-1][1] if answers else 0.0, 0.0)
+    pub.publish(c.joint_state_message(plant.state if work else state, round(k * 1e6), 1e-3, 0.2))
     end = time.monotonic() + 1.0
-    while (not answers or answers[-1] != round(k * 1e6)) and time.monotonic() < end:
+    while (not answers or answers[-1][0] != round(k * 1e6)) and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.1)
-    return answers and answers[-1] == round(k * 1e6)
+    return answers and answers[-1][0] == round(k * 1e6)
 deadline = time.monotonic() + 60
 while not tick(0):  # discovery: until the first answer comes back
     assert time.monotonic() < deadline, "no echo"
@@ -204,19 +213,21 @@ print(n * 1e-3 / (time.perf_counter() - t0))
 """
 
 
-def bare_roundtrip_rtf(ticks: int = 5000) -> float:
+def bare_roundtrip_rtf(ticks: int = 5000, work: bool = False) -> float:
     """Real-time factor of the lockstep handshake alone: two bare rclpy processes, one
     publishing a JointState state and waiting for the JointState command that answers it, the
     other answering at once (the same types, QoS and executor as the nodes; no model, no
-    controller, no /clock, no load): the DDS floor under lockstep_rtf_multiprocess."""
+    controller, no /clock, no load): the DDS floor under lockstep_rtf_multiprocess. With
+    `work`, the first steps the model and the second runs the controller's law, in the same
+    handshake: the floor of any lockstep in which the step and the law take turns."""
     import subprocess
     import sys
 
-    env = node_env()
-    echo = subprocess.Popen([sys.executable, "-c", ROUNDTRIP, "echo", "0"], env=env,
+    env, mode = node_env(), "work" if work else "bare"
+    echo = subprocess.Popen([sys.executable, "-c", ROUNDTRIP, "echo", "0", mode], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        out = subprocess.run([sys.executable, "-c", ROUNDTRIP, "drive", str(ticks)], env=env,
+        out = subprocess.run([sys.executable, "-c", ROUNDTRIP, "drive", str(ticks), mode], env=env,
                              capture_output=True, text=True, check=True, timeout=300)
     finally:
         echo.kill()
@@ -267,6 +278,7 @@ def run_ros_bench() -> dict[str, float]:
     first, recorded, taken = lockstep_multiprocess("events"), lockstep_multiprocess(
         "events", record=True), lockstep_taken()
     floor, single = bare_roundtrip_rtf(), lockstep_multiprocess("single")
+    worked = bare_roundtrip_rtf(work=True)
     events = (first + lockstep_multiprocess("events")) / 2
     return {"lockstep_rtf_inprocess": round(lockstep_inprocess(5.0), 2),
             "lockstep_rtf_multiprocess": round(events, 2),
@@ -278,5 +290,8 @@ def run_ros_bench() -> dict[str, float]:
             "events_over_single_executor": round(events / single, 2),
             "bare_roundtrip_rtf": round(floor, 2),
             "lockstep_over_bare_roundtrip": round(events / floor, 2),
+            "roundtrip_with_work_rtf": round(worked, 2),
+            "roundtrip_with_work_over_bare": round(worked / floor, 2),
+            "lockstep_over_roundtrip_with_work": round(events / worked, 2),
             **realtime_periods(),
             "bare_loop_overruns": bare_loop_overruns()}
