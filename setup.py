@@ -28,12 +28,12 @@ setup(
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
-            "eha = eha_sim.cli:main",
-            "plant_node = eha_sim.plant_node:main",
+            "eha = eha_sim.tools.cli:main",
+            "plant_node = eha_sim.nodes.plant_node:main",
             "controller_node = eha_controller.controller_node:main",
-            "load_node = eha_sim.load_node:main",
-            "bag_recorder = eha_sim.recorder_node:main",
-            "bag_player = eha_sim.player_node:main",
+            "load_node = eha_sim.nodes.load_node:main",
+            "bag_recorder = eha_sim.nodes.recorder_node:main",
+            "bag_player = eha_sim.nodes.player_node:main",
         ],
     },
 )

@@ -1,5 +1,5 @@
 # The paper's results as headless closed-loop scenarios (`eha scenario NAME`).
-# Each scenario: a setpoint and a load profile (eha_sim/profiles.py), a control period, and
+# Each scenario: a setpoint and a load profile (eha_sim/experiments/profiles.py), a control period, and
 # runs that differ only in what they override: `model` (nonlinear | linear), `plant` (keys of
 # eha_plant in eha.yaml) and `controller` (keys of eha_controller). `metrics` holds the
 # settings of the scenario's measures. SI units.

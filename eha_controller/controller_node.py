@@ -18,12 +18,19 @@ from eha_msgs_py import cdr
 from eha_msgs_py import contract as c
 from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import check_rules, declare_section, number, profile_from, warn_once
+from eha_msgs_py.node_params import WarnOnce, declare_section
+from eha_sim.experiments.profiles import Profile
+from eha_sim.model.params import default_section
+from eha_sim.model.rules import check_rules
 
-from .pid import CONTROLLER_NODE_KEYS, GainError, PidConfig, PositionController
-
-RULES = {"rate": (number(lambda x: x > 0), "> 0 Hz"),
-         "position_limit": (number(lambda x: x > 0), "> 0 m")}
+from .pid import (
+    CONTROLLER_NODE_KEYS,
+    CONTROLLER_NODE_RULES,
+    SETPOINT,
+    GainError,
+    PidConfig,
+    PositionController,
+)
 
 
 def _law(values: dict) -> PidConfig:
@@ -35,7 +42,8 @@ def _law(values: dict) -> PidConfig:
 class ControllerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("eha_controller", **kwargs)
-        self.values = declare_section(self, "eha_controller")
+        self.warn_once = WarnOnce(self.get_logger())
+        self.values, self.unknown_parameters = declare_section(self, default_section("eha_controller"))
         self._apply(self.values)
         self.controller = PositionController(_law(self.values))
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -52,8 +60,8 @@ class ControllerNode(Node):
 
     def _apply(self, values: dict) -> None:
         """Take the node's own settings (rate, scripted setpoint); nothing changes on error."""
-        rate = check_rules(values, RULES)["rate"]
-        profile = profile_from(values, "setpoint")
+        rate = check_rules(values, CONTROLLER_NODE_RULES)["rate"]
+        profile = Profile.under(values, SETPOINT)
         self.period, self.setpoint_profile = 1.0 / rate, profile
 
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -73,13 +81,13 @@ class ControllerNode(Node):
     def _on_command(self, msg) -> None:
         if not math.isfinite(msg.data):
             self.counts["rejected"] += 1
-            warn_once(self, "command", f"non-finite position command refused: {msg.data!r}")
+            self.warn_once("command", f"non-finite position command refused: {msg.data!r}")
             return
         self.counts["commands"] += 1
         limit = self.values["position_limit"]
         if abs(msg.data) > limit:
             self.counts["clamped"] += 1
-            warn_once(self, "clamp", f"position command {msg.data!r} m clamped to the stroke "
+            self.warn_once("clamp", f"position command {msg.data!r} m clamped to the stroke "
                             f"end +/-{limit} m")
         self.command = min(max(msg.data, -limit), limit)
 
@@ -99,7 +107,7 @@ class ControllerNode(Node):
             _, x, v = c.piston_measurement(data)
         except c.MessageError as exc:
             self.counts["rejected"] += 1
-            warn_once(self, "state", f"joint state refused: {exc}")
+            self.warn_once("state", f"joint state refused: {exc}")
             return
         dt = self.period if self._last_ns is None else (ns - self._last_ns) * 1e-9
         t = ns * 1e-9

@@ -23,6 +23,7 @@ no history overflows while one stalls.
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
@@ -31,8 +32,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState, TimeReference
 from std_msgs.msg import Float64
-
-from eha_sim.plant import PlantState
 
 from . import cdr
 
@@ -85,6 +84,20 @@ QOS_KEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
+class PlantStateLike(Protocol):
+    """What the state topics carry of a plant state (SI, pressures absolute);
+    eha_sim.solvers.PlantState is one."""
+
+    position: float
+    velocity: float
+    motor_angle: float
+    motor_speed: float
+    current: float
+    p1: float
+    p2: float
+    p_acc: float
+
+
 class MessageError(ValueError):
     """A message that cannot be used (wrong layout, non-finite values)."""
 
@@ -95,17 +108,18 @@ def to_stamp(t: float) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def stamp_ns(stamp: Time) -> int:
+def time_ns(stamp: Time) -> int:
+    """builtin_interfaces/Time -> ns (cdr.stamp_ns reads it from a serialized message)."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def joint_state_message(s: PlantState, stamp_ns: int, area: float, torque_constant: float) -> bytes:
+def joint_state_message(s: PlantStateLike, stamp_ns: int, area: float, torque_constant: float) -> bytes:
     """/eha/joint_states of a plant state (serialized): piston and motor joints."""
     return cdr.joint_state(stamp_ns, (s.position, s.motor_angle), (s.velocity, s.motor_speed),
                            (area * (s.p1 - s.p2), torque_constant * s.current), JOINTS, FRAME_ID)
 
 
-def optional_messages(s: PlantState, stamp_ns: int, wanted) -> list:
+def optional_messages(s: PlantStateLike, stamp_ns: int, wanted) -> list:
     """P1, P2, P_ac (FluidPressure) and the current (Float64), serialized; None where not wanted."""
     out = [cdr.fluid_pressure(stamp_ns, p, FRAME_ID) if w else None
            for p, w in zip((s.p1, s.p2, s.p_acc), wanted[:3], strict=True)]

@@ -13,8 +13,6 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from eha_sim.bag import BagError
-
 # a teardown that takes longer prints every thread's stack and exits 1
 SHUTDOWN_LIMIT_S = float(os.environ.get("EHA_SHUTDOWN_LIMIT_S", 10.0))
 
@@ -42,10 +40,11 @@ def make_executor(context=None):
     return EventsExecutor(context=context)
 
 
-def run_node(factory, args=None) -> int:
+def run_node(factory, args=None, start_errors: tuple[type[Exception], ...] = ()) -> int:
     """Create the node, spin until Ctrl-C or SIGTERM, then shut down cleanly.
 
-    A node that cannot start (a bad parameter) prints why and exits with status 2. The loop
+    A node that cannot start (a bad parameter, or one of `start_errors`) prints why and exits
+    with status 2. The loop
     spins once at a time: the EventsExecutor's own spin() does not return on every error.
     Ctrl-C and SIGTERM take one path (`_stop`): the node stops after its current callback,
     and from the signal on the rest is bounded by SHUTDOWN_LIMIT_S up to the interpreter's
@@ -58,7 +57,7 @@ def run_node(factory, args=None) -> int:
         signal.signal(sig, _stop)
     try:
         node = factory()
-    except (ValueError, KeyError, TypeError, BagError) as exc:  # ParameterError is a ValueError
+    except (ValueError, KeyError, TypeError, *start_errors) as exc:  # ParameterError is a ValueError
         print(f"cannot start: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2

@@ -1,6 +1,10 @@
-"""The EHA model of the paper as a pure-Python core (no ROS): parameters, sub-models, plant."""
+"""The EHA virtual actuator. The core, pure Python without ROS: the paper's model (model), its
+solvers and the plant object (solvers), headless experiments (experiments). On top: bags
+(bags), the ROS 2 nodes (nodes) and the `eha` command line with its benchmarks (tools).
+Dependencies run one way: model <- solvers <- experiments <- (eha_msgs_py, bags) <- nodes <-
+tools (tests/unit/test_layers.py)."""
 
-from .params import EhaParams, ParameterError, load_params
-from .plant import EhaPlant, IntegrationError, PlantState
+from eha_sim.model import EhaParams, ParameterError, load_params
+from eha_sim.solvers import EhaPlant, IntegrationError, PlantState
 
 __all__ = ["EhaParams", "EhaPlant", "IntegrationError", "ParameterError", "PlantState", "load_params"]

@@ -16,3 +16,14 @@ from eha_sim import load_params  # noqa: E402
 def params():
     """The default parameter set of config/eha.yaml."""
     return load_params()
+
+
+def pytest_collection_modifyitems(config, items):
+    """Markers by room: tests/nodes and tests/system need rclpy (`ros`); tests/system starts
+    processes (`system`). `pytest -m "not ros"` runs the pure tests alone."""
+    for item in items:
+        room = item.path.parent.name
+        if room in ("nodes", "system"):
+            item.add_marker(pytest.mark.ros)
+        if room == "system":
+            item.add_marker(pytest.mark.system)

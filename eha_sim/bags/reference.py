@@ -1,0 +1,94 @@
+"""Reference bags of the paper's scenarios (config/bags.yaml): made over ROS, read back."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from eha_sim.bags.io import BagError, check_grid, check_recorded, read_messages
+from eha_sim.experiments.closed_loop import Trajectory
+from eha_sim.experiments.scenarios import Scenario, load_scenarios
+from eha_sim.model.params import config_dir
+
+_PRESSURES = {"/eha/chamber1_pressure": "p1", "/eha/chamber2_pressure": "p2",
+              "/eha/accumulator_pressure": "p_acc"}
+_TICK_TOPICS = ("joint_states", "chamber1_pressure", "chamber2_pressure", "accumulator_pressure",
+                "voltage_command")
+
+
+def bag_specs(path: Path | str | None = None) -> dict[str, dict]:
+    with Path(path or config_dir() / "bags.yaml").open() as fh:
+        return yaml.safe_load(fh)
+
+
+def bags_dir() -> Path:
+    return config_dir().parent / "bags"
+
+
+def run_bag_name(scenario: str, run: str) -> str:
+    """Folder name of one recorded run (`eha ros --record DIR`)."""
+    return f"{scenario}__{run}"
+
+
+def load_run(folder: Path | str, scenario: str, run: str) -> Trajectory:
+    """One run from a folder of bags: a recording of `eha ros --record`, or the reference bags."""
+    folder = Path(folder)
+    s = load_scenarios()[scenario]
+    single = folder / run_bag_name(scenario, run)
+    if single.is_dir():
+        return trajectories(single, s)[""]
+    for name, spec in bag_specs().items():
+        if spec["scenario"] == scenario and run in spec["runs"]:
+            runs = trajectories(folder / name, s)
+            return runs["" if len(spec["runs"]) == 1 else run]
+    raise BagError(f"{folder}: no bag of {scenario}/{run}")
+
+
+def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Trajectory]:
+    """The runs of a bag as Trajectories (by run name; "" for a bag of one run).
+
+    Columns: t, position, velocity, motor_angle, motor_speed from /eha/joint_states, the
+    pressures, voltage (the command answering each state), force (the load in force at each
+    tick) and, given the scenario, its setpoint."""
+    check_recorded(path)
+    rows: dict[str, dict[int, dict[str, float]]] = {}
+    forces: dict[str, list[tuple[int, float]]] = {}
+    stamps_of: dict[str, list[int]] = {}  # per topic with one message a tick
+    for topic, t_ns, msg in read_messages(path):
+        if topic.rpartition("/eha/")[2] in _TICK_TOPICS:
+            stamps_of.setdefault(topic, []).append(t_ns)
+        run, _, base = topic.rpartition("/eha/")
+        base = "/eha/" + base
+        row = rows.setdefault(run.strip("/"), {}).setdefault(t_ns, {})
+        if base == "/eha/joint_states":
+            row.update(position=msg.position[0], velocity=msg.velocity[0],
+                       motor_angle=msg.position[1], motor_speed=msg.velocity[1])
+        elif base in _PRESSURES:
+            row[_PRESSURES[base]] = msg.fluid_pressure
+        elif base == "/eha/voltage_command":
+            row["voltage"] = msg.effort[0]
+        elif base == "/eha/external_force":
+            forces.setdefault(run.strip("/"), []).append((t_ns, msg.wrench.force.x))
+    if not rows:
+        raise BagError(f"{path}: no EHA topics in this bag")
+    for topic, stamps in stamps_of.items():
+        if len(stamps) < 2:
+            continue
+        period = round(s.control_period * 1e9) if s is not None else int(np.median(np.diff(stamps)))
+        check_grid(path, topic, stamps, period)
+    out = {}
+    for run, by_t in rows.items():
+        stamps = sorted(t for t, r in by_t.items() if "position" in r)
+        cols = set.intersection(*(set(by_t[t]) for t in stamps))
+        data = {"t": np.array(stamps, dtype=float) * 1e-9}
+        data.update({c: np.array([by_t[t][c] for t in stamps]) for c in cols})
+        announced = sorted(forces.get(run, []))
+        if announced:
+            at = np.searchsorted([a for a, _ in announced], stamps, side="right") - 1
+            data["force"] = np.where(at >= 0, np.array([f for _, f in announced])[np.maximum(at, 0)], 0.0)
+        if s is not None:
+            data["setpoint"] = np.array([s.setpoint(t) for t in data["t"]])
+        out[run] = Trajectory(data)
+    return out

@@ -1,0 +1,66 @@
+"""Headless closed loop: plant + position controller + setpoint and load profiles.
+
+Per control tick k (t_k = k dt): the controller reads the plant state at t_k and the setpoint
+at t_k; the plant then advances to t_(k+1) with that voltage and the load at t_k held.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from eha_controller import PositionController
+from eha_sim.experiments.profiles import Profile
+from eha_sim.model.assembled import StateIndex
+from eha_sim.solvers.plant import EhaPlant
+
+# Columns of a Trajectory, sampled at each tick (before its step) and once at the end; the
+# inputs (voltage, force, kv) of the last sample repeat those of the tick before.
+COLUMNS = ("t", "setpoint", "position", "velocity", "p1", "p2", "p_acc", "current",
+           "motor_speed", "motor_angle", "acc_oil_volume", "voltage", "force", "kv")
+_STATE_COLUMNS = {"current": StateIndex.CURRENT, "motor_speed": StateIndex.SPEED,
+                  "motor_angle": StateIndex.ANGLE, "position": StateIndex.POSITION,
+                  "velocity": StateIndex.VELOCITY, "p1": StateIndex.P1, "p2": StateIndex.P2,
+                  "acc_oil_volume": StateIndex.ACC_OIL}
+
+
+@dataclass
+class Trajectory:
+    """One run's signals, one numpy array per column of COLUMNS, SI units."""
+
+    data: dict[str, np.ndarray]
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.data[key]
+
+    def window(self, t0: float, t1: float) -> np.ndarray:
+        """Mask of the samples with t0 <= t <= t1."""
+        t = self.data["t"]
+        return (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+
+
+def run_closed_loop(plant: EhaPlant, controller: PositionController, setpoint: Profile,
+                    load: Profile, duration: float, dt: float) -> Trajectory:
+    """Run for `duration` s at control period `dt` s and return the sampled trajectory."""
+    n = int(round(duration / dt))
+    # tick times as the nodes see them: integer nanoseconds of the stamps, times 1e-9
+    t = plant.time + np.arange(n + 1) * round(dt * 1e9) * 1e-9
+    ys = np.empty((n + 1, len(StateIndex)))
+    inputs = np.empty((n + 1, 4))  # setpoint, voltage, force, kv
+    y = plant.y_view
+    for k in range(n):
+        ys[k] = y
+        sp = setpoint(t[k])
+        voltage = controller.update(sp, y[StateIndex.POSITION], y[StateIndex.VELOCITY], dt)
+        force = load(t[k])
+        inputs[k] = (sp, voltage, force, controller.kv)
+        plant.step(dt, voltage, force)
+    ys[n] = y
+    inputs[n] = inputs[n - 1] if n else (setpoint(t[0]), 0.0, load(t[0]), 1.0)
+    inputs[n, 0] = setpoint(t[n])
+    data = {"t": t, "setpoint": inputs[:, 0], "voltage": inputs[:, 1], "force": inputs[:, 2],
+            "kv": inputs[:, 3]}
+    data.update({name: ys[:, i].copy() for name, i in _STATE_COLUMNS.items()})
+    data["p_acc"] = plant.p_acc(data["acc_oil_volume"])
+    return Trajectory(data)

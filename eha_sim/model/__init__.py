@@ -1,0 +1,23 @@
+"""The paper's nonlinear EHA model, one paper section per module: the parameters and their
+rules (params, rules), the BLDC motor with its current protection (motor, Sec. II-A), the
+pump with its leakages (pump), the refeeding circuit and accumulator (refeeding), the
+chambers and the piston (jack), the Stribeck friction (friction) and the assembled
+right-hand side (assembled), compiled by numba where installed (_jit). numpy only."""
+
+
+from eha_sim.model.assembled import N_STATES, StateIndex, initial_state, rhs
+from eha_sim.model.params import (
+    EhaParams,
+    ParameterError,
+    ParamIndex,
+    config_dir,
+    load_params,
+    pack,
+    read_ros_params,
+    read_section,
+)
+
+__all__ = [
+    "EhaParams", "N_STATES", "ParamIndex", "ParameterError", "StateIndex", "config_dir",
+    "initial_state", "load_params", "pack", "read_ros_params", "read_section", "rhs",
+]

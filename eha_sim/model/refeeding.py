@@ -1,0 +1,50 @@
+"""Refeeding circuit: accumulator and two check valves (Sec. III-C, eqs. 4-5, Figs. 5-7)."""
+
+import numpy as np
+
+from eha_sim.model._jit import jit
+from eha_sim.model.params import P
+
+
+@jit
+def accumulator_pressure(v_oil: float, p) -> float:
+    """Eq. (5): P_ac = P_aci V_gasi^k / (V_gasi - int Q_ac dt)^k, v_oil = int Q_ac dt."""
+    v_gas = max(p[P.VGASI] - v_oil, 1e-3 * p[P.VGASI])
+    return p[P.PACI] * (p[P.VGASI] / v_gas) ** p[P.KPOLY]
+
+
+@jit
+def low_pressure_side(v_oil: float, p) -> float:
+    """Pressure the pump's case drains to: the accumulator's, or without the refeeding
+    circuit a constant P_aci (the leaked oil, int Q_el dt, is still counted in v_oil)."""
+    if p[P.REFEED] == 0.0:
+        return p[P.PACI]
+    return accumulator_pressure(v_oil, p)
+
+
+@jit
+def check_valve_flow(dp: float, table) -> float:
+    """Look-up table of Figs. 6: flow from the accumulator into a line for dp = P_ac - P_line;
+    closed (0) for dp at or below the first breakpoint."""
+    if dp <= table[0, 0]:
+        return 0.0
+    return np.interp(dp, table[0], table[1])
+
+
+@jit
+def relief_flow(pressure: float, p) -> float:
+    """Flow of a line's relief valve to the accumulator (or case): K (P - P_relief) above it.
+    Not in the paper; it bounds the pressure a stalled pump can build."""
+    return p[P.K_RELIEF] * max(pressure - p[P.P_RELIEF], 0.0)
+
+
+@jit
+def refeeding_flows(p1: float, p2: float, p_ac: float, q_el: float, p, table):
+    """(Q_c1, Q_c2, Q_ac) of eq. (4), the check-valve flows counted net of the relief flows
+    (into the lines); without the circuit the case drains at constant P_ac."""
+    q_r1, q_r2 = relief_flow(p1, p), relief_flow(p2, p)
+    if p[P.REFEED] == 0.0:
+        return -q_r1, -q_r2, q_el + q_r1 + q_r2
+    q_c1 = check_valve_flow(p_ac - p1, table) - q_r1
+    q_c2 = check_valve_flow(p_ac - p2, table) - q_r2
+    return q_c1, q_c2, q_el - q_c1 - q_c2

@@ -1,0 +1,110 @@
+"""ROS 2 node `eha_load`: the external force F_ex on /eha/external_force.
+
+With use_sim_time (the plant in lockstep) the profile is announced ahead of time: on each
+/clock = t it publishes, for every plant tick up to t + lookahead, the ticks where the force
+changes and the last tick (so the plant knows how far the announcement reaches), each message
+stamped with its tick and meaning "F from this tick on". A step profile costs one message per
+/clock; the plant never waits for it, and the force lands on the same tick in every run.
+Without use_sim_time it publishes at `rate` on the wall clock, the profile's time counting
+from the node's start.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+
+from eha_msgs_py import contract as c
+from eha_msgs_py.diagnostics import OK, Status, publish_status
+from eha_msgs_py.node_main import run_node
+from eha_msgs_py.node_params import declare_section
+from eha_sim.experiments.profiles import Profile
+from eha_sim.model.params import default_section
+from eha_sim.model.rules import check_rules, number
+
+RULES = {"rate": (number(lambda x: 0 < x <= 1e5), "> 0 and <= 100000 Hz"),
+         "lookahead": (number(lambda x: x > 0), "> 0 s")}
+
+
+class LoadNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("eha_load", **kwargs)
+        self.values, self.unknown_parameters = declare_section(self, default_section("eha_load"))
+        self.profile = Profile.under(self.values, "profile")
+        rate = check_rules(self.values, RULES)["rate"]
+        self.period_ns = round(1e9 / rate)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._pub = self.create_publisher(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, c.QOS)
+        self._announced_ns: int | None = None  # lockstep: last tick announced
+        self._announced_f = 0.0
+        self._last_clock_ns = 0
+        self.counts = {"published": 0, "clock": 0, "restarts": 0}
+        self.force = self.profile(0.0)  # the last force sent (N)
+        publish_status(self, self.status)
+        if self.get_parameter("use_sim_time").value:
+            self.create_subscription(c.TYPES[c.CLOCK], c.CLOCK, self._on_clock, c.QOS)
+        else:
+            self._t0 = self.get_clock().now()
+            self.create_timer(1.0 / rate, self._on_timer)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        candidate = {**self.values, **{p.name: p.value for p in params}}
+        try:
+            profile = Profile.under(candidate, "profile")
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if any(p.name in ("rate", "lookahead") for p in params):
+            return SetParametersResult(successful=False,
+                                       reason="rate and lookahead are fixed while the node runs")
+        self.values, self.profile = candidate, profile
+        return SetParametersResult(successful=True)
+
+    def _publish(self, f: float, stamp) -> None:
+        self._pub.publish(c.force_message(f, stamp))
+        self.force = f
+        self.counts["published"] += 1
+
+    def status(self) -> Status:
+        sim = self.get_parameter("use_sim_time").value
+        waiting = sim and not self.counts["clock"]
+        values = {"profile": self.profile.kind, "force_N": f"{self.force:.1f}",
+                  "announced_until_s": "n/a" if self._announced_ns is None or not sim
+                  else f"{self._announced_ns * 1e-9:.3f}",
+                  "unknown_parameters": ",".join(self.unknown_parameters) or "none",
+                  **{f"{k}_count": v for k, v in self.counts.items()}}
+        return OK, "waiting for /clock from the plant" if waiting else "running", values
+
+    def _on_clock(self, msg) -> None:
+        """Announce the force for the ticks up to /clock + lookahead (changes and the last)."""
+        now = c.time_ns(msg.clock)
+        self.counts["clock"] += 1
+        if self._announced_ns is not None and now <= self._last_clock_ns:
+            # time went back (a plant restarted), or the plant sends its tick again: it waits,
+            # perhaps for an announcement lost before it matched this node; announce anew
+            self.counts["restarts"] += now < self._last_clock_ns
+            self._announced_ns = None
+        self._last_clock_ns = now
+        horizon = now + round(self.values["lookahead"] * 1e9)
+        j = now if self._announced_ns is None else self._announced_ns + self.period_ns
+        first = self._announced_ns is None
+        while j <= horizon:
+            f = self.profile(j * 1e-9)
+            if first or f != self._announced_f or j + self.period_ns > horizon:
+                self._publish(f, c.to_stamp(j * 1e-9))
+                first = False
+            self._announced_ns, self._announced_f = j, f
+            j += self.period_ns
+
+    def _on_timer(self) -> None:
+        now = self.get_clock().now()
+        self._publish(self.profile((now - self._t0).nanoseconds * 1e-9), now.to_msg())
+
+
+def main(args=None) -> int:
+    return run_node(LoadNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

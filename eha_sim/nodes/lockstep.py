@@ -1,0 +1,106 @@
+"""The plant's side of the lockstep handshake, as a state machine without ROS.
+
+Tick k may be stepped once (1) the voltage command stamped t_k has come, (2) with
+wait_for_load, the load node's announcement reaches t_k (a force stamped t_j means "F from
+tick j on"), and (3) every recorder holds tick k + 1 - WINDOW (eha_msgs_py/receipt.py). Tick 0
+is sent once the nodes started before the plant are discovered (discovery_time), and every
+recorder in the graph has said it is matched (HELLO_S more at most). The node feeds it what
+arrives and publishes what it allows; the times are monotonic seconds.
+"""
+
+from __future__ import annotations
+
+from eha_msgs_py.receipt import RecorderTable
+
+FORCE_HORIZON_NS = 1_000_000_000  # forces announced further ahead are refused
+HELLO_S = 2.0  # a recorder in the graph says it is matched within this, or is left out
+
+
+class Lockstep:
+    def __init__(self, dt_ns: int, wait_for_load: bool, recorders: RecorderTable,
+                 discovery_time: float) -> None:
+        self.dt_ns, self.wait_for_load, self.recorders = dt_ns, wait_for_load, recorders
+        self.discovery_time = discovery_time
+        self.tick = 0
+        self.got_voltage = False
+        self.forces: list[tuple[int, float]] = []  # announced (tick ns, force), in order
+        self.force_until = -1  # the announcement reaches this tick (ns)
+        self.waiting_on: list[str] = []  # the recorders the current tick waits for
+        self.holds = 0  # ticks held back by recorders (each once, however long)
+        self.longest_hold = 0.0  # s
+        self._held_since: float | None = None
+        self.left_out = False  # recorders in the graph that never spoke were left out
+
+    @property
+    def tick_ns(self) -> int:
+        return self.tick * self.dt_ns
+
+    # --- what arrives ---------------------------------------------------------------
+
+    def voltage(self, stamp_ns: int) -> bool:
+        """A voltage command stamped `stamp_ns`: True if it answers the current tick."""
+        if stamp_ns != self.tick_ns:
+            return False
+        self.got_voltage = True
+        return True
+
+    def force(self, stamp_ns: int, force: float) -> str:
+        """An announced force: 'taken', 'stale' (for a tick gone by) or 'ahead' (beyond
+        FORCE_HORIZON_NS: a load node on another clock)."""
+        if stamp_ns < self.tick_ns:
+            return "stale"
+        if stamp_ns > self.tick_ns + FORCE_HORIZON_NS:
+            return "ahead"
+        self.forces.append((stamp_ns, force))
+        self.force_until = max(self.force_until, stamp_ns)
+        return "taken"
+
+    # --- the decisions --------------------------------------------------------------
+
+    def missing(self) -> list[str]:
+        """The inputs the current tick waits for ('voltage', 'load')."""
+        return [name for name, got, needed in (
+            ("voltage", self.got_voltage, True),
+            ("load", self.force_until >= self.tick_ns, self.wait_for_load)) if needed and not got]
+
+    def may_step(self, now: float) -> bool:
+        """Whether the current tick may be stepped now; counts the holds by recorders."""
+        if self.missing():
+            return False
+        self.waiting_on = self.recorders.waiting_for(self.tick + 1, self.dt_ns)
+        if self.waiting_on:
+            if self._held_since is None:
+                self.holds += 1
+                self._held_since = now
+            return False
+        if self._held_since is not None:
+            self.longest_hold = max(self.longest_hold, now - self._held_since)
+            self._held_since = None
+        return True
+
+    def force_at_tick(self, force: float) -> float:
+        """The force in effect at the current tick (the last announced at or before it)."""
+        while self.forces and self.forces[0][0] <= self.tick_ns:
+            force = self.forces.pop(0)[1]
+        return force
+
+    def stepped(self) -> None:
+        self.tick += 1
+        self.got_voltage = False
+
+    def may_start(self, waited: float, unheard: int) -> bool:
+        """Whether tick 0 may go, `waited` s after the start with `unheard` recorders in the
+        graph that have not said they are matched; past HELLO_S it goes without them
+        (`left_out` is then set)."""
+        if waited < self.discovery_time:
+            return False
+        if unheard > 0:
+            if waited < self.discovery_time + HELLO_S:
+                return False
+            self.left_out = True
+        return True
+
+    def fresh_waited(self) -> bool:
+        """Whether a recorder the tick waits for holds nothing yet (it needs the tick sent
+        again; the others are behind, not missing it)."""
+        return bool(set(self.waiting_on) & set(self.recorders.fresh()))

@@ -1,0 +1,62 @@
+"""The real-time tick timing of the plant, without ROS: a deadline every dt of wall time,
+slept to SPIN_S before it and then spun (sleep alone wakes up ~0.1 ms late), with the
+statistics of the tick periods and the overruns (periods over twice dt)."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+SPIN_S = 2e-4  # busy-wait this long before each tick's deadline
+PERIOD_WINDOW = 10_000  # tick periods kept for the statistics
+RT_PRIORITY = 50  # SCHED_FIFO priority of the tick thread, where allowed
+
+
+def realtime_priority(tid: int, priority: int = RT_PRIORITY) -> bool:
+    """SCHED_FIFO for a thread where allowed (root or CAP_SYS_NICE); False elsewhere."""
+    try:
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+        return True
+    except (OSError, AttributeError):
+        return False
+
+
+class Ticker:
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self.overruns = 0  # since the start
+        self._periods = np.zeros(PERIOD_WINDOW)  # ring of the last tick periods (s)
+        self._n = 0
+        self._next: float | None = None
+        self._last: float | None = None
+
+    def wait(self) -> None:
+        """Return at the next tick's deadline; a tick hopelessly behind (10 dt) resynchronises
+        instead of bursting."""
+        if self._next is None:
+            self._next = time.perf_counter()
+        self._next += self.dt
+        delay = self._next - time.perf_counter() - SPIN_S
+        if delay > 0:
+            time.sleep(delay)
+        while time.perf_counter() < self._next:
+            pass
+        now = time.perf_counter()
+        if self._last is not None:
+            self._periods[self._n % PERIOD_WINDOW] = now - self._last
+            self._n += 1
+            self.overruns += now - self._last > 2 * self.dt
+        self._last = now
+        if now - self._next > 10 * self.dt:
+            self._next = now
+
+    def stats(self) -> dict[str, float]:
+        """Tick period statistics in ms (mean, p99, max, overruns) over the last
+        PERIOD_WINDOW ticks."""
+        p = self._periods[:min(self._n, PERIOD_WINDOW)] * 1e3
+        if len(p) == 0:
+            return {"mean_ms": 0.0, "p99_ms": 0.0, "max_ms": 0.0, "overruns": 0}
+        return {"mean_ms": float(p.mean()), "p99_ms": float(np.percentile(p, 99)),
+                "max_ms": float(p.max()), "overruns": int(np.count_nonzero(p > 2e3 * self.dt))}

@@ -1,0 +1,371 @@
+"""ROS 2 node `eha_bag_recorder`: records topics into a rosbag2 bag (MCAP or sqlite3).
+
+Subscribes to the chosen topics (default: every topic of the contract) and writes the
+serialized messages without deserializing them. A message's timestamp is its header stamp
+(or, for /clock, its time): in lockstep that is the simulated tick. Unstamped messages
+(Float64) get their time of arrival on the node's clock, as `ros2 bag record` files every
+message: with use_sim_time the last /clock, which the plant sends every clock_divider ticks.
+Ctrl-C or SIGTERM closes the bag.
+
+Nothing is lost without a word. Two threads of its own, off the executor:
+- intake: waits on the subscriptions and takes every message with its DDS publication
+  sequence number, so a message missed on any topic of one publisher is seen and counted
+  (`receipt.Sequence`); a tick sent again is filtered out (`receipt.Receipt`); the message
+  goes into a bounded queue (full: counted as lost, never waited for).
+- writer: takes the queue, writes, fsyncs once a second, and says which ticks it has
+  written on /eha/recorded, so a lockstep plant waits for it instead of overrunning it.
+The losses, per topic and with the stamps around each gap, go to /diagnostics (WARN) and into
+the bag's metadata.yaml (custom_data).
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import queue
+import sys
+import threading
+import time
+from pathlib import Path
+
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+
+from eha_msgs_py import contract as c
+from eha_msgs_py.cdr import stamp_ns
+from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_status
+from eha_msgs_py.node_main import run_node
+from eha_msgs_py.node_params import declare_section, refuse_changes
+from eha_msgs_py.receipt import GONE_NS, Receipt, Sequence
+from eha_sim.bags.io import STAMPED, STORAGES, BagError, BagWriter
+from eha_sim.model.params import default_section
+from eha_sim.model.rules import check_rules, is_bool, strings
+
+SYNC_PERIOD_S = 1.0
+QUEUE_MESSAGES = 20_000  # ~2.5 s of the whole contract at 1 kHz between intake and disk
+RECEIPT_EVERY = 10  # joint states written between receipts (well below receipt.WINDOW)
+RECEIPT_IDLE_S = 0.5  # a receipt at least this often while alive
+RECEIPT_CAUGHT_UP_S = 0.01  # and one this soon after the queue ran empty
+SWITCH_S = 5e-4
+STOP = object()
+# A plant state stamped this far from the wall clock carries simulated time
+SIM_TIME_GAP_NS = 3600 * 10**9
+RULES = {
+    "output": (lambda x: isinstance(x, str), "a folder name (\"\" = eha_<date>_<time>)"),
+    "storage": (lambda x: x in STORAGES, f"one of {sorted(STORAGES)}"),
+    "compress": (is_bool, "true or false"),
+    "topics": (strings(lambda t: t in c.TYPES), f"topics of the contract: {sorted(c.TYPES)}"),
+}
+
+
+def msgtype_name(cls) -> str:
+    """`pkg/msg/Name` of a generated message class."""
+    return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
+
+
+class RecorderNode(Node):
+    def __init__(self, **kwargs) -> None:
+        super().__init__("eha_bag_recorder", **kwargs)
+        values, self.unknown_parameters = declare_section(self, default_section("eha_bag_recorder"))
+        check_rules(values, RULES)
+        topics = list(dict.fromkeys(values["topics"])) or list(c.TYPES)
+        out = values["output"] or f"eha_{time.strftime('%Y%m%d_%H%M%S')}"
+        # the writer thread owns the bag (sqlite3 is used from the thread that opened it)
+        self._opened, self._ready, self.writer = threading.Event(), threading.Event(), None
+        recorded = [(t, msgtype_name(c.TYPES[t])) for t in topics]
+        self._writer = threading.Thread(target=self._writer_loop, name="writer", daemon=True,
+                                        args=(Path(out), values["storage"], values["compress"], recorded))
+        self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_MESSAGES)
+        self._writer.start()
+        self._opened.wait()
+        if isinstance(self.writer, Exception):
+            raise self.writer
+        self.get_logger().info(f"recording {topics} into {self.writer.path} ({values['storage']})")
+        self._subs = []  # (topic, handle, class, stamped): taken by the intake thread only
+        self.sim_time = self.get_parameter("use_sim_time").value
+        # with simulated time, /clock is taken too (recorded or not): it dates the unstamped
+        taken = [c.CLOCK] * (self.sim_time and c.CLOCK not in topics) + topics
+        for topic in sorted(taken, key=lambda t: t != c.CLOCK):  # /clock first in each round
+            cls = c.TYPES[topic]
+            name = msgtype_name(cls)
+            cls.__class__.__import_type_support__()  # as create_subscription does
+            with self.handle:
+                handle = _rclpy.Subscription(self.handle, cls, topic, c.QOS_KEEP.get_c_qos_profile())
+            self._subs.append((topic, handle, cls, name in STAMPED))
+        tick_topics = [t for t in topics if t in c.TICK_TOPICS]
+        self.receipt = Receipt(tick_topics)
+        self._states = [h for t, h, _, _ in self._subs if t in c.STATE_TOPICS]
+        # in the lockstep handshake only if it records a tick topic
+        self._receipt_pub = self.create_publisher(c.RECEIPT_TYPE, c.RECORDED, c.QOS) \
+            if tick_topics else None
+        self.sequences = {t: Sequence() for t in topics if t not in c.SHARED_TOPICS}
+        self.untracked: set[str] = set()  # topics with several publishers: no sequence
+        self.dropped = dict.fromkeys(topics, 0)  # queue full
+        self.failed, self.lost_failed = "", 0  # why recording stopped; messages not written since
+        self.intake_error = ""  # why taking messages stopped
+        self._topics = set(topics)
+        self._clocks: collections.deque = collections.deque(maxlen=1000)  # (sent ns, /clock ns)
+        # whether the plant's stamps and this node's clock agree (checked on the first state)
+        self.clock_check = "not yet"
+        # the intake thread takes the GIL within 0.5 ms (Python's default is 5 ms): an
+        # unstamped message is filed on the clock when it arrives, not ticks later
+        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_S))
+        self._stop = threading.Event()
+        self._intake = threading.Thread(target=self._intake_loop, name="intake", daemon=True)
+        self._intake.start()
+        publish_status(self, self.status)
+        refuse_changes(self)
+        self.context.on_shutdown(self._stop_threads)
+        self._ready.set()
+
+    # --- intake thread ----------------------------------------------------------------
+
+    def _intake_loop(self) -> None:
+        try:
+            ws = _rclpy.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.context.handle)
+            while not self._stop.is_set():
+                ws.clear_entities()
+                for _, handle, _, _ in self._subs:
+                    ws.add_subscription(handle)
+                ws.wait(50_000_000)  # 50 ms: the stop flag is seen that often
+                self._take_all()
+            self._take_all()  # what arrived before the stop goes into the bag too
+        except Exception as exc:  # noqa: BLE001 - the thread must not end silently
+            # what is queued is still written and the bag closed; no plant waits any more
+            self.intake_error = f"{type(exc).__name__}: {exc}"
+            if self._receipt_pub is not None:
+                self._send_receipt(GONE_NS)
+            self.get_logger().error(f"taking messages stopped: {self.intake_error}; the bag "
+                                    "keeps what was taken, and is closed at the end")
+
+    def _take_all(self) -> None:
+        for topic, handle, cls, stamped in self._subs:
+            while True:
+                with handle:
+                    taken = handle.take_message(cls, True)
+                if taken is None:
+                    break
+                self._take(topic, handle, stamped, *taken)
+
+    def _time_of(self, info: dict) -> int:
+        """When an unstamped message was sent, on this node's clock: the wall time it was
+        sent, or with simulated time the last /clock sent before it (as the node's clock
+        read then, but not later for the time this thread waited)."""
+        sent = info.get("source_timestamp") or time.time_ns()
+        if not self.sim_time:
+            return sent
+        for sent_clock, clock_ns in reversed(self._clocks):
+            if sent_clock <= sent:
+                return clock_ns
+        return self.get_clock().now().nanoseconds
+
+    def _take(self, topic: str, handle, stamped: bool, data: bytes, info: dict) -> None:
+        t_ns = stamp_ns(data) if stamped else self._time_of(info)
+        if topic == c.CLOCK:
+            self._clocks.append((info.get("source_timestamp", 0), t_ns))
+            if topic not in self._topics:
+                return
+        if topic == c.JOINT_STATES and self.clock_check == "not yet":
+            self._check_stamp(t_ns)
+        seq = self.sequences.get(topic)
+        if seq is not None:
+            restarts = seq.restarts
+            seq.see(info.get("publication_sequence_number"), t_ns)
+            if seq.restarts > restarts and topic not in self.untracked and \
+                    handle.get_publisher_count() > 1:  # several publishers: no one sequence
+                self.untracked.add(topic)
+        if stamped and self.receipt.is_repeat(topic, t_ns, data):
+            return
+        try:
+            self._queue.put_nowait((topic, t_ns, data))
+        except queue.Full:  # the disk is behind: real time cannot wait, so it counts
+            self.dropped[topic] += 1
+
+    def _check_stamp(self, t_ns: int) -> None:
+        """Unstamped topics get this node's clock: warn once if the plant's stamps are on
+        another (simulated time on a wall-clock recorder, or the other way round)."""
+        wall_stamps = abs(time.time_ns() - t_ns) < SIM_TIME_GAP_NS
+        if wall_stamps and self.sim_time:
+            self.clock_check = ("the plant's stamps are wall-clock times, this recorder runs on "
+                                "simulated time: start it without use_sim_time")
+        elif not wall_stamps and not self.sim_time:
+            self.clock_check = ("the plant's stamps are far from this recorder's wall clock "
+                                "(simulated time?): start it with use_sim_time:=true")
+        else:
+            self.clock_check = "ok"
+            return
+        self.get_logger().warning(f"{self.clock_check}; unstamped topics (motor current, "
+                                  "position commands) are filed on this recorder's clock")
+
+    # --- writer thread ----------------------------------------------------------------
+
+    def _writer_loop(self, path: Path, storage: str, compress: bool, topics) -> None:
+        try:
+            self.writer = BagWriter(path, storage, compress)
+            for topic, msgtype in topics:
+                self.writer.add_topic(topic, msgtype)
+        except Exception as exc:  # noqa: BLE001 - raised by the constructor
+            self.writer = exc
+            return
+        finally:
+            self._opened.set()
+        self._ready.wait()  # the node's set-up done
+        try:
+            self._write_all()
+        except Exception as exc:  # noqa: BLE001 - the thread must not end silently
+            self._fail(f"the bag writer stopped: {type(exc).__name__}: {exc}")
+            return
+        self._close()
+
+    def _write_all(self) -> None:
+        synced = sent_at = time.monotonic()
+        since, sent = 0, None
+        while True:
+            try:
+                item = self._queue.get(timeout=0.05)
+            except queue.Empty:
+                item = None
+            if item is STOP:
+                return
+            if item is not None:
+                self._write(*item)
+                since += item[0] == c.JOINT_STATES
+            now = time.monotonic()
+            holds = self.receipt.holds_before()
+            # every RECEIPT_EVERY states, once caught up (at most every RECEIPT_CAUGHT_UP_S),
+            # and at least every RECEIPT_IDLE_S while alive; none once recording stopped
+            due = since >= RECEIPT_EVERY or self._queue.empty() and (
+                holds != sent and now - sent_at > RECEIPT_CAUGHT_UP_S or now - sent_at > RECEIPT_IDLE_S)
+            if due and self._receipt_pub is not None and not (self.failed or self.intake_error):
+                if holds or all(h.get_publisher_count() for h in self._states):  # hello: matched
+                    self._send_receipt(holds)
+                    since, sent, sent_at = 0, holds, now
+            if now - synced >= SYNC_PERIOD_S:
+                synced = now
+                self._sync()
+
+    def _send_receipt(self, holds: int) -> None:
+        try:
+            self._receipt_pub.publish(c.receipt_message(self.get_fully_qualified_name(), holds))
+        except Exception:  # noqa: BLE001 - the context shut down under the thread: no plant to tell
+            pass
+
+    def _write(self, topic: str, t_ns: int, data) -> None:
+        if self.failed:
+            self.lost_failed += 1
+            return
+        try:
+            self.writer.write(topic, t_ns, data)
+        except OSError as exc:
+            self.lost_failed += 1
+            self._fail(f"cannot write to {self.writer.path}: {exc}")
+            return
+        self.receipt.hold(topic, t_ns)
+
+    def _fail(self, why: str) -> None:
+        """Recording cannot go on (a full disk, a file size limit, a vanished drive, a thread
+        that died): leave the file as it is, every complete chunk in it, and tell a lockstep
+        plant not to wait; the node stays up."""
+        if self.failed:
+            return
+        self.failed = why
+        if self._receipt_pub is not None:
+            self._send_receipt(GONE_NS)
+        self.writer.abort()
+        self.get_logger().error(f"{why}; recording stopped, the bag keeps its complete chunks "
+                                f"(eha recover {self.writer.path})")
+
+    def _sync(self) -> None:
+        """Once a second: what is written goes from the OS to the disk (a power loss then
+        costs at most the last second and the chunk being filled)."""
+        if self.failed:
+            return
+        try:
+            self.writer.sync()
+        except OSError as exc:
+            self._fail(f"cannot write to {self.writer.path}: {exc}")
+
+    # --- losses and diagnostics -----------------------------------------------------
+
+    def losses(self) -> dict[str, int]:
+        """Messages not recorded per topic after its first one: missed on the way (by the
+        sequence numbers) and dropped by a full queue."""
+        out = {}
+        for topic, dropped in self.dropped.items():
+            seq = self.sequences.get(topic)
+            missed = seq.lost if seq is not None and topic not in self.untracked else 0
+            if missed + dropped:
+                out[topic] = missed + dropped
+        return out
+
+    def joined_after(self) -> dict[str, int]:
+        """Messages sent on each topic before this recorder matched its publisher."""
+        return {t: s.joined_after for t, s in self.sequences.items() if s.joined_after}
+
+    def gap_spans(self) -> list[list]:
+        """[topic, messages missed, stamp before (ns), stamp after (ns)] of each gap seen."""
+        return [[t, *g] for t, s in self.sequences.items() if t not in self.untracked
+                for g in s.gaps]
+
+    def status(self) -> Status:
+        lost = self.losses()
+        if self.failed or self.intake_error:
+            level, message = ERROR, f"recording stopped: {self.failed or self.intake_error}"
+        elif lost:
+            level, message = WARN, f"recording; {sum(lost.values())} messages lost: " + ", ".join(
+                f"{t} {n}" for t, n in lost.items())
+        elif self.clock_check not in ("ok", "not yet"):
+            level, message = WARN, f"recording; {self.clock_check}"
+        else:
+            level, message = OK, "recording"
+        mcap = list(self.writer.path.glob("*.mcap"))
+        return level, message, {
+            "output": str(self.writer.path), "written_count": sum(self.writer.counts.values()),
+            "lost_count": sum(lost.values()) + self.lost_failed,
+            "lost": json.dumps(lost), "joined_after": json.dumps(self.joined_after()),
+            "repeats_skipped_count": self.receipt.repeats, "queue": self._queue.qsize(),
+            "loss_not_counted_on": ",".join(sorted(list(self.untracked))) or "none",
+            "topics": len(self.writer.counts), "clock_check": self.clock_check,
+            "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
+
+    def _stop_threads(self) -> None:
+        """End intake, then the writer once it has written what was taken (the bag closed).
+        Also when the context shuts down with the node not destroyed: no thread outlives it."""
+        self._ready.set()
+        self._stop.set()
+        self._intake.join(timeout=2.0)
+        if self._writer.is_alive():
+            self._queue.put(STOP)  # after everything taken: the writer drains the queue first
+            self._writer.join(timeout=30.0)
+
+    def destroy_node(self) -> None:
+        self._stop_threads()
+        if self._receipt_pub is not None:  # gone: no plant waits for it any more
+            self._send_receipt(GONE_NS)
+        for _, handle, _, _ in self._subs:
+            handle.destroy_when_not_in_use()
+        super().destroy_node()
+
+    def _close(self) -> None:
+        """The writer thread, at the end: the losses into metadata.yaml, the bag closed."""
+        if not self.failed:
+            for key, value in (("lost_messages", self.losses()), ("lost_spans", self.gap_spans()),
+                               ("joined_after", self.joined_after()),
+                               ("repeats_skipped", self.receipt.repeats),
+                               ("loss_not_counted_on", sorted(self.untracked))):
+                self.writer.set_custom_data(f"eha.{key}", json.dumps(value))
+            try:
+                self.writer.close()
+                lost = self.losses()
+                log = self.get_logger().warning if lost else self.get_logger().info
+                log(f"bag closed: {self.writer.path} {self.writer.counts}; lost {lost or 'none'}")
+            except OSError as exc:
+                self._fail(f"cannot close {self.writer.path}: {exc}")
+
+
+def main(args=None) -> int:
+    return run_node(RecorderNode, args, start_errors=(BagError,))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

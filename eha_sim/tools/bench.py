@@ -1,0 +1,69 @@
+"""Benchmark of the headless core on the step-and-load scenario (Fig. 14).
+
+Prints, as name=value: the real-time factor of the closed loop (simulated s per wall s, best
+of three after warm-up), its maximum position error against the tight-tolerance Radau
+reference, and the speed-up numba gives over the same code run as plain Python.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from eha_sim.experiments.closed_loop import run_closed_loop
+from eha_sim.experiments.scenarios import build, load_scenarios
+from eha_sim.solvers.radau import ReferencePlant
+
+PYTHON_SPAN_S = 0.3  # simulated span timed without numba (plain Python is slow)
+
+
+def _timed(scenario, plant_cls=None, duration=None):
+    run = scenario.runs[0]
+    plant, controller = build(scenario, run)
+    if plant_cls is not None:
+        plant = plant_cls(plant.params)
+    duration = duration or scenario.duration
+    t0 = time.perf_counter()
+    tr = run_closed_loop(plant, controller, scenario.setpoint, scenario.load, duration,
+                         scenario.control_period)
+    return tr, time.perf_counter() - t0, plant
+
+
+def python_rtf() -> float:
+    """Real-time factor of the first PYTHON_SPAN_S of the scenario with numba disabled."""
+    code = ("from eha_sim.tools.bench import _timed; from eha_sim.experiments import load_scenarios;"
+            f"s=load_scenarios()['step_load']; _,w,_=_timed(s, duration={PYTHON_SPAN_S});"
+            f"print({PYTHON_SPAN_S}/w)")
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def run_bench(reference: bool = True) -> dict[str, float]:
+    s = load_scenarios()["step_load"]
+    _timed(s, duration=0.01)  # load the compiled model
+    walls, tr, plant = [], None, None
+    for _ in range(3):
+        tr, wall, plant = _timed(s)
+        walls.append(wall)
+    ticks = round(s.duration / s.control_period)
+    out = {
+        "core_rtf": round(s.duration / min(walls), 1),
+        "core_us_per_tick": round(min(walls) / ticks * 1e6, 1),
+        "core_steps_per_tick": round(plant.step_stats["steps"] / ticks, 2),
+    }
+    _, short_wall, _ = _timed(s, duration=PYTHON_SPAN_S)
+    py = python_rtf()
+    out["core_rtf_first_span"] = round(PYTHON_SPAN_S / short_wall, 1)
+    out["python_rtf_first_span"] = round(py, 2)
+    out["numba_speedup"] = round(PYTHON_SPAN_S / short_wall / py, 1)
+    if reference:
+        ref, ref_wall, _ = _timed(s, ReferencePlant)
+        out["core_max_err_m"] = float(f"{np.abs(tr['position'] - ref['position']).max():.3g}")
+        out["reference_rtf"] = round(s.duration / ref_wall, 2)
+    return out

@@ -1,0 +1,199 @@
+"""`eha`: the project's command line.
+
+    eha scenario [NAME ...|all]   run the paper's scenarios headless and print their metrics
+    eha ros [NAME ...|all]        the same with the three nodes as processes over ROS 2 topics
+    eha bags                       record the reference bags (bags/) anew, over ROS
+    eha report                     the paper's figures (PNG) from the bags
+    eha soak [--seconds S]         random inputs and a killed controller, real time, across processes
+    eha bench                      speed and accuracy of the headless core (name=value lines)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from eha_sim.bags.io import BagError
+from eha_sim.experiments import claims, evaluate, load_scenarios, run_scenario
+from eha_sim.model.params import ParameterError
+
+UNITS = (("_pct", "%", 1.0), ("_mps", "mm/s", 1e3), ("_m", "mm", 1e3), ("_pa", "MPa", 1e-6),
+         ("_s", "s", 1.0))
+
+
+def _fmt(key: str, value: float) -> str:
+    for suffix, unit, scale in UNITS:
+        if key.endswith(suffix):
+            return f"{key[: -len(suffix)]} = {value * scale:.4g} {unit}"
+    return f"{key} = {value:.4g}"
+
+
+def _select(scenarios: dict, names: list[str], default: list[str]) -> list[str]:
+    """Scenario names asked for (dashes allowed; `all`); ValueError naming the unknown ones."""
+    names = [n.replace("-", "_") for n in (names or default)]
+    if names == ["all"]:
+        return list(scenarios)
+    unknown = [n for n in names if n not in scenarios]
+    if unknown:
+        raise ValueError(f"unknown scenario(s) {unknown}; known: {list(scenarios)}")
+    return names
+
+
+def cmd_scenario(args: argparse.Namespace) -> int:
+    scenarios = load_scenarios(args.scenarios)
+    names = _select(scenarios, args.names, ["all"])
+    report, failed = {}, 0
+    for name in names:
+        s = scenarios[name]
+        t0 = time.perf_counter()
+        metrics = evaluate(s, run_scenario(s, args.params))
+        wall = time.perf_counter() - t0
+        checked = claims(s, metrics)
+        failed += sum(not ok for _, ok in checked)
+        report[name] = {"metrics": metrics, "claims": dict(checked)}
+        if not args.json:
+            print(f"== {name} ({s.figure}): {s.title}  [{wall:.1f} s wall]")
+            for run, values in metrics.items():
+                print(f"  {run}: " + "; ".join(_fmt(k, v) for k, v in values.items()))
+            for text, ok in checked:
+                print(f"  paper: {text}: {'holds' if ok else 'DOES NOT HOLD'}")
+    if args.json:
+        print(json.dumps(report, indent=2))
+    return 1 if failed else 0
+
+
+def cmd_ros(args: argparse.Namespace) -> int:
+    from eha_sim.bags.reference import run_bag_name
+    from eha_sim.experiments import MEASURES
+    from eha_sim.tools.ros_run import missing, run_over_ros
+
+    scenarios = load_scenarios(args.scenarios)
+    names = _select(scenarios, args.names, ["step_load"])
+    failed = 0
+    for name in names:
+        s = scenarios[name]
+        headless = run_scenario(s, args.params)
+        print(f"== {name} ({s.figure}) over ROS 2 topics, nodes as processes, lockstep")
+        metrics = {}
+        for run in s.runs:
+            record = Path(args.record) / run_bag_name(name, run.name) if args.record else None
+            if record is not None and record.exists():
+                shutil.rmtree(record)
+            tr, rtf, held = run_over_ros(s, run, args.params, record=record)
+            lacking = missing(held)
+            metrics[run.name] = MEASURES[s.kind](s, tr)
+            ref = headless[run.name]
+            k = np.rint(tr["t"] / s.control_period).astype(int)  # tick of each received sample
+            diff = float(np.abs(tr["position"] - ref["position"][k]).max())
+            print(f"  {run.name}: " + "; ".join(_fmt(k, v) for k, v in metrics[run.name].items()))
+            print(f"  {run.name}: {len(k)} of {len(ref['t'])} ticks received, {rtf:.2f}x real time; "
+                  f"max |x_ros - x_headless| = {diff:.3g} m")
+            print(f"  {run.name}: held of the plant's {held['plant']} ticks: " + ", ".join(
+                f"{t.removeprefix('/eha/')} {n}" for t, n in held.items() if t != "plant")
+                  + f"; missing: {lacking or 'none'}")
+            failed += bool(lacking) or len(k) != len(ref["t"])
+        for text, ok in claims(s, metrics):
+            failed += not ok
+            print(f"  paper: {text}: {'holds' if ok else 'DOES NOT HOLD'}")
+    return 1 if failed else 0
+
+
+def cmd_bags(args: argparse.Namespace) -> int:
+    from eha_sim.tools.ros_run import make_reference_bags
+
+    for name, path in make_reference_bags(args.out).items():
+        size = sum(f.stat().st_size for f in path.iterdir())
+        print(f"{name}: {path} ({size / 1024:.0f} KiB)")
+    return 0
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    from eha_sim.bags.recovery import recover
+
+    dest, counts, torn = recover(args.bag, args.out)
+    print(f"{dest}: {sum(counts.values())} messages {counts}; {torn} bytes of a torn last "
+          "record dropped")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from eha_sim.tools.report import make_figures
+
+    for path in make_figures(args.out, args.bags):
+        print(path)
+    return 0
+
+
+def cmd_soak(args: argparse.Namespace) -> int:
+    from eha_sim.tools.soak import run_soak
+
+    out = run_soak(args.seconds)
+    for key, value in out.items():
+        print(f"{key}={value}", flush=True)
+    return 0 if out["passed"] else 1
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from eha_sim.tools.bench import run_bench
+
+    for key, value in run_bench(reference=not args.no_reference).items():
+        print(f"{key}={value}", flush=True)
+    if not args.no_ros:
+        from eha_sim.tools.ros_bench import run_ros_bench
+
+        for key, value in run_ros_bench().items():
+            print(f"{key}={value}", flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="eha", description="EHA virtual actuator")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    sc = sub.add_parser("scenario", help="run the paper's scenarios headless")
+    sc.add_argument("names", nargs="*", help="scenario names, or all (default)")
+    sc.add_argument("--params", help="ROS params file (default: config/eha.yaml)")
+    sc.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
+    sc.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    sc.set_defaults(func=cmd_scenario)
+    ro = sub.add_parser("ros", help="run scenarios with the nodes as processes over ROS 2 topics")
+    ro.add_argument("names", nargs="*", help="scenario names, or all (default: step_load)")
+    ro.add_argument("--params", help="ROS params file (default: config/eha.yaml)")
+    ro.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
+    ro.add_argument("--record", help="record each run into a bag in this folder")
+    ro.set_defaults(func=cmd_ros)
+    bg = sub.add_parser("bags", help="record the reference bags of config/bags.yaml anew")
+    bg.add_argument("--out", help="folder of the bags (default: the project's bags/)")
+    bg.set_defaults(func=cmd_bags)
+    rc = sub.add_parser("recover", help="a readable bag from one whose recorder was killed")
+    rc.add_argument("bag", help="the bag folder (or its .mcap file)")
+    rc.add_argument("--out", help="the new bag (default: <bag>_recovered)")
+    rc.set_defaults(func=cmd_recover)
+    rp = sub.add_parser("report", help="the paper's figures as PNG files, from the bags")
+    rp.add_argument("--bags", help="folder of the bags (default: the project's bags/)")
+    rp.add_argument("--out", default="docs/figures", help="folder of the PNG files")
+    rp.set_defaults(func=cmd_report)
+    so = sub.add_parser("soak", help="real-time loop with random inputs and injected faults")
+    so.add_argument("--seconds", type=float, default=float(os.environ.get("SOAK_SECONDS", 180)),
+                    help="length of the run (default: $SOAK_SECONDS or 180)")
+    so.set_defaults(func=cmd_soak)
+    be = sub.add_parser("bench", help="speed and accuracy of the headless core")
+    be.add_argument("--no-reference", action="store_true", help="skip the slow reference run")
+    be.add_argument("--no-ros", action="store_true", help="only the headless core")
+    be.set_defaults(func=cmd_bench)
+    args = ap.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ParameterError, ValueError, OSError, BagError) as exc:
+        print(f"eha: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

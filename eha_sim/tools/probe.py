@@ -1,0 +1,104 @@
+"""A node that records the plant's state topics into a Trajectory (tests and `eha ros`).
+
+It is a recorder of the lockstep handshake (receipt.py): it says which ticks it holds, so a
+lockstep plant waits for it rather than overrun it."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from rclpy.node import Node
+
+from eha_msgs_py import contract as c
+from eha_msgs_py.diagnostics import LEVEL_NAMES
+from eha_msgs_py.receipt import GONE_NS, Receipt
+from eha_sim.experiments.closed_loop import Trajectory
+
+
+class StateProbe(Node):
+    """Keeps every /eha/joint_states and pressure sample, by stamp (a repeat overwrites)."""
+
+    def __init__(self, name: str = "eha_probe", *, pressures: bool = True, voltage: bool = True,
+                 **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self.samples: dict[int, dict[str, float]] = {}
+        self.first_wall: float | None = None  # perf_counter at the first and latest state
+        self.last_wall: float | None = None
+        self._js = self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_js,
+                                            c.QOS_KEEP, raw=True)
+        topics = [c.JOINT_STATES]
+        for topic, key in ((c.CHAMBER1_PRESSURE, "p1"), (c.CHAMBER2_PRESSURE, "p2"),
+                           (c.ACCUMULATOR_PRESSURE, "p_acc")) if pressures else ():
+            self.create_subscription(
+                c.TYPES[topic], topic,
+                lambda m, k=key, t=topic: self._put(t, c.time_ns(m.header.stamp), m.fluid_pressure, k),
+                c.QOS_KEEP)
+            topics.append(topic)
+        if voltage:
+            self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND,
+                                     lambda d: self._put(c.VOLTAGE_COMMAND, *c.voltage_of(d), "voltage"),
+                                     c.QOS_KEEP, raw=True)
+            topics.append(c.VOLTAGE_COMMAND)
+        self.receipt = Receipt(topics)
+        self._receipts = self.create_publisher(c.RECEIPT_TYPE, c.RECORDED, c.QOS)
+        self._sent, self._since = -1, 0
+        self.create_timer(0.25, self._send_receipt)
+        self.wanted = {"position"} | ({"p_acc"} if pressures else set()) | (
+            {"voltage"} if voltage else set())
+
+    def complete(self, ns: int) -> bool:
+        """All wanted samples of the state stamped ns have arrived."""
+        return self.wanted <= set(self.samples.get(ns, {}))
+
+    def _put(self, topic: str, ns: int, value: float, key: str) -> None:
+        self.samples.setdefault(ns, {})[key] = value
+        self.receipt.hold(topic, ns)
+
+    def _send_receipt(self, final: bool = False) -> None:
+        """What it holds, on /eha/recorded (a first one once matched with the plant)."""
+        holds = GONE_NS if final else self.receipt.holds_before()
+        if holds or self._js.get_publisher_count():
+            self._receipts.publish(c.receipt_message(self.get_fully_qualified_name(), holds))
+            self._sent, self._since = holds, 0
+
+    def destroy_node(self) -> None:
+        self._send_receipt(final=True)
+        super().destroy_node()
+
+    def _on_js(self, data: bytes) -> None:
+        self.last_wall = time.perf_counter()
+        if self.first_wall is None:
+            self.first_wall = self.last_wall
+        ns, x, v = c.piston_measurement(data)
+        angle, speed = c.motor_measurement(data)
+        self.samples.setdefault(ns, {}).update(position=x, velocity=v, motor_angle=angle,
+                                               motor_speed=speed)
+        self.receipt.hold(c.JOINT_STATES, ns)
+        self._since += 1
+        if self._since >= 10:
+            self._send_receipt()
+
+    def trajectory(self) -> Trajectory:
+        """The complete samples (see `complete`) in stamp order as a Trajectory, with the
+        columns every one of them has."""
+        keys = sorted(k for k in self.samples if self.wanted <= set(self.samples[k]))
+        cols = set.intersection(*(set(self.samples[k]) for k in keys)) if keys else set()
+        data = {"t": np.array(keys, dtype=float) * 1e-9}
+        data.update({col: np.array([self.samples[k][col] for k in keys]) for col in cols})
+        return Trajectory(data)
+
+
+class DiagnosticsProbe(Node):
+    """Keeps the latest values of each /diagnostics status, by status name."""
+
+    def __init__(self, name: str = "eha_diagnostics_probe", **kwargs) -> None:
+        super().__init__(name, **kwargs)
+        self.status: dict[str, dict[str, str]] = {}
+        self.create_subscription(c.TYPES[c.DIAGNOSTICS], c.DIAGNOSTICS, self._on_diag, c.QOS_KEEP)
+
+    def _on_diag(self, msg) -> None:
+        for st in msg.status:
+            self.status[st.name] = {kv.key: kv.value for kv in st.values}
+            self.status[st.name].update(level=LEVEL_NAMES.get(st.level, str(st.level)),
+                                        message=st.message)

@@ -1,0 +1,115 @@
+"""Bad input: refused or clamped as documented, counted, never integrated into the state."""
+
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import WrenchStamped
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from rclpy.node import Node
+from ros_helpers import overrides, ros_context, spin_until
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+import eha_sim.solvers.plant
+from eha_controller.controller_node import ControllerNode
+from eha_msgs_py import contract as c
+from eha_sim.nodes.load_node import LoadNode
+from eha_sim.nodes.plant_node import PlantNode
+from eha_sim.solvers.plant import IntegrationError
+
+floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                   st.sampled_from([0.0, 1e300, -1e300, 1e-300, 0.01, -0.3]))
+names = st.lists(st.sampled_from(["piston", "motor", "rod", ""]), max_size=3)
+joint_states = st.builds(lambda n, p, v, e: (n, p, v, e), names, st.lists(floats, max_size=3),
+                         st.lists(floats, max_size=3), st.lists(floats, max_size=3))
+
+
+def test_setpoint_beyond_the_stroke_and_huge_force_are_clamped():
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx)
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(start_subscribers=5))
+        src = Node("src", context=ctx)
+        for n in (ctrl, plant, src):
+            ex.add_node(n)
+        cmd = src.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
+        force = src.create_publisher(WrenchStamped, c.EXTERNAL_FORCE, c.QOS)
+        spin_until(ex, lambda: cmd.get_subscription_count() and force.get_subscription_count(), 10)
+        cmd.publish(Float64(data=0.2))
+        force.publish(c.force_message(-1e12, c.to_stamp(0.0)))
+        spin_until(ex, lambda: ctrl.counts["clamped"] and plant.counts["clamped"], 10)
+        assert ctrl.command == 0.05
+        assert plant.lock.forces[-1][1] == -1e5
+
+
+def test_a_failed_tick_is_retried_in_parts(monkeypatch):
+    """The integrator gives up on whole ticks for a while (injected); the plant retries each
+    in parts and goes on as if nothing happened."""
+    real = eha_sim.solvers.plant.EhaPlant._advance
+
+    def flaky(self, dt):
+        if 0.1 <= self._t < 0.11 and dt > 5e-4:
+            raise IntegrationError(f"injected failure over dt={dt} s at t={self._t} s")
+        real(self, dt)
+
+    monkeypatch.setattr(eha_sim.solvers.plant.EhaPlant, "_advance", flaky)
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
+            use_sim_time=True, setpoint__kind="step", setpoint__value=0.01))
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(
+            wait_for_load=False, stop_time=0.3))
+        for n in (ctrl, plant):
+            ex.add_node(n)
+        spin_until(ex, lambda: plant.stopped, 60)
+    assert plant.counts["retried_ticks"] == 10 and not plant.failed
+    assert plant.tick == 300
+    assert abs(plant.plant.state.position - 0.01) < 1e-3
+
+
+@pytest.fixture(scope="module")
+def live_loop():
+    """A lockstep loop (plant, controller, load) and a node to throw messages from."""
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(use_sim_time=True))
+        load = LoadNode(context=ctx, parameter_overrides=overrides(use_sim_time=True))
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(start_subscribers=1))
+        src = Node("chaos", context=ctx)
+        for n in (ctrl, load, plant, src):
+            ex.add_node(n)
+        pubs = {t: src.create_publisher(c.TYPES[t], t, c.QOS)
+                for t in (c.POSITION_COMMAND, c.VOLTAGE_COMMAND, c.EXTERNAL_FORCE, c.JOINT_STATES)}
+        spin_until(ex, lambda: plant.tick > 50, 30)
+        yield ex, plant, ctrl, pubs
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(sp=floats, volt=joint_states, force=floats, js=joint_states,
+       stamp=st.integers(min_value=0, max_value=10**10))
+def test_random_messages_never_break_the_plant(live_loop, sp, volt, force, js, stamp):
+    ex, plant, ctrl, pubs = live_loop
+    pubs[c.POSITION_COMMAND].publish(Float64(data=sp))
+    n, _, _, e = volt
+    pubs[c.VOLTAGE_COMMAND].publish(JointState(name=n, effort=e))
+    w = c.force_message(0.0, c.to_stamp(plant.tick * plant.dt))
+    w.wrench.force.x = force
+    pubs[c.EXTERNAL_FORCE].publish(w)
+    n, p, v, e = js
+    junk = JointState(name=n, position=p, velocity=v, effort=e)
+    junk.header.stamp = c.to_stamp(stamp * 1e-9)  # the controller takes it as a new state
+    pubs[c.JOINT_STATES].publish(junk)
+    tick = plant.tick
+    spin_until(ex, lambda: plant.tick > tick + 5, 10)  # the loop goes on
+    s, params = plant.plant.state, plant.params
+    y = plant.plant.y
+    assert np.all(np.isfinite(y))
+    f_max = plant.cfg["max_external_force"]
+    # inside the stroke but for the stops' give under the largest load plus the relief force
+    give = (f_max + params.relief_pressure * params.piston_area) / params.end_stop_stiffness
+    assert abs(s.position) < params.stroke / 2 + 4 * give
+    assert min(s.p1, s.p2) >= params.vapour_pressure - 1.0
+    # no more than the relief valves or the largest load can make
+    assert max(s.p1, s.p2) < max(params.relief_pressure, f_max / params.piston_area) + 1e7
+    assert abs(s.current) <= params.current_limit * (1 + 1e-6)
+    assert math.isfinite(plant.force) and abs(plant.force) <= f_max
+    assert not plant.failed

@@ -1,0 +1,133 @@
+"""/diagnostics: every node reports about once a second; the plant at its physical limits says
+which, with a level and finite values."""
+
+import math
+
+import pytest
+from bag_helpers import clock_bag, clock_cdr
+from ros_helpers import overrides, ros_context, spin_until
+
+from eha_controller.controller_node import ControllerNode
+from eha_msgs_py.diagnostics import ERROR, OK, WARN
+from eha_sim.nodes.load_node import LoadNode
+from eha_sim.nodes.plant_node import PlantNode
+from eha_sim.nodes.player_node import PlayerNode
+from eha_sim.nodes.recorder_node import RecorderNode
+from eha_sim.tools.probe import DiagnosticsProbe
+
+NODES = ("eha_plant", "eha_controller", "eha_load", "eha_bag_recorder", "eha_bag_player")
+
+
+def test_every_node_reports_on_diagnostics(tmp_path):
+    bag = clock_bag(tmp_path / "clock", 100, 10**7)
+    with ros_context(events=True) as (ctx, ex):
+        probe = DiagnosticsProbe(context=ctx)
+        ex.add_node(probe)
+        sim = overrides(use_sim_time=True)
+        nodes = [ControllerNode(context=ctx, parameter_overrides=sim),
+                 LoadNode(context=ctx, parameter_overrides=sim),
+                 RecorderNode(context=ctx, parameter_overrides=overrides(
+                     use_sim_time=True, output=str(tmp_path / "rec"), topics=["/eha/joint_states"])),
+                 PlayerNode(context=ctx, parameter_overrides=overrides(
+                     bag=str(bag), remap=["/clock:=/played_clock"])),
+                 PlantNode(context=ctx, parameter_overrides=overrides(
+                     start_subscribers=2, stop_time=3.0))]
+        for n in nodes:
+            ex.add_node(n)
+        status = probe.status
+        spin_until(ex, lambda: all(f"{n}: status" in status for n in NODES)
+                   and int(status["eha_bag_recorder: status"]["written_count"]) > 0, 10)
+        spin_until(ex, lambda: nodes[-1].stopped, 60)
+        spin_until(ex, lambda: status["eha_plant: status"]["message"] == "stopped at stop_time", 3)
+    plant, load = status["eha_plant: status"], status["eha_load: status"]
+    assert plant["level"] == "OK" and plant["ticks"] == "3000" and plant["watchdog"] == "ok"
+    assert load["profile"] == "step" and int(load["clock_count"]) > 0
+    assert int(load["published_count"]) >= int(load["clock_count"])  # one force per /clock or more
+    rec = status["eha_bag_recorder: status"]
+    on_disk = next((tmp_path / "rec").glob("*.mcap")).stat().st_size
+    assert rec["level"] == "OK" and rec["lost_count"] == "0"
+    assert 0 <= int(rec["bytes_on_disk"]) <= on_disk  # the file as it was then (maybe still buffered)
+    player = status["eha_bag_player: status"]
+    assert player["bag"] == str(bag) and int(player["bag_messages"]) == 100
+    ctrl = status["eha_controller: status"]
+    assert ctrl["level"] == "OK" and int(ctrl["states_count"]) > 0
+
+
+def test_the_recorder_reports_a_failing_disk(tmp_path):
+    with ros_context() as (ctx, _):
+        rec = RecorderNode(context=ctx, parameter_overrides=overrides(output=str(tmp_path / "r")))
+
+        def full(*_):
+            raise OSError(28, "No space left on device")
+
+        rec.writer.write = full
+        for k in range(3):  # the first fails, the others are not tried
+            rec._write("/clock", k * 10**9, clock_cdr(k))
+        level, message, values = rec.status()
+        rec.destroy_node()
+    assert level == ERROR and "No space left" in message and values["lost_count"] == 3
+
+
+@pytest.mark.parametrize("sim_time, stamp_s, check", [
+    (True, 1.0, "ok"),  # lockstep plant, recorder on /clock
+    (False, None, "ok"),  # real-time plant, recorder on the wall clock
+    (False, 1.0, "far from this recorder's wall clock"),  # lockstep plant, recorder on the wall
+    (True, None, "wall-clock times, this recorder runs on simulated time"),
+])
+def test_the_recorder_says_when_its_clock_is_not_the_plants(tmp_path, sim_time, stamp_s, check):
+    """Unstamped topics are filed on the recorder's clock: a clock unlike the plant's stamps
+    is reported (WARN) on the first state."""
+    import time
+
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from eha_msgs_py import contract as c
+
+    js = JointState()
+    js.header.stamp = c.to_stamp(time.time() if stamp_s is None else stamp_s)
+    with ros_context() as (ctx, _):
+        rec = RecorderNode(context=ctx, parameter_overrides=overrides(
+            output=str(tmp_path / "r"), use_sim_time=sim_time))
+        assert rec.status()[2]["clock_check"] == "not yet"
+        rec._take(c.JOINT_STATES, None, True, serialize_message(js), {})
+        level, message, values = rec.status()
+        rec.destroy_node()
+    assert check in values["clock_check"]
+    assert level == (OK if check == "ok" else WARN)
+
+
+def plant_at(ctx, volts: float, force: float, ticks: int, **extra) -> PlantNode:
+    node = PlantNode(context=ctx, parameter_overrides=overrides(start_subscribers=1, **extra))
+    node.force = force
+    for _ in range(ticks):
+        assert node._step(volts)
+    return node
+
+
+def test_limits_are_reported_with_a_level_and_values():
+    with ros_context() as (ctx, _):
+        # full voltage from rest: the current protection of Fig. 2 (normal, so level OK)
+        start = plant_at(ctx, 270.0, 0.0, 3)
+        # then into the end stop: the relief valve opens
+        stall = plant_at(ctx, 270.0, 0.0, 800)
+        # 100 kN (the clamp) against full voltage: far beyond the stall force, the piston is
+        # pushed back into the other end stop
+        pulled = plant_at(ctx, 270.0, 1.0e5, 800)
+        # the paper's 10 kN step applied at once, no refeeding: the low side cavitates
+        cav = plant_at(ctx, 0.0, 1.0e4, 5, refeeding=False)
+        checks = [(start, {"current_limited"}, OK), (stall, {"end_stop", "relief_open"}, WARN),
+                  (pulled, {"end_stop"}, WARN), (cav, {"cavitation"}, WARN)]
+        for node, expected, expected_level in checks:
+            level, message, values = node.status()
+            active = set(values["conditions"].split(","))
+            assert expected <= active, (expected, active)
+            assert level == expected_level
+            assert level == OK or all(w in message for w in expected)
+            s = node.plant.state
+            assert all(math.isfinite(v) for v in (s.position, s.p1, s.p2, s.p_acc, s.current))
+            p = node.params  # inside the stroke, but for the end stops' give under the largest force
+            f_max = node.cfg["max_external_force"]
+            give = (f_max + p.relief_pressure * p.piston_area) / p.end_stop_stiffness
+            assert abs(s.position) < p.stroke / 2 + give
+            assert min(s.p1, s.p2) >= p.vapour_pressure - 1.0  # never below vapour pressure

@@ -1,0 +1,54 @@
+"""Helpers for tests that run the EHA nodes as OS processes from their installed commands."""
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from eha_sim.model.params import config_dir
+from eha_sim.tools.ros_run import executable
+
+EHA = str(Path(sys.executable).with_name("eha"))
+PARAMS = str(config_dir() / "eha.yaml")
+# a DDS domain of its own: the in-process tests' participants stay out of this one
+DOMAIN = int(os.environ["ROS_DOMAIN_ID"]) + 1
+
+
+def start(name, *overrides, log=None, preexec=None):
+    """A node process from its installed command; its output to the file `log`, else to a
+    temporary file (never an unread pipe: a full pipe blocks the node). `output(p)` reads it."""
+    args = [executable(name), "--ros-args", "--params-file", PARAMS]
+    for o in overrides:
+        args += ["-p", o]
+    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN)}
+    out = open(log, "w+") if log else tempfile.TemporaryFile("w+")  # noqa: SIM115 - lives with the process
+    p = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, text=True, env=env,
+                         preexec_fn=preexec)
+    p.log = out
+    return p
+
+
+def stop(*procs, sig=signal.SIGINT, timeout=20.0) -> list[int | None]:
+    """Stop the processes with `sig` (Ctrl-C by default) and return their exit codes; one that
+    has not ended within `timeout` is killed and its code is None."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(sig)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(timeout=timeout))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+            codes.append(None)
+    return codes
+
+
+def output(p, tail=3000) -> str:
+    """The end of what process `p` printed."""
+    p.log.flush()
+    p.log.seek(0)
+    return p.log.read()[-tail:]

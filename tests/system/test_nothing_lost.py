@@ -1,0 +1,290 @@
+"""Nothing lost: a lockstep recorder that stalls makes simulated time wait, one gone for good is
+dropped and reported, a real-time recorder counts exactly what it misses, and a bag with a gap
+is an error that names it."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+import yaml
+from process_helpers import DOMAIN, EHA, output, start, stop
+from ros_helpers import overrides
+
+from eha_sim.bags.io import BagWriter, read_raw
+
+DURATION = 4.0
+TICKS = round(DURATION * 1000) + 1
+TICK_TOPICS = ("/eha/joint_states", "/eha/chamber1_pressure", "/eha/chamber2_pressure",
+               "/eha/accumulator_pressure", "/eha/voltage_command")
+# a plain subscriber to every topic, as `ros2 topic echo` joins a running graph
+ECHO = """
+import rclpy, sys
+from eha_msgs_py import contract as c
+rclpy.init()
+node = rclpy.create_node("echo")
+for t, cls in c.TYPES.items():
+    node.create_subscription(cls, t, lambda m: print(type(m).__name__, flush=False), 10)
+rclpy.spin(node)
+"""
+
+
+def wait_for(log, text, proc, timeout=60.0):
+    deadline = time.monotonic() + timeout
+    while text not in log.read_text():
+        assert proc.poll() is None and time.monotonic() < deadline, log.read_text()[-3000:]
+        time.sleep(0.02)
+
+
+def wait_for_output(proc, text, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while text not in output(proc):
+        assert proc.poll() is None and time.monotonic() < deadline, output(proc)
+        time.sleep(0.05)
+
+
+def lockstep_nodes(tmp_path, *plant_overrides):
+    """Controller, load and plant (the step and load over DURATION s, 1 kHz lockstep, paced at
+    real time so that there is a middle of the run to stall in)."""
+    log = tmp_path / "plant.log"
+    nodes = [start("controller_node", "use_sim_time:=true", "setpoint.kind:=step",
+                   "setpoint.value:=0.01"),
+             start("load_node", "use_sim_time:=true", "profile.start:=2.0"),
+             start("plant_node", f"stop_time:={DURATION}", "real_time_factor:=1.0",
+                   *plant_overrides, log=log)]
+    return nodes, log
+
+
+def longest_hold(log) -> float:
+    """The longest time (s) the plant held a tick back for a recorder, from its last line."""
+    return float(log.read_text().split("held back by recorders ")[1].split("longest ")[1].split()[0])
+
+
+def bag_messages(bag):
+    out = {}
+    for topic, _, t_ns, data in read_raw(bag):
+        out.setdefault(topic, []).append((t_ns, bytes(data)))
+    return out
+
+
+def custom_data(bag) -> dict:
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return {k: json.loads(v) for k, v in meta["custom_data"].items()}
+
+
+def assert_every_tick_once(bag):
+    got = bag_messages(bag)
+    every = [k * 1_000_000 for k in range(TICKS)]
+    for topic in TICK_TOPICS:
+        assert [t for t, _ in got[topic]] == every, topic  # each tick, once, in order
+    assert len(got["/eha/motor_current"]) == TICKS
+    assert [t for t, _ in got["/clock"]] == every[::10]
+    forces = got["/eha/external_force"]
+    assert len(set(forces)) == len(forces)  # an announcement repeated is filtered out
+    data = custom_data(bag)
+    assert data["eha.lost_messages"] == {} and data["eha.joined_after"] == {}, data
+
+
+def test_a_stopped_recorder_makes_lockstep_wait_and_loses_nothing(tmp_path):
+    bag = tmp_path / "bag"
+    # started before the plant, with nothing set: it gets tick 0 and every tick after it
+    rec = start("bag_recorder", f"output:={bag}", "use_sim_time:=true")
+    wait_for_output(rec, "recording [")
+    nodes, log = lockstep_nodes(tmp_path)
+    echo = None
+    try:
+        wait_for(log, "tick 0;", nodes[-1])
+        assert "eha_bag_recorder" in log.read_text().split("tick 0;")[1].splitlines()[0]
+        time.sleep(1.0)
+        rec.send_signal(signal.SIGSTOP)
+        time.sleep(2.0)
+        rec.send_signal(signal.SIGCONT)
+        env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN)}
+        echo = subprocess.Popen([sys.executable, "-c", ECHO], env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)  # a new subscriber joins mid-run
+        wait_for(log, "stop_time", nodes[-1], timeout=60)
+        time.sleep(1.0)
+        assert stop(rec) == [0], output(rec)
+    finally:
+        stop(rec, *nodes)
+        if echo is not None:
+            echo.kill()
+            echo.wait()
+    assert longest_hold(log) > 1.5  # the stall made simulated time wait
+    assert_every_tick_once(bag)
+
+
+def test_a_blocked_bag_writer_makes_lockstep_wait(tmp_path, monkeypatch):
+    """The recorder in this process, its bag writer blocking 0.5 s once mid-run."""
+    import rclpy
+    from rclpy.context import Context
+
+    from eha_msgs_py.node_main import make_executor
+    from eha_sim.nodes import recorder_node
+
+    write = BagWriter.write
+    calls = {"n": 0}
+
+    def blocking(self, topic, t_ns, data):
+        calls["n"] += 1
+        if calls["n"] == 8000:  # about 1 s into the run
+            time.sleep(0.5)
+        write(self, topic, t_ns, data)
+
+    monkeypatch.setattr(BagWriter, "write", blocking)
+    bag = tmp_path / "bag"
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN)
+    ex = make_executor(ctx)
+    rec = recorder_node.RecorderNode(context=ctx, parameter_overrides=overrides(
+        output=str(bag), use_sim_time=True))
+    ex.add_node(rec)
+    stopped = threading.Event()
+
+    def spin():
+        while not stopped.is_set():
+            ex.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin)
+    spinner.start()
+    nodes, log = lockstep_nodes(tmp_path)
+    try:
+        wait_for(log, "stop_time", nodes[-1], timeout=90)
+        time.sleep(1.0)
+    finally:
+        stopped.set()
+        spinner.join()
+        stop(*nodes)
+        ex.shutdown()
+        rec.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert calls["n"] > 8000
+    assert longest_hold(log) > 0.4  # the blocked writer made simulated time wait
+    assert_every_tick_once(bag)
+
+
+def test_a_recorder_gone_for_good_is_dropped_and_its_loss_counted(tmp_path):
+    bag = tmp_path / "bag"
+    rec = start("bag_recorder", f"output:={bag}", "use_sim_time:=true")
+    nodes, log = lockstep_nodes(tmp_path, "recorder_timeout:=1.0", "real_time_factor:=0.0")
+    try:
+        wait_for(log, "tick 0;", nodes[-1])
+        time.sleep(0.5)
+        rec.send_signal(signal.SIGSTOP)
+        wait_for(log, "stop_time", nodes[-1], timeout=60)  # the plant went on without it
+        rec.send_signal(signal.SIGCONT)
+        # what the publishers still hold comes with their next heartbeat (Fast DDS: 3 s), and
+        # with it the gap before it
+        time.sleep(4.0)
+        assert stop(rec) == [0], output(rec)
+    finally:
+        rec.send_signal(signal.SIGCONT)
+        stop(rec, *nodes)
+    assert "eha_bag_recorder silent for 1.0 s" in log.read_text()
+    got = bag_messages(bag)
+    lost = custom_data(bag)["eha.lost_messages"]
+    for topic in TICK_TOPICS:  # what is not in the bag, the recorder says it lost (a tick
+        # sent again for a node that joined is a message more)
+        extra = lost.get(topic, 0) - (TICKS - len(got[topic]))
+        assert 0 <= extra <= 10, (topic, len(got[topic]), lost)
+    assert lost["/eha/joint_states"] > 0
+    assert "[WARN]" in output(rec) and "; lost {'/eha/joint_states'" in output(rec)
+
+
+def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
+    bag, log = tmp_path / "bag", tmp_path / "plant.log"
+    rec = start("bag_recorder", f"output:={bag}")
+    nodes = [start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.01"),
+             start("plant_node", "clock_mode:=realtime", "stop_time:=6.0", log=log)]
+    try:
+        time.sleep(4.5)  # start-up and discovery (up to 3 s): the states reach the recorder
+        rec.send_signal(signal.SIGSTOP)
+        time.sleep(0.5)
+        rec.send_signal(signal.SIGCONT)
+        wait_for(log, "stop_time", nodes[-1], timeout=30)
+        time.sleep(1.0)
+        assert stop(rec) == [0], output(rec)
+    finally:
+        rec.send_signal(signal.SIGCONT)
+        stop(rec, *nodes)
+    ticks = int(log.read_text().split("after ")[1].split()[0])  # states the plant published
+    data = custom_data(bag)
+    recorded = len(bag_messages(bag)["/eha/joint_states"])
+    lost = data["eha.lost_messages"].get("/eha/joint_states", 0)
+    before = data["eha.joined_after"].get("/eha/joint_states", 0)
+    assert lost > 100  # the stop cost messages ...
+    assert recorded + lost + before == ticks  # ... and the count is exact
+    spans = [s for s in data["eha.lost_spans"] if s[0] == "/eha/joint_states"]
+    assert sum(s[1] for s in spans) == lost and all(s[2] < s[3] for s in spans)
+
+
+def test_eha_ros_waits_for_its_stopped_probe(tmp_path):
+    from eha_sim.model.params import config_dir
+
+    scenarios = yaml.safe_load((config_dir() / "scenarios.yaml").read_text())
+    scenarios["step_load"]["duration"] = 12.0  # a run long enough to stop it in the middle
+    path = tmp_path / "scenarios.yaml"
+    path.write_text(yaml.safe_dump({"step_load": scenarios["step_load"]}))
+    run = subprocess.Popen([EHA, "ros", "step_load", "--scenarios", str(path)],
+                           stdout=subprocess.PIPE, text=True, env={
+                               **os.environ, "ROS_DOMAIN_ID": str(DOMAIN), "PYTHONUNBUFFERED": "1"})
+    try:
+        assert "== step_load" in run.stdout.readline()  # the nodes start now
+        time.sleep(7.0)  # their start, the plant's discovery_time (3.5 s), into the run
+        run.send_signal(signal.SIGSTOP)
+        time.sleep(2.0)
+        run.send_signal(signal.SIGCONT)
+        out, _ = run.communicate(timeout=180)
+    finally:
+        run.kill()
+    assert run.returncode == 0, out
+    assert "12001 of 12001 ticks received" in out and "missing: none" in out, out
+
+
+def gapped_copy(src, dest, topic, start_s, end_s, lost=None):
+    """A copy of a bag without the messages of `topic` stamped in [start_s, end_s)."""
+    from eha_sim.bags.io import bag_index
+
+    w = BagWriter(dest)
+    for t, (msgtype, _) in bag_index(src)[0].items():
+        w.add_topic(t, msgtype)
+    for t, _, t_ns, data in read_raw(src):
+        if not (t == topic and start_s * 1e9 <= t_ns < end_s * 1e9):
+            w.write(t, t_ns, data)
+    if lost is not None:
+        w.set_custom_data("eha.lost_messages", json.dumps(lost[0]))
+        w.set_custom_data("eha.lost_spans", json.dumps(lost[1]))
+    w.close()
+
+
+@pytest.mark.parametrize("topic", ["/eha/joint_states", "/eha/chamber2_pressure"])
+def test_a_bag_with_a_gap_is_an_error_that_names_it(tmp_path, topic):
+    from eha_sim.bags.reference import bags_dir
+
+    bags = tmp_path / "bags"
+    bags.mkdir()
+    for name in ("step_load", "low_velocity_fixed", "low_velocity_gain_variable"):
+        (bags / name).symlink_to(bags_dir() / name)
+    gapped_copy(bags_dir() / "refeeding", bags / "refeeding", "/linear" + topic, 1.147, 1.487)
+    r = subprocess.run([EHA, "report", "--bags", str(bags), "--out", str(tmp_path / "fig")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert f"/linear{topic} has a gap from 1.146 s to 1.487 s (340 ticks missing)" in r.stderr
+
+
+def test_the_player_refuses_a_bag_the_recorder_says_has_a_gap(tmp_path):
+    from eha_sim.bags.reference import bags_dir
+
+    bag = tmp_path / "gap"
+    span = ["/eha/joint_states", 340, 1_146_000_000, 1_487_000_000]
+    gapped_copy(bags_dir() / "step_load", bag, "/eha/joint_states", 1.147, 1.487,
+                lost=({"/eha/joint_states": 340}, [span]))
+    player = start("bag_player", f"bag:={bag}")
+    assert player.wait(timeout=30) == 2
+    text = output(player)
+    assert "/eha/joint_states 340 messages between 1.146 s and 1.487 s" in text, text
+    assert "Traceback" not in text

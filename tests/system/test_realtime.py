@@ -1,0 +1,41 @@
+"""Real-time mode: the plant holds its rate on the wall clock with the controller in the loop."""
+
+import time
+
+from process_helpers import DOMAIN, output, start, stop
+from ros_helpers import ros_context
+
+from eha_msgs_py import contract as c
+from eha_sim.tools.probe import DiagnosticsProbe
+
+RUN_S = 10.0
+
+
+def test_plant_holds_1khz_for_10s_with_the_controller():
+    procs = [start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.005"),
+             start("plant_node", "clock_mode:=realtime")]
+    states = []
+    try:
+        with ros_context(DOMAIN, events=True) as (ctx, ex):
+            probe = DiagnosticsProbe(context=ctx)
+            ex.add_node(probe)
+            probe.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES,
+                                      lambda d: states.append(c.piston_measurement(d)[1]), c.QOS,
+                                      raw=True)
+            t_end = None
+            deadline = time.monotonic() + RUN_S + 60
+            while time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+                if t_end is None and states:
+                    t_end = time.monotonic() + RUN_S + 1.5  # + one diagnostics period
+                if t_end and time.monotonic() > t_end:
+                    break
+            status = probe.status["eha_plant: status"]
+    finally:
+        codes = stop(*procs)
+    assert codes == [0, 0], [output(p) for p in procs]
+    ticks = int(status["ticks"])
+    assert ticks >= RUN_S * 1000 * 0.98               # the rate held for 10 s of wall time
+    assert abs(float(status["period_mean_ms"]) - 1.0) < 0.02
+    assert int(status["voltage_count"]) > 0.9 * ticks  # the controller answered the ticks
+    assert abs(states[-1] - 0.005) < 2e-4            # and moved the piston to its setpoint

@@ -1,0 +1,54 @@
+"""Lost controller: SIGKILL it mid-run; the plant goes to its safe state, says so, and the run
+goes on to the setpoint once a controller is started again."""
+
+import signal
+import time
+
+from process_helpers import DOMAIN, output, start, stop
+from ros_helpers import ros_context, spin_for
+
+from eha_msgs_py import contract as c
+from eha_sim.tools.probe import DiagnosticsProbe
+
+
+def test_realtime_plant_survives_a_killed_controller():
+    ctrl_args = ("setpoint.kind:=step", "setpoint.value:=0.005")
+    plant = start("plant_node", "clock_mode:=realtime", "command_timeout:=0.3")
+    ctrl = start("controller_node", *ctrl_args)
+    x = []
+    try:
+        with ros_context(DOMAIN, events=True) as (ctx, ex):
+            probe = DiagnosticsProbe(context=ctx)
+            probe.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES,
+                                      lambda m: x.append((m.position[0], m.velocity[1])), c.QOS)
+            ex.add_node(probe)
+
+            def status():
+                return probe.status.get("eha_plant: status", {})
+
+            deadline = time.monotonic() + 30
+            while not (x and abs(x[-1][0] - 0.005) < 1e-4) and time.monotonic() < deadline:
+                spin_for(ex, 0.2)
+            assert abs(x[-1][0] - 0.005) < 1e-4, "the first controller did not reach the setpoint"
+            # a healthy plant first (the watchdog trips while the controller is discovered)
+            while status().get("watchdog") != "ok" and time.monotonic() < deadline:
+                spin_for(ex, 0.2)
+            assert status()["level"] != "ERROR", (status(), output(plant), output(ctrl))
+            ctrl.send_signal(signal.SIGKILL)
+            ctrl.wait(timeout=10)
+            spin_for(ex, 2.5)  # > command_timeout + a diagnostics period
+            st = status()
+            assert st["level"] == "ERROR" and st["watchdog"] == "active", st
+            assert abs(x[-1][1]) < 1.0  # motor braked to a stop (rad/s)
+            assert plant.poll() is None  # still up
+            ctrl = start("controller_node", *ctrl_args)
+            deadline = time.monotonic() + 20  # start-up and discovery of the new process
+            while status()["watchdog"] == "active" and time.monotonic() < deadline:
+                spin_for(ex, 0.2)
+            spin_for(ex, 1.5)
+            st = status()
+            assert st["watchdog"] == "ok" and st["level"] != "ERROR", st
+            assert abs(x[-1][0] - 0.005) < 1e-4  # at the setpoint again
+    finally:
+        codes = stop(plant, ctrl)
+    assert codes[0] == 0, output(plant)

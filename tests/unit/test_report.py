@@ -1,0 +1,54 @@
+"""`eha report`: the paper's figures as PNG files from bags; a broken bag is a clear error."""
+
+import re
+import subprocess
+
+from process_helpers import EHA
+
+from eha_sim.tools import report
+from eha_sim.tools.report import make_figures
+
+
+def test_figures_from_the_reference_bags(tmp_path):
+    files = make_figures(tmp_path)
+    names = sorted(f.name for f in files)
+    assert names == sorted([
+        "fig14_position.png", "fig15_pressure_linear.png", "fig16_pressure_with_refeeding.png",
+        "fig15_16_pressures_side_by_side.png", "fig17_velocity.png",
+        "fig17_velocity_side_by_side.png", "fig19_tracking.png", "fig20_tracking.png",
+        "fig19_20_tracking_side_by_side.png"])
+    for f in files:
+        data = f.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, f
+
+
+def test_every_axis_has_a_unit_and_every_plot_a_legend(tmp_path, monkeypatch):
+    seen = {}
+    save = report._save
+
+    def inspect(fig, path):
+        seen[path.name] = [(ax.get_xlabel(), ax.get_ylabel(), ax.get_legend()) for ax in fig.axes]
+        return save(fig, path)
+
+    monkeypatch.setattr(report, "_save", inspect)
+    make_figures(tmp_path)
+    assert len(seen) == 9
+    unit = re.compile(r"\((s|mm|um|mm/s|MPa, absolute)\)$")
+    for name, axes in seen.items():
+        assert len(axes) == (2 if name.startswith("fig19") or name.startswith("fig20") else 1) * (
+            2 if "side_by_side" in name else 1), name
+        for xlabel, ylabel, legend in axes:
+            assert unit.search(xlabel) and unit.search(ylabel), (name, xlabel, ylabel)
+            assert legend is not None and legend.get_texts(), name
+
+
+def test_a_broken_bag_is_a_clear_error(tmp_path):
+    bags = tmp_path / "bags"
+    bag = bags / "step_load__nonlinear"
+    bag.mkdir(parents=True)
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: 9}\n")
+    (bag / "step_load__nonlinear.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 50)
+    r = subprocess.run([EHA, "report", "--bags", str(bags), "--out", str(tmp_path / "f")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert "not a readable rosbag2 bag" in r.stderr and "Traceback" not in r.stderr
