@@ -1,9 +1,9 @@
 # EHA virtual actuator: ROS 2 params file, one section per node. SI units throughout.
-# The plant values start from a reconstruction of the paper's lost Table 1 (README,
-# "Parameters"); every deviation from it says why on its line.
+# The plant values start from a reconstruction of the paper's lost Table 1
+# (docs/parameters.md); every deviation from it says why on its line.
 eha_plant:
   ros__parameters:
-    # The node (not the model): see the README's "Time" section.
+    # The node (not the model): see docs/nodes.md, "Time".
     rate: 1000.0                     # Hz, plant tick = control period
     clock_mode: lockstep             # lockstep (plant owns /clock) | realtime (wall clock)
     real_time_factor: 0.0            # lockstep pacing: 0 = as fast as the nodes allow
@@ -88,7 +88,7 @@ eha_controller:
     # proportional term only (scaled_terms: p). Near standstill the larger P gain builds the
     # breakaway force from a smaller position error; at speed K_v -> 1 so the loop keeps the
     # stability margins of the base gains. Scaling I as well gave no real gain on the
-    # ramp scenarios' PI (README).
+    # ramp scenarios' PI (docs/model.md).
     gain_k1: 9.0                     # -, K_v = 10 at standstill
     gain_t: 1000.0                   # s/m, K_v - 1 halves at 0.7 mm/s
     scaled_terms: p

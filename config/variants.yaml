@@ -1,7 +1,7 @@
 # Variants of the paper's scenarios (config/scenarios.yaml) that show where a claim depends
-# on a choice made here; the README quotes them. `eha scenario all --scenarios
+# on a choice made here; docs/results.md quotes them. `eha scenario all --scenarios
 # config/variants.yaml` prints their metrics and claims: some claims do not hold in them, as
-# the README says, and the command then exits 1. tests/test_scenarios.py asserts them.
+# docs/results.md says, and the command then exits 1. tests/unit/test_scenarios.py asserts them.
 ripple_first_swing:
   figure: Figs. 15/16
   title: Ripple window from 5 ms after the load step (the first swing in it)

@@ -14,8 +14,7 @@ import sys
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from eha_msgs_py import cdr
-from eha_msgs_py import contract as c
+from eha_msgs_py import cdr, contract
 from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section
@@ -47,11 +46,9 @@ class ControllerNode(Node):
         self._apply(self.values)
         self.controller = PositionController(_law(self.values))
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._pub = self.create_publisher(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND, c.QOS)
-        self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_state, c.QOS,
-                                 raw=True)
-        self.create_subscription(c.TYPES[c.POSITION_COMMAND], c.POSITION_COMMAND, self._on_command,
-                                 c.QOS)
+        self._pub = contract.publisher(self, contract.VOLTAGE_COMMAND)
+        contract.subscription(self, contract.JOINT_STATES, self._on_state, raw=True)
+        contract.subscription(self, contract.POSITION_COMMAND, self._on_command)
         self.command: float | None = None
         self._last_ns: int | None = None
         self._last_msg = None
@@ -104,8 +101,8 @@ class ControllerNode(Node):
             self.controller.reset()
             self._last_ns = None
         try:
-            _, x, v = c.piston_measurement(data)
-        except c.MessageError as exc:
+            _, x, v = contract.piston_measurement(data)
+        except contract.MessageError as exc:
             self.counts["rejected"] += 1
             self.warn_once("state", f"joint state refused: {exc}")
             return
@@ -119,7 +116,7 @@ class ControllerNode(Node):
             setpoint = self.command
         u = self.controller.update(setpoint, x, v, dt)
         self._last_ns = ns
-        self._last_msg = c.voltage_message(u, ns)
+        self._last_msg = contract.voltage_message(u, ns)
         self.counts["states"] += 1
         self._pub.publish(self._last_msg)
 

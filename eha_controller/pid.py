@@ -91,22 +91,22 @@ class PositionController:
 
     def update(self, setpoint: float, position: float, velocity: float, dt: float) -> float:
         """Voltage command for this tick; dt in s (a non-positive dt holds the integral)."""
-        c = self.config
-        kv = gain_factor(velocity, c.gain_k1, c.gain_t) if c.mode == "gain_variable" else 1.0
+        cfg = self.config
+        kv = gain_factor(velocity, cfg.gain_k1, cfg.gain_t) if cfg.mode == "gain_variable" else 1.0
         self.kv = kv
-        sp, si, sd = ((kv if t in c.scaled_terms else 1.0) for t in "pid")
+        sp, si, sd = ((kv if t in cfg.scaled_terms else 1.0) for t in "pid")
         error = setpoint - position
         if self._last_meas is not None and dt > 0:
             raw = -(position - self._last_meas) / dt
-            self._deriv = (c.derivative_filter_time * self._deriv + dt * raw) / (
-                c.derivative_filter_time + dt)
+            self._deriv = (cfg.derivative_filter_time * self._deriv + dt * raw) / (
+                cfg.derivative_filter_time + dt)
         self._last_meas = position
-        p_term = sp * c.kp * error
-        d_term = sd * c.kd * self._deriv
+        p_term = sp * cfg.kp * error
+        d_term = sd * cfg.kd * self._deriv
         if dt > 0:
-            candidate = self._integral + si * c.ki * error * dt
+            candidate = self._integral + si * cfg.ki * error * dt
             u = p_term + candidate + d_term
-            if abs(u) <= c.output_limit or (u > 0) != (error > 0):
+            if abs(u) <= cfg.output_limit or (u > 0) != (error > 0):
                 self._integral = candidate
         u = p_term + self._integral + d_term
-        return min(max(u, -c.output_limit), c.output_limit)
+        return min(max(u, -cfg.output_limit), cfg.output_limit)

@@ -5,7 +5,7 @@ The lockstep loop is bound by what each tick costs in Python: building a JointSt
 letting rclpy convert it costs about twice what publishing its bytes does (measured: 34 vs
 16 us), and a node that takes a message as bytes skips the conversion to an object. Layouts
 are those of sensor_msgs/JointState, sensor_msgs/FluidPressure, std_msgs/Float64 and
-rosgraph_msgs/Clock; tests/test_cdr.py checks them against rclpy.serialization both ways.
+rosgraph_msgs/Clock; tests/nodes/test_cdr.py checks them against rclpy.serialization both ways.
 """
 
 from __future__ import annotations

@@ -1,6 +1,7 @@
 """The topic contract of the EHA nodes: names, message types, units, QoS and conversions.
 
-Every node imports its topics from here; the README's table is this module in prose.
+Every node imports its topics from here (the names from topics.py); the README's table is this
+one (tests/unit/test_docs.py keeps them equal).
 Only common_interfaces types are used, so rqt, PlotJuggler and Foxglove show them as they are.
 
 | topic | type | from -> to | content (SI) |
@@ -34,18 +35,22 @@ from sensor_msgs.msg import FluidPressure, JointState, TimeReference
 from std_msgs.msg import Float64
 
 from . import cdr
-
-JOINT_STATES = "/eha/joint_states"
-CHAMBER1_PRESSURE = "/eha/chamber1_pressure"
-CHAMBER2_PRESSURE = "/eha/chamber2_pressure"
-ACCUMULATOR_PRESSURE = "/eha/accumulator_pressure"
-MOTOR_CURRENT = "/eha/motor_current"
-POSITION_COMMAND = "/eha/position_command"
-VOLTAGE_COMMAND = "/eha/voltage_command"
-EXTERNAL_FORCE = "/eha/external_force"
-CLOCK = "/clock"
-DIAGNOSTICS = "/diagnostics"
-RECORDED = "/eha/recorded"
+from .topics import (  # noqa: F401 - the topic names are part of the contract
+    ACCUMULATOR_PRESSURE,
+    CHAMBER1_PRESSURE,
+    CHAMBER2_PRESSURE,
+    CLOCK,
+    DIAGNOSTICS,
+    EXTERNAL_FORCE,
+    JOINT_STATES,
+    MOTOR_CURRENT,
+    POSITION_COMMAND,
+    RECORDED,
+    SHARED_TOPICS,
+    STATE_TOPICS,
+    TICK_TOPICS,
+    VOLTAGE_COMMAND,
+)
 
 JOINTS = ("piston", "motor")
 FRAME_ID = "eha"
@@ -63,13 +68,6 @@ TYPES = {
     DIAGNOSTICS: DiagnosticArray,
 }
 RECEIPT_TYPE = TimeReference
-# The plant's state topics; the stamped topics with one message per lockstep tick (a recorder
-# says which ticks it holds of these); the topics of many publishers (no sequence to follow).
-STATE_TOPICS = (JOINT_STATES, CHAMBER1_PRESSURE, CHAMBER2_PRESSURE, ACCUMULATOR_PRESSURE,
-                MOTOR_CURRENT)
-TICK_TOPICS = (JOINT_STATES, CHAMBER1_PRESSURE, CHAMBER2_PRESSURE, ACCUMULATOR_PRESSURE,
-               VOLTAGE_COMMAND)
-SHARED_TOPICS = (DIAGNOSTICS,)
 
 # Commands travel in JointState as topic-based ros2_control hardware interfaces carry them;
 # the stamp says which state a command answers (the lockstep handshake).
@@ -82,6 +80,17 @@ QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=Reliabi
 # reader's history through a stall (real time; in lockstep the receipts bound the lag).
 QOS_KEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def publisher(node, topic: str, qos: QoSProfile = QOS):
+    """A publisher of a contract topic, with the topic's type."""
+    return node.create_publisher(TYPES[topic], topic, qos)
+
+
+def subscription(node, topic: str, callback, qos: QoSProfile = QOS, raw: bool = False):
+    """A subscription to a contract topic, with the topic's type (raw: the callback gets the
+    serialized message)."""
+    return node.create_subscription(TYPES[topic], topic, callback, qos, raw=raw)
 
 
 class PlantStateLike(Protocol):

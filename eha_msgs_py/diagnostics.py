@@ -7,7 +7,7 @@ from collections.abc import Callable
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 HARDWARE_ID = "eha"
@@ -32,7 +32,7 @@ def publish_status(node, status: Callable[[], Status], stamp: Callable[[], objec
     """Publish `status()` of `node` on /diagnostics every PERIOD_S of wall time (steady clock:
     it goes on while simulated time stands still, which is when it matters), stamped with
     `stamp()` or the node's clock. Returns the timer."""
-    pub = node.create_publisher(DiagnosticArray, c.DIAGNOSTICS, c.QOS)
+    pub = node.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.QOS)
 
     def once() -> None:
         level, message, values = status()

@@ -7,15 +7,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from eha_msgs_py import topics
 from eha_sim.bags.io import BagError, check_grid, check_recorded, read_messages
 from eha_sim.experiments.closed_loop import Trajectory
 from eha_sim.experiments.scenarios import Scenario, load_scenarios
 from eha_sim.model.params import config_dir
 
-_PRESSURES = {"/eha/chamber1_pressure": "p1", "/eha/chamber2_pressure": "p2",
-              "/eha/accumulator_pressure": "p_acc"}
-_TICK_TOPICS = ("joint_states", "chamber1_pressure", "chamber2_pressure", "accumulator_pressure",
-                "voltage_command")
+_PRESSURES = {topics.CHAMBER1_PRESSURE: "p1", topics.CHAMBER2_PRESSURE: "p2",
+              topics.ACCUMULATOR_PRESSURE: "p_acc"}
 
 
 def bag_specs(path: Path | str | None = None) -> dict[str, dict]:
@@ -57,19 +56,19 @@ def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Traje
     forces: dict[str, list[tuple[int, float]]] = {}
     stamps_of: dict[str, list[int]] = {}  # per topic with one message a tick
     for topic, t_ns, msg in read_messages(path):
-        if topic.rpartition("/eha/")[2] in _TICK_TOPICS:
-            stamps_of.setdefault(topic, []).append(t_ns)
         run, _, base = topic.rpartition("/eha/")
-        base = "/eha/" + base
+        base = "/eha/" + base  # a merged bag has /RUN/eha/...
+        if base in topics.TICK_TOPICS:
+            stamps_of.setdefault(topic, []).append(t_ns)
         row = rows.setdefault(run.strip("/"), {}).setdefault(t_ns, {})
-        if base == "/eha/joint_states":
+        if base == topics.JOINT_STATES:
             row.update(position=msg.position[0], velocity=msg.velocity[0],
                        motor_angle=msg.position[1], motor_speed=msg.velocity[1])
         elif base in _PRESSURES:
             row[_PRESSURES[base]] = msg.fluid_pressure
-        elif base == "/eha/voltage_command":
+        elif base == topics.VOLTAGE_COMMAND:
             row["voltage"] = msg.effort[0]
-        elif base == "/eha/external_force":
+        elif base == topics.EXTERNAL_FORCE:
             forces.setdefault(run.strip("/"), []).append((t_ns, msg.wrench.force.x))
     if not rows:
         raise BagError(f"{path}: no EHA topics in this bag")

@@ -1,5 +1,5 @@
 """The paper's nonlinear EHA model, one paper section per module: the parameters and their
-rules (params, rules), the BLDC motor with its current protection (motor, Sec. II-A), the
+rules (params, rules), the BLDC motor with its current protection (motor, Sec. III-A), the
 pump with its leakages (pump), the refeeding circuit and accumulator (refeeding), the
 chambers and the piston (jack), the Stribeck friction (friction) and the assembled
 right-hand side (assembled), compiled by numba where installed (_jit). numpy only."""

@@ -16,7 +16,7 @@ import sys
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section
@@ -36,7 +36,7 @@ class LoadNode(Node):
         rate = check_rules(self.values, RULES)["rate"]
         self.period_ns = round(1e9 / rate)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._pub = self.create_publisher(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, c.QOS)
+        self._pub = contract.publisher(self, contract.EXTERNAL_FORCE)
         self._announced_ns: int | None = None  # lockstep: last tick announced
         self._announced_f = 0.0
         self._last_clock_ns = 0
@@ -44,7 +44,7 @@ class LoadNode(Node):
         self.force = self.profile(0.0)  # the last force sent (N)
         publish_status(self, self.status)
         if self.get_parameter("use_sim_time").value:
-            self.create_subscription(c.TYPES[c.CLOCK], c.CLOCK, self._on_clock, c.QOS)
+            contract.subscription(self, contract.CLOCK, self._on_clock)
         else:
             self._t0 = self.get_clock().now()
             self.create_timer(1.0 / rate, self._on_timer)
@@ -62,7 +62,7 @@ class LoadNode(Node):
         return SetParametersResult(successful=True)
 
     def _publish(self, f: float, stamp) -> None:
-        self._pub.publish(c.force_message(f, stamp))
+        self._pub.publish(contract.force_message(f, stamp))
         self.force = f
         self.counts["published"] += 1
 
@@ -78,7 +78,7 @@ class LoadNode(Node):
 
     def _on_clock(self, msg) -> None:
         """Announce the force for the ticks up to /clock + lookahead (changes and the last)."""
-        now = c.time_ns(msg.clock)
+        now = contract.time_ns(msg.clock)
         self.counts["clock"] += 1
         if self._announced_ns is not None and now <= self._last_clock_ns:
             # time went back (a plant restarted), or the plant sends its tick again: it waits,
@@ -92,7 +92,7 @@ class LoadNode(Node):
         while j <= horizon:
             f = self.profile(j * 1e-9)
             if first or f != self._announced_f or j + self.period_ns > horizon:
-                self._publish(f, c.to_stamp(j * 1e-9))
+                self._publish(f, contract.to_stamp(j * 1e-9))
                 first = False
             self._announced_ns, self._announced_f = j, f
             j += self.period_ns

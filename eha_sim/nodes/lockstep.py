@@ -3,8 +3,10 @@
 Tick k may be stepped once (1) the voltage command stamped t_k has come, (2) with
 wait_for_load, the load node's announcement reaches t_k (a force stamped t_j means "F from
 tick j on"), and (3) every recorder holds tick k + 1 - WINDOW (eha_msgs_py/receipt.py). Tick 0
-is sent once the nodes started before the plant are discovered (discovery_time), and every
-recorder in the graph has said it is matched (HELLO_S more at most). The node feeds it what
+is sent once the nodes started before the plant are discovered (discovery_time), every
+recorder in the graph has said it is matched and every subscriber of a state topic in the
+graph is matched by the plant's publisher (HELLO_S more at most: a tick 0 sent before that is
+not delivered to it). The node feeds it what
 arrives and publishes what it allows; the times are monotonic seconds.
 """
 
@@ -88,16 +90,17 @@ class Lockstep:
         self.tick += 1
         self.got_voltage = False
 
-    def may_start(self, waited: float, unheard: int) -> bool:
-        """Whether tick 0 may go, `waited` s after the start with `unheard` recorders in the
-        graph that have not said they are matched; past HELLO_S it goes without them
-        (`left_out` is then set)."""
+    def may_start(self, waited: float, unheard: int, unmatched: int = 0) -> bool:
+        """Whether tick 0 may go, `waited` s after the start, with `unheard` recorders in the
+        graph that have not said they are matched and `unmatched` subscribers of the state
+        topics the plant's publishers have not matched yet; past HELLO_S it goes without them
+        (`left_out` is set for recorders)."""
         if waited < self.discovery_time:
             return False
-        if unheard > 0:
+        if unheard > 0 or unmatched > 0:
             if waited < self.discovery_time + HELLO_S:
                 return False
-            self.left_out = True
+            self.left_out = unheard > 0
         return True
 
     def fresh_waited(self) -> bool:

@@ -27,8 +27,7 @@ import time
 
 from rclpy.node import Node
 
-from eha_msgs_py import cdr
-from eha_msgs_py import contract as c
+from eha_msgs_py import cdr, contract
 from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section, refuse_changes, split
@@ -44,7 +43,7 @@ from eha_sim.solvers import IntegrationError, make_plant
 RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
 # Conditions reported as WARN on /diagnostics (the others are normal operation).
 WARN_CONDITIONS = {"end_stop", "cavitation", "relief_open"}
-INPUT_TOPICS = {"voltage": c.VOLTAGE_COMMAND, "load": c.EXTERNAL_FORCE}
+INPUT_TOPICS = {"voltage": contract.VOLTAGE_COMMAND, "load": contract.EXTERNAL_FORCE}
 
 
 class PlantNode(Node):
@@ -61,12 +60,11 @@ class PlantNode(Node):
         refuse_changes(self)
         lockstep = self.cfg["clock_mode"] == "lockstep"
 
-        self._pubs = [self.create_publisher(c.TYPES[t], t, c.QOS) for t in
-                      (c.JOINT_STATES, c.CHAMBER1_PRESSURE, c.CHAMBER2_PRESSURE,
-                       c.ACCUMULATOR_PRESSURE, c.MOTOR_CURRENT)]
-        self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND, self._on_voltage, c.QOS,
-                                 raw=True)
-        self.create_subscription(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, self._on_force, c.QOS)
+        self._pubs = [contract.publisher(self, t) for t in
+                      (contract.JOINT_STATES, contract.CHAMBER1_PRESSURE, contract.CHAMBER2_PRESSURE,
+                       contract.ACCUMULATOR_PRESSURE, contract.MOTOR_CURRENT)]
+        contract.subscription(self, contract.VOLTAGE_COMMAND, self._on_voltage, raw=True)
+        contract.subscription(self, contract.EXTERNAL_FORCE, self._on_force)
         self.recorders = RecorderTable(self.cfg["recorder_timeout"])
         # lockstep: the handshake; real time: the tick timing
         self.lock = Lockstep(round(self.dt * 1e9), self.cfg["wait_for_load"], self.recorders,
@@ -84,11 +82,11 @@ class PlantNode(Node):
         self._t_start = time.monotonic()
         self.watchdog = False  # no voltage command for longer than command_timeout
         publish_status(self, self.status,
-                       (lambda: c.to_stamp(self.lock.tick_ns * 1e-9)) if lockstep else None)
+                       (lambda: contract.to_stamp(self.lock.tick_ns * 1e-9)) if lockstep else None)
         self._check_subscribers()
         if lockstep:
-            self._clock_pub = self.create_publisher(c.TYPES[c.CLOCK], c.CLOCK, c.QOS)
-            self.create_subscription(c.RECEIPT_TYPE, c.RECORDED, self._on_receipt, c.QOS)
+            self._clock_pub = contract.publisher(self, contract.CLOCK)
+            self.create_subscription(contract.RECEIPT_TYPE, contract.RECORDED, self._on_receipt, contract.QOS)
             self.started = False
             # the count must hold from one republish timer call to the next
             self._gate = StartGate(0.5 * self.cfg["republish_period"])
@@ -109,8 +107,8 @@ class PlantNode(Node):
 
     def _on_voltage(self, data: bytes) -> None:
         try:
-            t_ns, u = c.voltage_of(data)
-        except c.MessageError as exc:
+            t_ns, u = contract.voltage_of(data)
+        except contract.MessageError as exc:
             self.counts["rejected"] += 1
             self.warn_once("voltage", f"voltage command refused: {exc}")
             return
@@ -140,7 +138,7 @@ class PlantNode(Node):
         if not self.lock:
             self.force = f
             return
-        ns = c.time_ns(msg.header.stamp)
+        ns = contract.time_ns(msg.header.stamp)
         verdict = self.lock.force(ns, f)
         if verdict == "stale":
             self.counts["stale"] += 1
@@ -154,7 +152,7 @@ class PlantNode(Node):
 
     def _on_receipt(self, msg) -> None:
         name, known = msg.source, msg.source in self.recorders.holds
-        self.recorders.receipt(name, c.time_ns(msg.time_ref))
+        self.recorders.receipt(name, contract.time_ns(msg.time_ref))
         if not known and name in self.recorders.holds:
             self._check_subscribers()  # it may want the pressures
             self.get_logger().info(f"recorder {name} in the handshake")
@@ -224,12 +222,12 @@ class PlantNode(Node):
         reader could not tell from the next tick's."""
         s = self.plant.state
         # the controller's input first: it is the critical path of the lockstep loop
-        self._pubs[0].publish(c.joint_state_message(s, stamp_ns, self.params.piston_area,
+        self._pubs[0].publish(contract.joint_state_message(s, stamp_ns, self.params.piston_area,
                                                     self.params.torque_constant))
         if clock:
             self._clock_pub.publish(cdr.clock(stamp_ns))
         wanted = self._optional if current else self._optional[:3] + [False]
-        for pub, msg in zip(self._pubs[1:], c.optional_messages(s, stamp_ns, wanted), strict=True):
+        for pub, msg in zip(self._pubs[1:], contract.optional_messages(s, stamp_ns, wanted), strict=True):
             if msg is not None:
                 pub.publish(msg)
 
@@ -237,16 +235,22 @@ class PlantNode(Node):
         self._optional = [pub.get_subscription_count() > 0 for pub in self._pubs[1:]]
 
     def _start_if_ready(self) -> None:
-        """Publish tick 0 once the handshake allows it (Lockstep.may_start) and
+        """Publish tick 0 once the handshake allows it (Lockstep.may_start: discovered, every
+        recorder heard, every subscriber of the state topics matched) and
         start_subscribers subscribers are known (the graph knows a subscriber a little before
         its data path is matched, so that count must hold over one more republish period)."""
         left_out = self.lock.left_out
-        unheard = self.count_publishers(c.RECORDED) - len(self.recorders.holds)
-        if not self.lock.may_start(time.monotonic() - self._t_start, unheard):
+        unheard = self.count_publishers(contract.RECORDED) - len(self.recorders.holds)
+        unmatched = sum(max(0, self.count_subscribers(pub.topic_name) - pub.get_subscription_count())
+                        for pub in self._pubs)
+        if not self.lock.may_start(time.monotonic() - self._t_start, unheard, unmatched):
             return
         if self.lock.left_out and not left_out:
             self.get_logger().error(f"{unheard} recorder(s) never said they were matched: "
                                     "starting without them")
+        if unmatched:
+            self.warn_once("unmatched", f"{unmatched} subscriber(s) of the state topics not "
+                           "matched yet: they may miss tick 0")
         need = self.cfg["start_subscribers"]
         if self._gate.open(self._pubs[0].get_subscription_count() >= need) or need == 0:
             self._check_subscribers()

@@ -24,7 +24,7 @@ import time
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import ERROR, OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section, refuse_changes
@@ -90,14 +90,14 @@ class PlayerNode(Node):
         for topic in self.topics:
             name = self.remaps.get(topic, topic)
             if name not in self._pubs:
-                self._pubs[name] = self.create_publisher(message_class(topics[topic][0]), name, c.QOS)
+                self._pubs[name] = self.create_publisher(message_class(topics[topic][0]), name, contract.QOS)
         # with use_sim_time the plant's /clock sets the pace and the bag is played once
         given = {"rate": self.rate != 1.0, "loop": self.loop}
         self.ignored = [k for k, on in given.items() if on and self.sim_time]
         if self.ignored:
             self.get_logger().warning(f"use_sim_time: the plant's /clock sets the pace; "
                                       f"{' and '.join(self.ignored)} ignored (played once)")
-        self._clock_pub = self.create_publisher(Clock, c.CLOCK, c.QOS) if v["clock"] else None
+        self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.QOS) if v["clock"] else None
         self._next = None  # the next message to publish, read ahead of its time
         self._at = 0  # bag time of the last message published (ns after the start)
         self.error = ""
@@ -210,7 +210,8 @@ class PlayerNode(Node):
 
     def _publish_clock(self) -> None:
         if not self.finished and self._start is not None:
-            self._clock_pub.publish(Clock(clock=c.to_stamp((self._bag_t0 + self._elapsed_ns()) * 1e-9)))
+            now_s = (self._bag_t0 + self._elapsed_ns()) * 1e-9
+            self._clock_pub.publish(Clock(clock=contract.to_stamp(now_s)))
 
 
 def main(args=None) -> int:

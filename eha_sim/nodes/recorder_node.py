@@ -31,7 +31,7 @@ from pathlib import Path
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_msgs_py.cdr import stamp_ns
 from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
@@ -54,7 +54,7 @@ RULES = {
     "output": (lambda x: isinstance(x, str), "a folder name (\"\" = eha_<date>_<time>)"),
     "storage": (lambda x: x in STORAGES, f"one of {sorted(STORAGES)}"),
     "compress": (is_bool, "true or false"),
-    "topics": (strings(lambda t: t in c.TYPES), f"topics of the contract: {sorted(c.TYPES)}"),
+    "topics": (strings(lambda t: t in contract.TYPES), f"topics of the contract: {sorted(contract.TYPES)}"),
 }
 
 
@@ -68,11 +68,11 @@ class RecorderNode(Node):
         super().__init__("eha_bag_recorder", **kwargs)
         values, self.unknown_parameters = declare_section(self, default_section("eha_bag_recorder"))
         check_rules(values, RULES)
-        topics = list(dict.fromkeys(values["topics"])) or list(c.TYPES)
+        topics = list(dict.fromkeys(values["topics"])) or list(contract.TYPES)
         out = values["output"] or f"eha_{time.strftime('%Y%m%d_%H%M%S')}"
         # the writer thread owns the bag (sqlite3 is used from the thread that opened it)
         self._opened, self._ready, self.writer = threading.Event(), threading.Event(), None
-        recorded = [(t, msgtype_name(c.TYPES[t])) for t in topics]
+        recorded = [(t, msgtype_name(contract.TYPES[t])) for t in topics]
         self._writer = threading.Thread(target=self._writer_loop, name="writer", daemon=True,
                                         args=(Path(out), values["storage"], values["compress"], recorded))
         self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_MESSAGES)
@@ -84,21 +84,21 @@ class RecorderNode(Node):
         self._subs = []  # (topic, handle, class, stamped): taken by the intake thread only
         self.sim_time = self.get_parameter("use_sim_time").value
         # with simulated time, /clock is taken too (recorded or not): it dates the unstamped
-        taken = [c.CLOCK] * (self.sim_time and c.CLOCK not in topics) + topics
-        for topic in sorted(taken, key=lambda t: t != c.CLOCK):  # /clock first in each round
-            cls = c.TYPES[topic]
+        taken = [contract.CLOCK] * (self.sim_time and contract.CLOCK not in topics) + topics
+        for topic in sorted(taken, key=lambda t: t != contract.CLOCK):  # /clock first in each round
+            cls = contract.TYPES[topic]
             name = msgtype_name(cls)
             cls.__class__.__import_type_support__()  # as create_subscription does
             with self.handle:
-                handle = _rclpy.Subscription(self.handle, cls, topic, c.QOS_KEEP.get_c_qos_profile())
+                handle = _rclpy.Subscription(self.handle, cls, topic, contract.QOS_KEEP.get_c_qos_profile())
             self._subs.append((topic, handle, cls, name in STAMPED))
-        tick_topics = [t for t in topics if t in c.TICK_TOPICS]
+        tick_topics = [t for t in topics if t in contract.TICK_TOPICS]
         self.receipt = Receipt(tick_topics)
-        self._states = [h for t, h, _, _ in self._subs if t in c.STATE_TOPICS]
+        self._states = [h for t, h, _, _ in self._subs if t in contract.STATE_TOPICS]
         # in the lockstep handshake only if it records a tick topic
-        self._receipt_pub = self.create_publisher(c.RECEIPT_TYPE, c.RECORDED, c.QOS) \
+        self._receipt_pub = self.create_publisher(contract.RECEIPT_TYPE, contract.RECORDED, contract.QOS) \
             if tick_topics else None
-        self.sequences = {t: Sequence() for t in topics if t not in c.SHARED_TOPICS}
+        self.sequences = {t: Sequence() for t in topics if t not in contract.SHARED_TOPICS}
         self.untracked: set[str] = set()  # topics with several publishers: no sequence
         self.dropped = dict.fromkeys(topics, 0)  # queue full
         self.failed, self.lost_failed = "", 0  # why recording stopped; messages not written since
@@ -161,11 +161,11 @@ class RecorderNode(Node):
 
     def _take(self, topic: str, handle, stamped: bool, data: bytes, info: dict) -> None:
         t_ns = stamp_ns(data) if stamped else self._time_of(info)
-        if topic == c.CLOCK:
+        if topic == contract.CLOCK:
             self._clocks.append((info.get("source_timestamp", 0), t_ns))
             if topic not in self._topics:
                 return
-        if topic == c.JOINT_STATES and self.clock_check == "not yet":
+        if topic == contract.JOINT_STATES and self.clock_check == "not yet":
             self._check_stamp(t_ns)
         seq = self.sequences.get(topic)
         if seq is not None:
@@ -229,7 +229,7 @@ class RecorderNode(Node):
                 return
             if item is not None:
                 self._write(*item)
-                since += item[0] == c.JOINT_STATES
+                since += item[0] == contract.JOINT_STATES
             now = time.monotonic()
             holds = self.receipt.holds_before()
             # every RECEIPT_EVERY states, once caught up (at most every RECEIPT_CAUGHT_UP_S),
@@ -246,7 +246,7 @@ class RecorderNode(Node):
 
     def _send_receipt(self, holds: int) -> None:
         try:
-            self._receipt_pub.publish(c.receipt_message(self.get_fully_qualified_name(), holds))
+            self._receipt_pub.publish(contract.receipt_message(self.get_fully_qualified_name(), holds))
         except Exception:  # noqa: BLE001 - the context shut down under the thread: no plant to tell
             pass
 

@@ -10,7 +10,7 @@ import time
 import numpy as np
 from rclpy.node import Node
 
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import LEVEL_NAMES
 from eha_msgs_py.receipt import GONE_NS, Receipt
 from eha_sim.experiments.closed_loop import Trajectory
@@ -25,23 +25,24 @@ class StateProbe(Node):
         self.samples: dict[int, dict[str, float]] = {}
         self.first_wall: float | None = None  # perf_counter at the first and latest state
         self.last_wall: float | None = None
-        self._js = self.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES, self._on_js,
-                                            c.QOS_KEEP, raw=True)
-        topics = [c.JOINT_STATES]
-        for topic, key in ((c.CHAMBER1_PRESSURE, "p1"), (c.CHAMBER2_PRESSURE, "p2"),
-                           (c.ACCUMULATOR_PRESSURE, "p_acc")) if pressures else ():
-            self.create_subscription(
-                c.TYPES[topic], topic,
-                lambda m, k=key, t=topic: self._put(t, c.time_ns(m.header.stamp), m.fluid_pressure, k),
-                c.QOS_KEEP)
+        self._js = contract.subscription(self, contract.JOINT_STATES, self._on_js, contract.QOS_KEEP,
+                                         raw=True)
+        topics = [contract.JOINT_STATES]
+        for topic, key in ((contract.CHAMBER1_PRESSURE, "p1"), (contract.CHAMBER2_PRESSURE, "p2"),
+                           (contract.ACCUMULATOR_PRESSURE, "p_acc")) if pressures else ():
+            contract.subscription(
+                self, topic,
+                lambda m, k=key, t=topic: self._put(t, contract.time_ns(m.header.stamp), m.fluid_pressure, k),
+                contract.QOS_KEEP)
             topics.append(topic)
         if voltage:
-            self.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], c.VOLTAGE_COMMAND,
-                                     lambda d: self._put(c.VOLTAGE_COMMAND, *c.voltage_of(d), "voltage"),
-                                     c.QOS_KEEP, raw=True)
-            topics.append(c.VOLTAGE_COMMAND)
+            contract.subscription(
+                self, contract.VOLTAGE_COMMAND,
+                lambda d: self._put(contract.VOLTAGE_COMMAND, *contract.voltage_of(d), "voltage"),
+                contract.QOS_KEEP, raw=True)
+            topics.append(contract.VOLTAGE_COMMAND)
         self.receipt = Receipt(topics)
-        self._receipts = self.create_publisher(c.RECEIPT_TYPE, c.RECORDED, c.QOS)
+        self._receipts = self.create_publisher(contract.RECEIPT_TYPE, contract.RECORDED, contract.QOS)
         self._sent, self._since = -1, 0
         self.create_timer(0.25, self._send_receipt)
         self.wanted = {"position"} | ({"p_acc"} if pressures else set()) | (
@@ -59,7 +60,7 @@ class StateProbe(Node):
         """What it holds, on /eha/recorded (a first one once matched with the plant)."""
         holds = GONE_NS if final else self.receipt.holds_before()
         if holds or self._js.get_publisher_count():
-            self._receipts.publish(c.receipt_message(self.get_fully_qualified_name(), holds))
+            self._receipts.publish(contract.receipt_message(self.get_fully_qualified_name(), holds))
             self._sent, self._since = holds, 0
 
     def destroy_node(self) -> None:
@@ -70,11 +71,11 @@ class StateProbe(Node):
         self.last_wall = time.perf_counter()
         if self.first_wall is None:
             self.first_wall = self.last_wall
-        ns, x, v = c.piston_measurement(data)
-        angle, speed = c.motor_measurement(data)
+        ns, x, v = contract.piston_measurement(data)
+        angle, speed = contract.motor_measurement(data)
         self.samples.setdefault(ns, {}).update(position=x, velocity=v, motor_angle=angle,
                                                motor_speed=speed)
-        self.receipt.hold(c.JOINT_STATES, ns)
+        self.receipt.hold(contract.JOINT_STATES, ns)
         self._since += 1
         if self._since >= 10:
             self._send_receipt()
@@ -95,7 +96,7 @@ class DiagnosticsProbe(Node):
     def __init__(self, name: str = "eha_diagnostics_probe", **kwargs) -> None:
         super().__init__(name, **kwargs)
         self.status: dict[str, dict[str, str]] = {}
-        self.create_subscription(c.TYPES[c.DIAGNOSTICS], c.DIAGNOSTICS, self._on_diag, c.QOS_KEEP)
+        contract.subscription(self, contract.DIAGNOSTICS, self._on_diag, contract.QOS_KEEP)
 
     def _on_diag(self, msg) -> None:
         for st in msg.status:

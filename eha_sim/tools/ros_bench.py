@@ -167,7 +167,7 @@ def bare_loop_overruns(seconds: float = REALTIME_S) -> int:
 ROUNDTRIP = """
 import sys, time, rclpy
 from eha_msgs_py import cdr
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_msgs_py.node_main import make_executor
 from eha_sim.solvers.plant import PlantState
 from eha_sim.experiments.scenarios import build, load_scenarios
@@ -178,26 +178,27 @@ ex = make_executor()
 ex.add_node(node)
 plant, law = build(s := load_scenarios()["step_load"], s.runs[0]) if work else (None, None)
 if role == "echo":  # the controller's part: a command stamped with the state it answers
-    pub = node.create_publisher(c.TYPES[c.VOLTAGE_COMMAND], "/eha_bench/command", c.QOS)
+    pub = node.create_publisher(contract.TYPES[contract.VOLTAGE_COMMAND], "/eha_bench/command", contract.QOS)
     def answer(d):
         if work:  # the controller's law on the measured piston
-            ns, x, v = c.piston_measurement(d)
+            ns, x, v = contract.piston_measurement(d)
             u = law.update(0.01, x, v, 1e-3)
         else:
             ns, u = cdr.stamp_ns(d), 0.0
-        pub.publish(c.voltage_message(u, ns))
-    node.create_subscription(c.TYPES[c.JOINT_STATES], "/eha_bench/state", answer, c.QOS, raw=True)
+        pub.publish(contract.voltage_message(u, ns))
+    node.create_subscription(contract.TYPES[contract.JOINT_STATES], "/eha_bench/state", answer,
+                             contract.QOS, raw=True)
     while True:
         ex.spin_once(timeout_sec=1.0)
 answers = []  # the plant's part: a state, then wait for its answer
-pub = node.create_publisher(c.TYPES[c.JOINT_STATES], "/eha_bench/state", c.QOS)
-node.create_subscription(c.TYPES[c.VOLTAGE_COMMAND], "/eha_bench/command",
-                         lambda d: answers.append(c.voltage_of(d)), c.QOS, raw=True)
+pub = node.create_publisher(contract.TYPES[contract.JOINT_STATES], "/eha_bench/state", contract.QOS)
+node.create_subscription(contract.TYPES[contract.VOLTAGE_COMMAND], "/eha_bench/command",
+                         lambda d: answers.append(contract.voltage_of(d)), contract.QOS, raw=True)
 state = PlantState(*[0.0] * 10)
 def tick(k):
     if work:  # the plant's step with the last answer
         plant.step(1e-3, answers[-1][1] if answers else 0.0, 0.0)
-    pub.publish(c.joint_state_message(plant.state if work else state, round(k * 1e6), 1e-3, 0.2))
+    pub.publish(contract.joint_state_message(plant.state if work else state, round(k * 1e6), 1e-3, 0.2))
     end = time.monotonic() + 1.0
     while (not answers or answers[-1][0] != round(k * 1e6)) and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.1)
@@ -237,13 +238,14 @@ def bare_roundtrip_rtf(ticks: int = 5000, work: bool = False) -> float:
 TAKER = """
 import rclpy
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 rclpy.init()
 node = rclpy.create_node("eha_bench_taker")
 subs = []
-for t in c.STATE_TOPICS + (c.VOLTAGE_COMMAND, c.EXTERNAL_FORCE, c.CLOCK):
-    c.TYPES[t].__class__.__import_type_support__()
-    subs.append((_rclpy.Subscription(node.handle, c.TYPES[t], t, c.QOS_KEEP.get_c_qos_profile()), c.TYPES[t]))
+for t in contract.STATE_TOPICS + (contract.VOLTAGE_COMMAND, contract.EXTERNAL_FORCE, contract.CLOCK):
+    contract.TYPES[t].__class__.__import_type_support__()
+    qos = contract.QOS_KEEP.get_c_qos_profile()
+    subs.append((_rclpy.Subscription(node.handle, contract.TYPES[t], t, qos), contract.TYPES[t]))
 ws = _rclpy.WaitSet(len(subs), 0, 0, 0, 0, 0, node.context.handle)
 while True:
     ws.clear_entities()

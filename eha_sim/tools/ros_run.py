@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from eha_msgs_py import topics
 from eha_sim.bags.io import bag_index, merge_bags, recorded_losses
 from eha_sim.bags.reference import bag_specs, bags_dir
 from eha_sim.experiments.closed_loop import Trajectory
@@ -32,10 +33,9 @@ from eha_sim.model.params import config_dir, read_ros_params
 
 NODES = ("plant_node", "controller_node", "load_node")
 # What a scenario's bag holds: the state, the pressures, the commands and the load.
-RECORDED = ["/eha/joint_states", "/eha/chamber1_pressure", "/eha/chamber2_pressure",
-            "/eha/accumulator_pressure", "/eha/motor_current", "/eha/voltage_command",
-            "/eha/external_force"]
-TICK_RECORDED = RECORDED[:-1]  # one message a tick (the load is announced where it changes)
+RECORDED = [*topics.STATE_TOPICS, topics.VOLTAGE_COMMAND, topics.EXTERNAL_FORCE]
+# one message a tick (the load is announced where it changes)
+TICK_RECORDED = [*topics.STATE_TOPICS, topics.VOLTAGE_COMMAND]
 
 
 def rss_mb(pid: int | str = "self") -> float:

@@ -64,7 +64,7 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
-    from eha_msgs_py import contract as c
+    from eha_msgs_py import contract
     from eha_msgs_py.node_main import make_executor
     from eha_sim.tools.probe import DiagnosticsProbe
 
@@ -96,10 +96,10 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
                 if not all(math.isfinite(v) for v in (*m.position, *m.velocity, *m.effort)):
                     out["soak_nonfinite_states"] += 1
 
-            probe.create_subscription(JointState, c.JOINT_STATES, on_state, c.QOS)
-            cmd = probe.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
-            force = probe.create_publisher(c.TYPES[c.EXTERNAL_FORCE], c.EXTERNAL_FORCE, c.QOS)
-            volt = probe.create_publisher(JointState, c.VOLTAGE_COMMAND, c.QOS)
+            probe.create_subscription(JointState, contract.JOINT_STATES, on_state, contract.QOS)
+            cmd = probe.create_publisher(Float64, contract.POSITION_COMMAND, contract.QOS)
+            force = contract.publisher(probe, contract.EXTERNAL_FORCE)
+            volt = probe.create_publisher(JointState, contract.VOLTAGE_COMMAND, contract.QOS)
 
             def spin(seconds: float) -> None:
                 end = time.monotonic() + seconds
@@ -120,10 +120,10 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
             while time.monotonic() < t_end and alive():
                 stamp = probe.get_clock().now().to_msg()
                 cmd.publish(Float64(data=rng.uniform(-0.04, 0.04)))
-                force.publish(c.force_message(rng.uniform(-1.5e4, 1.5e4), stamp))
+                force.publish(contract.force_message(rng.uniform(-1.5e4, 1.5e4), stamp))
                 bad = rng.choice([float("nan"), float("inf"), 1e300, -5.0])
                 cmd.publish(Float64(data=bad))
-                force.publish(c.force_message(bad, stamp))
+                force.publish(contract.force_message(bad, stamp))
                 volt.publish(JointState(name=["rod"], effort=[bad]))
                 spin(0.5)
                 if time.monotonic() > next_kill and time.monotonic() < t_end - RECOVER_S:

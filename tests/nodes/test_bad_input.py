@@ -14,7 +14,7 @@ from std_msgs.msg import Float64
 
 import eha_sim.solvers.plant
 from eha_controller.controller_node import ControllerNode
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_sim.nodes.load_node import LoadNode
 from eha_sim.nodes.plant_node import PlantNode
 from eha_sim.solvers.plant import IntegrationError
@@ -33,11 +33,11 @@ def test_setpoint_beyond_the_stroke_and_huge_force_are_clamped():
         src = Node("src", context=ctx)
         for n in (ctrl, plant, src):
             ex.add_node(n)
-        cmd = src.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
-        force = src.create_publisher(WrenchStamped, c.EXTERNAL_FORCE, c.QOS)
+        cmd = src.create_publisher(Float64, contract.POSITION_COMMAND, contract.QOS)
+        force = src.create_publisher(WrenchStamped, contract.EXTERNAL_FORCE, contract.QOS)
         spin_until(ex, lambda: cmd.get_subscription_count() and force.get_subscription_count(), 10)
         cmd.publish(Float64(data=0.2))
-        force.publish(c.force_message(-1e12, c.to_stamp(0.0)))
+        force.publish(contract.force_message(-1e12, contract.to_stamp(0.0)))
         spin_until(ex, lambda: ctrl.counts["clamped"] and plant.counts["clamped"], 10)
         assert ctrl.command == 0.05
         assert plant.lock.forces[-1][1] == -1e5
@@ -77,8 +77,9 @@ def live_loop():
         src = Node("chaos", context=ctx)
         for n in (ctrl, load, plant, src):
             ex.add_node(n)
-        pubs = {t: src.create_publisher(c.TYPES[t], t, c.QOS)
-                for t in (c.POSITION_COMMAND, c.VOLTAGE_COMMAND, c.EXTERNAL_FORCE, c.JOINT_STATES)}
+        pubs = {t: src.create_publisher(contract.TYPES[t], t, contract.QOS)
+                for t in (contract.POSITION_COMMAND, contract.VOLTAGE_COMMAND, contract.EXTERNAL_FORCE,
+                          contract.JOINT_STATES)}
         spin_until(ex, lambda: plant.tick > 50, 30)
         yield ex, plant, ctrl, pubs
 
@@ -88,16 +89,16 @@ def live_loop():
        stamp=st.integers(min_value=0, max_value=10**10))
 def test_random_messages_never_break_the_plant(live_loop, sp, volt, force, js, stamp):
     ex, plant, ctrl, pubs = live_loop
-    pubs[c.POSITION_COMMAND].publish(Float64(data=sp))
+    pubs[contract.POSITION_COMMAND].publish(Float64(data=sp))
     n, _, _, e = volt
-    pubs[c.VOLTAGE_COMMAND].publish(JointState(name=n, effort=e))
-    w = c.force_message(0.0, c.to_stamp(plant.tick * plant.dt))
+    pubs[contract.VOLTAGE_COMMAND].publish(JointState(name=n, effort=e))
+    w = contract.force_message(0.0, contract.to_stamp(plant.tick * plant.dt))
     w.wrench.force.x = force
-    pubs[c.EXTERNAL_FORCE].publish(w)
+    pubs[contract.EXTERNAL_FORCE].publish(w)
     n, p, v, e = js
     junk = JointState(name=n, position=p, velocity=v, effort=e)
-    junk.header.stamp = c.to_stamp(stamp * 1e-9)  # the controller takes it as a new state
-    pubs[c.JOINT_STATES].publish(junk)
+    junk.header.stamp = contract.to_stamp(stamp * 1e-9)  # the controller takes it as a new state
+    pubs[contract.JOINT_STATES].publish(junk)
     tick = plant.tick
     spin_until(ex, lambda: plant.tick > tick + 5, 10)  # the loop goes on
     s, params = plant.plant.state, plant.params

@@ -11,8 +11,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import Float64
 
-from eha_msgs_py import cdr
-from eha_msgs_py import contract as c
+from eha_msgs_py import cdr, contract
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
 stamps = st.integers(0, 2**31 * 10**9 - 1)
@@ -37,9 +36,9 @@ def test_joint_state_both_ways(t, joints, pos, vel, eff, frame):
 def test_fluid_pressure_float64_and_clock(t, p):
     fp = FluidPressure()
     fp.header.stamp.sec, fp.header.stamp.nanosec = t // 10**9, t % 10**9
-    fp.header.frame_id = c.FRAME_ID
+    fp.header.frame_id = contract.FRAME_ID
     fp.fluid_pressure = p
-    data = cdr.fluid_pressure(t, p, c.FRAME_ID)
+    data = cdr.fluid_pressure(t, p, contract.FRAME_ID)
     assert len(data) == len(serialize_message(fp)) and deserialize_message(data, FluidPressure) == fp
     assert cdr.float64(p) == serialize_message(Float64(data=p))  # no padding in it
     assert cdr.stamp_ns(data) == t
@@ -51,11 +50,11 @@ def test_fluid_pressure_float64_and_clock(t, p):
 def test_bad_content_is_a_message_error():
     import pytest
 
-    with pytest.raises(c.MessageError, match="without a motor effort"):
-        c.voltage_of(cdr.joint_state(0, [], [], [1.0], ["pump"], ""))
-    with pytest.raises(c.MessageError, match="non-finite"):
-        c.voltage_of(c.voltage_message(float("nan"), 0))
-    with pytest.raises(c.MessageError, match="without piston"):
-        c.piston_measurement(cdr.joint_state(0, [0.0], [], [], ["piston"], ""))
-    with pytest.raises(c.MessageError, match="not a JointState"):
-        c.piston_measurement(b"\x00\x01\x00\x00\x01")
+    with pytest.raises(contract.MessageError, match="without a motor effort"):
+        contract.voltage_of(cdr.joint_state(0, [], [], [1.0], ["pump"], ""))
+    with pytest.raises(contract.MessageError, match="non-finite"):
+        contract.voltage_of(contract.voltage_message(float("nan"), 0))
+    with pytest.raises(contract.MessageError, match="without piston"):
+        contract.piston_measurement(cdr.joint_state(0, [0.0], [], [], ["piston"], ""))
+    with pytest.raises(contract.MessageError, match="not a JointState"):
+        contract.piston_measurement(b"\x00\x01\x00\x00\x01")

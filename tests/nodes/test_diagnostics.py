@@ -82,15 +82,15 @@ def test_the_recorder_says_when_its_clock_is_not_the_plants(tmp_path, sim_time, 
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    from eha_msgs_py import contract as c
+    from eha_msgs_py import contract
 
     js = JointState()
-    js.header.stamp = c.to_stamp(time.time() if stamp_s is None else stamp_s)
+    js.header.stamp = contract.to_stamp(time.time() if stamp_s is None else stamp_s)
     with ros_context() as (ctx, _):
         rec = RecorderNode(context=ctx, parameter_overrides=overrides(
             output=str(tmp_path / "r"), use_sim_time=sim_time))
         assert rec.status()[2]["clock_check"] == "not yet"
-        rec._take(c.JOINT_STATES, None, True, serialize_message(js), {})
+        rec._take(contract.JOINT_STATES, None, True, serialize_message(js), {})
         level, message, values = rec.status()
         rec.destroy_node()
     assert check in values["clock_check"]

@@ -149,13 +149,13 @@ def test_every_node_refuses_a_bad_start_value_with_its_rule(tmp_path, node, key,
 
 def test_an_empty_list_on_the_command_line_means_its_default_meaning(tmp_path):
     """`-p topics:=[]` (no ROS type) reaches the node as [], here: record every topic."""
-    from eha_msgs_py import contract as c
+    from eha_msgs_py import contract
     from eha_sim.nodes.recorder_node import RecorderNode
 
     with ros_context() as (ctx, _):
         rec = RecorderNode(context=ctx, cli_args=[
             "--ros-args", "-p", "topics:=[]", "-p", f"output:={tmp_path / 'all'}"])
-        assert sorted(rec.writer.counts) == sorted(c.TYPES)
+        assert sorted(rec.writer.counts) == sorted(contract.TYPES)
 
 
 def test_the_player_refuses_topics_its_bag_does_not_have(tmp_path):

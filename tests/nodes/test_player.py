@@ -12,7 +12,7 @@ from ros_helpers import overrides, ros_context, spin_until
 from std_msgs.msg import Float64
 
 from eha_controller.controller_node import ControllerNode
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_sim.bags.io import read_messages
 from eha_sim.bags.reference import bags_dir
 from eha_sim.nodes.load_node import LoadNode
@@ -43,7 +43,7 @@ def test_replayed_states_give_the_recorded_commands_back(frozen_heap):
         for n in (probe, ctrl):
             ex.add_node(n)
         player = PlayerNode(context=ctx, parameter_overrides=overrides(
-            bag=str(bag), topics=[c.JOINT_STATES], rate=4.0, wait_for_subscribers=2))
+            bag=str(bag), topics=[contract.JOINT_STATES], rate=4.0, wait_for_subscribers=2))
         ex.add_node(player)
         spin_until(ex, lambda: player.finished, 60)
         spin_until(ex, lambda: len([s for s in probe.samples.values() if "voltage" in s]) >= 5001, 10)
@@ -66,9 +66,10 @@ def test_replayed_setpoints_reproduce_the_recorded_run(tmp_path):
             nodes = [probe, ctrl]
             if record:
                 rec = RecorderNode(context=ctx, parameter_overrides=overrides(
-                    use_sim_time=True, output=str(bag), topics=[c.POSITION_COMMAND, c.JOINT_STATES]))
+                    use_sim_time=True, output=str(bag),
+                    topics=[contract.POSITION_COMMAND, contract.JOINT_STATES]))
                 op = rclpy_node(ctx)
-                pub = op.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
+                pub = op.create_publisher(Float64, contract.POSITION_COMMAND, contract.QOS)
                 sent = []
 
                 def operate():
@@ -82,7 +83,7 @@ def test_replayed_setpoints_reproduce_the_recorded_run(tmp_path):
                 nodes += [rec, op]
             else:
                 nodes.append(PlayerNode(context=ctx, parameter_overrides=overrides(
-                    use_sim_time=True, bag=str(player_bag), topics=[c.POSITION_COMMAND])))
+                    use_sim_time=True, bag=str(player_bag), topics=[contract.POSITION_COMMAND])))
             load = LoadNode(context=ctx, parameter_overrides=overrides(use_sim_time=True,
                                                                        profile__kind="off"))
             nodes.append(load)
@@ -95,7 +96,7 @@ def test_replayed_setpoints_reproduce_the_recorded_run(tmp_path):
             return probe.trajectory()
 
     original = run(record=True)
-    commands = [m.data for _, _, m in read_messages(bag, [c.POSITION_COMMAND])]
+    commands = [m.data for _, _, m in read_messages(bag, [contract.POSITION_COMMAND])]
     assert commands == [x for _, x in steps]
     replayed = run(record=False, player_bag=bag)
     x0, x1 = original["position"], replayed["position"]
@@ -122,13 +123,12 @@ def test_player_options_remap_offset_clock_rate_and_loop(tmp_path):
 
     bag = tmp_path / "cmds"
     w = BagWriter(bag)
-    w.add_topic(c.POSITION_COMMAND, "std_msgs/msg/Float64")
+    w.add_topic(contract.POSITION_COMMAND, "std_msgs/msg/Float64")
     for k in range(100):  # 0.00, 0.01, ... 0.99 s; data = k
-        w.write(c.POSITION_COMMAND, 5 * 10**9 + k * 10**7, b"\x00\x01\x00\x00" + struct.pack("<d", k))
+        w.write(contract.POSITION_COMMAND, 5 * 10**9 + k * 10**7, b"\x00\x01\x00\x00" + struct.pack("<d", k))
     w.close()
     with ros_context(events=True) as (ctx, ex):
         from rclpy.node import Node
-        from rosgraph_msgs.msg import Clock
 
         sink = Node("sink", context=ctx)
         got, arrived, clocks = [], [], []
@@ -137,11 +137,11 @@ def test_player_options_remap_offset_clock_rate_and_loop(tmp_path):
             got.append(m.data)
             arrived.append(time.monotonic())
 
-        sink.create_subscription(Float64, "/other/cmd", on_cmd, c.QOS)
-        sink.create_subscription(Clock, c.CLOCK, lambda m: clocks.append(c.time_ns(m.clock)), c.QOS)
+        sink.create_subscription(Float64, "/other/cmd", on_cmd, contract.QOS)
+        contract.subscription(sink, contract.CLOCK, lambda m: clocks.append(contract.time_ns(m.clock)))
         ex.add_node(sink)
         player = PlayerNode(context=ctx, parameter_overrides=overrides(
-            bag=str(bag), remap=[f"{c.POSITION_COMMAND}:=/other/cmd"], start_offset=0.5,
+            bag=str(bag), remap=[f"{contract.POSITION_COMMAND}:=/other/cmd"], start_offset=0.5,
             clock=50.0, loop=True, rate=2.0))
         spin_until(ex, lambda: sink.count_publishers("/other/cmd") == 1, 10)
         ex.add_node(player)
@@ -168,16 +168,16 @@ def test_the_player_command_with_the_params_file_plays_a_bag(tmp_path):
 
     bag = tmp_path / "cmds"
     w = BagWriter(bag)
-    w.add_topic(c.POSITION_COMMAND, "std_msgs/msg/Float64")
+    w.add_topic(contract.POSITION_COMMAND, "std_msgs/msg/Float64")
     for k in range(50):
-        w.write(c.POSITION_COMMAND, k * 10**7, b"\x00\x01\x00\x00" + struct.pack("<d", k))
+        w.write(contract.POSITION_COMMAND, k * 10**7, b"\x00\x01\x00\x00" + struct.pack("<d", k))
     w.close()
     with ros_context(DOMAIN) as (ctx, ex):
         from rclpy.node import Node
 
         sink = Node("sink", context=ctx)
         got = []
-        sink.create_subscription(Float64, c.POSITION_COMMAND, lambda m: got.append(m.data), c.QOS)
+        contract.subscription(sink, contract.POSITION_COMMAND, lambda m: got.append(m.data))
         ex.add_node(sink)
         p = start("bag_player", f"bag:={bag}", "loop:=true")
         try:
@@ -199,9 +199,9 @@ def test_the_player_streams_a_long_bag_with_flat_memory(tmp_path):
 
     for name, n in (("short", 10), ("long", 300_000)):
         w = BagWriter(tmp_path / name)
-        w.add_topic(c.JOINT_STATES, "sensor_msgs/msg/JointState")
+        w.add_topic(contract.JOINT_STATES, "sensor_msgs/msg/JointState")
         for k in range(n):
-            w.write(c.JOINT_STATES, k * 10**6, bytes(120))
+            w.write(contract.JOINT_STATES, k * 10**6, bytes(120))
         w.close()
 
     def player_memory_mb(name):

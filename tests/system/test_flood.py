@@ -15,10 +15,10 @@ FLOOD_S = 6.0
 FLOODER = f"""
 import os, time, rclpy
 from std_msgs.msg import Float64
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 rclpy.init(domain_id={DOMAIN})
 n = rclpy.create_node("flooder")
-pub = n.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
+pub = n.create_publisher(Float64, contract.POSITION_COMMAND, contract.QOS)
 time.sleep(1.0)
 sent, t0 = 0, time.perf_counter()
 while time.perf_counter() - t0 < {FLOOD_S}:

@@ -9,7 +9,7 @@ from ros_helpers import overrides, ros_context, spin_for, spin_until
 from std_msgs.msg import Float64
 
 from eha_controller.controller_node import ControllerNode
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_sim.nodes.plant_node import PlantNode
 from eha_sim.tools.probe import DiagnosticsProbe, StateProbe
 
@@ -37,7 +37,7 @@ def test_a_lost_load_node_stops_lockstep_time_until_one_is_back():
             spin_for(ex, 1.5)  # one more status
             st = diag.status["eha_plant: status"]
             assert st["sim_time_s"] == held and float(held) < 1.2  # time stands, within lookahead
-            assert st["level"] == "ERROR" and c.EXTERNAL_FORCE in st["message"], st
+            assert st["level"] == "ERROR" and contract.EXTERNAL_FORCE in st["message"], st
             load = start("load_node", "use_sim_time:=true")  # a load node again
             procs[1] = load
             assert spin_for(ex, 60, lambda: probe.complete(round(4.0e9))), [output(p) for p in procs]
@@ -61,10 +61,10 @@ def test_a_lost_setpoint_source_leaves_the_piston_at_its_last_setpoint():
         plant = PlantNode(context=ctx, parameter_overrides=overrides(
             start_subscribers=2, wait_for_load=False))
         operator = Node("operator", context=ctx)
-        pub = operator.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
+        pub = operator.create_publisher(Float64, contract.POSITION_COMMAND, contract.QOS)
         for n in (probe, ctrl, operator, plant):
             ex.add_node(n)
-        spin_until(ex, lambda: ctrl.count_publishers(c.POSITION_COMMAND) == 1, 10)
+        spin_until(ex, lambda: ctrl.count_publishers(contract.POSITION_COMMAND) == 1, 10)
         pub.publish(Float64(data=0.008))
         spin_until(ex, lambda: plant.tick > 1000, 60)
         ex.remove_node(operator)
@@ -90,11 +90,11 @@ def test_the_load_node_announces_again_when_the_plant_waits():
     with ros_context() as (ctx, _):
         load = LoadNode(context=ctx, parameter_overrides=overrides(use_sim_time=True))
         sent = []
-        load._publish = lambda f, stamp: sent.append(c.time_ns(stamp))
-        load._on_clock(Clock(clock=c.to_stamp(1.0)))
+        load._publish = lambda f, stamp: sent.append(contract.time_ns(stamp))
+        load._on_clock(Clock(clock=contract.to_stamp(1.0)))
         first = list(sent)
-        load._on_clock(Clock(clock=c.to_stamp(1.0)))  # the same tick again
+        load._on_clock(Clock(clock=contract.to_stamp(1.0)))  # the same tick again
         assert sent[len(first):] == first and first[-1] == round(1.05e9)
-        load._on_clock(Clock(clock=c.to_stamp(1.01)))  # time goes on: only what is new
+        load._on_clock(Clock(clock=contract.to_stamp(1.01)))  # time goes on: only what is new
         assert sent[2 * len(first):] == [round(1.06e9)]
         assert load.counts["restarts"] == 0

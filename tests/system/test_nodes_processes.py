@@ -6,7 +6,7 @@ import numpy as np
 from process_helpers import DOMAIN, output, start, stop
 from ros_helpers import ros_context, spin_until
 
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_sim.experiments import evaluate, load_scenarios, run_scenario
 from eha_sim.tools.probe import StateProbe
 
@@ -20,7 +20,7 @@ def test_processes_follow_a_setpoint_from_another_node_and_reject_the_load(tmp_p
         with ros_context(DOMAIN, events=True) as (ctx, ex):
             probe = StateProbe(context=ctx, pressures=False, voltage=False)
             ex.add_node(probe)
-            pub = probe.create_publisher(Float64, c.POSITION_COMMAND, c.QOS)
+            pub = probe.create_publisher(Float64, contract.POSITION_COMMAND, contract.QOS)
             deadline = time.monotonic() + 120
             spin_until(ex, lambda: pub.get_subscription_count() > 0, 60)
             spin_until(ex, lambda: True, 0.5)  # the data path too, not only the graph

@@ -24,10 +24,10 @@ TICK_TOPICS = ("/eha/joint_states", "/eha/chamber1_pressure", "/eha/chamber2_pre
 # a plain subscriber to every topic, as `ros2 topic echo` joins a running graph
 ECHO = """
 import rclpy, sys
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 rclpy.init()
 node = rclpy.create_node("echo")
-for t, cls in c.TYPES.items():
+for t, cls in contract.TYPES.items():
     node.create_subscription(cls, t, lambda m: print(type(m).__name__, flush=False), 10)
 rclpy.spin(node)
 """

@@ -5,7 +5,7 @@ import time
 from process_helpers import DOMAIN, output, start, stop
 from ros_helpers import ros_context
 
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_sim.tools.probe import DiagnosticsProbe
 
 RUN_S = 10.0
@@ -19,9 +19,8 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
         with ros_context(DOMAIN, events=True) as (ctx, ex):
             probe = DiagnosticsProbe(context=ctx)
             ex.add_node(probe)
-            probe.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES,
-                                      lambda d: states.append(c.piston_measurement(d)[1]), c.QOS,
-                                      raw=True)
+            contract.subscription(probe, contract.JOINT_STATES,
+                                  lambda d: states.append(contract.piston_measurement(d)[1]), raw=True)
             t_end = None
             deadline = time.monotonic() + RUN_S + 60
             while time.monotonic() < deadline:

@@ -5,7 +5,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_sim.bags.io import BagWriter
 from eha_sim.tools.soak import TICK_SLACK, missed_states
 
@@ -15,18 +15,18 @@ MS = 1_000_000
 def soak_like_bag(path, dropped=()):
     """Plant statuses at 1 s (100 ticks) and 2 s (1100 ticks), a state every ms between."""
     w = BagWriter(path)
-    w.add_topic(c.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray")
-    w.add_topic(c.JOINT_STATES, "sensor_msgs/msg/JointState")
+    w.add_topic(contract.DIAGNOSTICS, "diagnostic_msgs/msg/DiagnosticArray")
+    w.add_topic(contract.JOINT_STATES, "sensor_msgs/msg/JointState")
     for t_ms, ticks in ((1000, 100), (2000, 1100)):
         arr = DiagnosticArray(status=[DiagnosticStatus(
             name="eha_plant: status", values=[KeyValue(key="ticks", value=str(ticks))])])
-        arr.header.stamp = c.to_stamp(t_ms / 1000)
-        w.write(c.DIAGNOSTICS, t_ms * MS, serialize_message(arr))
+        arr.header.stamp = contract.to_stamp(t_ms / 1000)
+        w.write(contract.DIAGNOSTICS, t_ms * MS, serialize_message(arr))
     for t_ms in range(990, 2011):
         if t_ms not in dropped:
             js = JointState()
-            js.header.stamp = c.to_stamp(t_ms / 1000)
-            w.write(c.JOINT_STATES, t_ms * MS, serialize_message(js))
+            js.header.stamp = contract.to_stamp(t_ms / 1000)
+            w.write(contract.JOINT_STATES, t_ms * MS, serialize_message(js))
     w.close()
     return path
 

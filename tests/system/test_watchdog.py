@@ -7,7 +7,7 @@ import time
 from process_helpers import DOMAIN, output, start, stop
 from ros_helpers import ros_context, spin_for
 
-from eha_msgs_py import contract as c
+from eha_msgs_py import contract
 from eha_sim.tools.probe import DiagnosticsProbe
 
 
@@ -19,8 +19,8 @@ def test_realtime_plant_survives_a_killed_controller():
     try:
         with ros_context(DOMAIN, events=True) as (ctx, ex):
             probe = DiagnosticsProbe(context=ctx)
-            probe.create_subscription(c.TYPES[c.JOINT_STATES], c.JOINT_STATES,
-                                      lambda m: x.append((m.position[0], m.velocity[1])), c.QOS)
+            contract.subscription(probe, contract.JOINT_STATES,
+                                  lambda m: x.append((m.position[0], m.velocity[1])))
             ex.add_node(probe)
 
             def status():

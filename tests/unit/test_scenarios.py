@@ -1,5 +1,5 @@
 """The paper's results, asserted with numbers on the scenarios of config/scenarios.yaml, and
-what the README says of the variants in config/variants.yaml."""
+what docs/results.md says of the variants in config/variants.yaml."""
 
 import numpy as np
 import pytest
@@ -50,7 +50,7 @@ def test_refeeding_versus_linear_figs15_16(results):
 
 
 def test_the_ripple_claim_depends_on_its_window():
-    """What the README says of the ripple window: the claim holds from 20 ms after the step
+    """What docs/results.md says of the ripple window: the claim holds from 20 ms after the step
     (the ring), not over the first swing, and not after 0.1 s (the check valves' steps)."""
     first_swing, later = variant("ripple_first_swing"), variant("ripple_late")
     assert first_swing["with_refeeding"]["ripple_pa"] == pytest.approx(
@@ -90,7 +90,7 @@ def test_stribeck_with_sign_oscillates_too():
 
 
 def test_the_tuning_choices_of_the_ramp_scenarios(results):
-    """What the README says of the gains: with the stiff step-and-load PID the fixed loop
+    """What docs/results.md says of the gains: with the stiff step-and-load PID the fixed loop
     already tracks the ramp well and eq. (11) on top of it makes it worse, hence the moderate
     base PI; scaling the integral as well as P changes little."""
     stiff = variant("stiff_pid_tracking")

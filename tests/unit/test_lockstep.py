@@ -1,0 +1,81 @@
+"""The plant's lockstep handshake and real-time ticker, without ROS."""
+
+import time
+
+from eha_msgs_py.receipt import WINDOW, RecorderTable
+from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, HELLO_S, Lockstep
+from eha_sim.nodes.realtime import Ticker
+
+DT = 1_000_000  # ns
+
+
+def lockstep(wait_for_load=True, discovery=3.5):
+    return Lockstep(DT, wait_for_load, RecorderTable(10.0), discovery)
+
+
+def test_a_tick_steps_only_with_its_voltage_and_the_load_announced():
+    lock = lockstep()
+    assert lock.missing() == ["voltage", "load"] and not lock.may_step(0.0)
+    assert not lock.voltage(5 * DT)  # an answer to another tick is not taken
+    assert lock.voltage(0) and lock.missing() == ["load"]
+    assert lock.force(3 * DT, 100.0) == "taken"  # "100 N from tick 3 on" reaches tick 0
+    assert lock.may_step(0.0)
+    assert lock.force_at_tick(0.0) == 0.0  # not in force yet at tick 0
+    lock.stepped()
+    assert lock.tick == 1 and lock.missing() == ["voltage"]  # each tick needs its answer
+    for k in (1, 2, 3):
+        lock.voltage(k * DT)
+        assert lock.may_step(0.0)
+        f = lock.force_at_tick(0.0)
+        lock.stepped()
+    assert f == 100.0 and lock.tick == 4
+    assert lock.missing() == ["voltage", "load"]  # the announcement reached tick 3 only
+
+
+def test_stale_and_far_ahead_forces_are_refused():
+    lock = lockstep()
+    lock.voltage(0)
+    lock.force(0, 1.0)
+    lock.stepped()
+    assert lock.force(0, 2.0) == "stale"
+    assert lock.force(DT + FORCE_HORIZON_NS + 1, 3.0) == "ahead"
+    assert lock.force_until == 0
+
+
+def test_recorders_hold_the_tick_back_and_the_hold_is_measured():
+    lock = lockstep(wait_for_load=False)
+    lock.recorders.receipt("/rec", 0)  # in the handshake, holds nothing yet
+    assert lock.voltage(0) and not lock.may_step(0.0)
+    assert lock.fresh_waited()  # it holds nothing: tick 0 is to be sent again
+    lock.recorders.receipt("/rec", DT)  # it holds tick 0
+    for k in range(WINDOW):  # WINDOW ticks may run ahead of what a recorder holds
+        assert lock.voltage(k * DT) and lock.may_step(1.0), k
+        lock.stepped()
+    lock.voltage(WINDOW * DT)
+    assert not lock.may_step(1.0) and lock.waiting_on == ["/rec"]
+    assert not lock.may_step(1.5) and lock.holds == 2  # each hold once, however long
+    assert not lock.fresh_waited()  # behind, not missing it: no resend
+    lock.recorders.receipt("/rec", 2 * DT)
+    assert lock.may_step(3.0) and lock.longest_hold == 2.0
+
+
+def test_tick_0_waits_for_discovery_recorders_and_matching_within_bounds():
+    lock = lockstep(discovery=3.5)
+    assert not lock.may_start(3.0, 0, 0)
+    assert lock.may_start(3.6, 0, 0) and not lock.left_out
+    assert not lock.may_start(3.6, 1, 0) and not lock.may_start(3.6, 0, 2)
+    assert lock.may_start(3.5 + HELLO_S, 0, 2) and not lock.left_out  # goes on unmatched
+    assert lock.may_start(3.5 + HELLO_S, 1, 0) and lock.left_out  # a recorder left out
+
+
+def test_the_ticker_keeps_the_period_and_counts_a_late_tick():
+    ticker = Ticker(1e-3)
+    t0 = time.perf_counter()
+    for _ in range(50):
+        ticker.wait()
+    assert 0.045 < time.perf_counter() - t0 < 0.2
+    time.sleep(0.005)  # a stall of 5 periods
+    ticker.wait()
+    stats = ticker.stats()
+    assert ticker.overruns == 1 and stats["overruns"] == 1 and stats["max_ms"] > 4.0
+    assert 1.0 < stats["mean_ms"] < 1.5  # the stall is in the mean
