@@ -45,12 +45,19 @@ class StateProbe(Node):
         self._receipts = self.create_publisher(contract.RECEIPT_TYPE, contract.RECORDED, contract.QOS)
         self._sent, self._since = -1, 0
         self.create_timer(0.25, self._send_receipt)
+        self.recorders: dict[str, int] = {}  # what the other recorders hold (their receipts)
+        self.create_subscription(contract.RECEIPT_TYPE, contract.RECORDED, self._on_receipt,
+                                 contract.QOS)
         self.wanted = {"position"} | ({"p_acc"} if pressures else set()) | (
             {"voltage"} if voltage else set())
 
     def complete(self, ns: int) -> bool:
         """All wanted samples of the state stamped ns have arrived."""
         return self.wanted <= set(self.samples.get(ns, {}))
+
+    def _on_receipt(self, msg) -> None:
+        if msg.source != self.get_fully_qualified_name():
+            self.recorders[msg.source] = contract.time_ns(msg.time_ref)
 
     def _put(self, topic: str, ns: int, value: float, key: str) -> None:
         self.samples.setdefault(ns, {})[key] = value

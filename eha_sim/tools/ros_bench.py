@@ -46,7 +46,7 @@ def lockstep_inprocess(duration: float) -> float:
         while not plant.stopped and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
         end = time.monotonic()
-        return duration / (end - plant._t_start)
+        return duration / (end - plant.t_start)
     finally:
         ex.shutdown()
         for n in nodes:

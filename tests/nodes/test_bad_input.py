@@ -40,7 +40,7 @@ def test_setpoint_beyond_the_stroke_and_huge_force_are_clamped():
         force.publish(contract.force_message(-1e12, contract.to_stamp(0.0)))
         spin_until(ex, lambda: ctrl.counts["clamped"] and plant.counts["clamped"], 10)
         assert ctrl.command == 0.05
-        assert plant.lock.forces[-1][1] == -1e5
+        assert plant.mode.lock.forces[-1][1] == -1e5
 
 
 def test_a_failed_tick_is_retried_in_parts(monkeypatch):

@@ -101,7 +101,7 @@ def plant_at(ctx, volts: float, force: float, ticks: int, **extra) -> PlantNode:
     node = PlantNode(context=ctx, parameter_overrides=overrides(start_subscribers=1, **extra))
     node.force = force
     for _ in range(ticks):
-        assert node._step(volts)
+        assert node.step(volts)
     return node
 
 

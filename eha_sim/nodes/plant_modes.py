@@ -1,0 +1,257 @@
+"""The plant node's two clock modes: how each takes the inputs, when it steps, what it reports.
+
+LockstepMode: the plant owns simulated time. For tick k the node publishes the state stamped
+t_k (and /clock every clock_divider ticks); the next tick comes when the handshake allows it
+(lockstep.py: the voltage command stamped t_k, the load's announcement, the recorders'
+receipts). A tick nobody answers within republish_period (wall) is published again, /clock
+included, so late joiners catch up; a recorder silent for recorder_timeout is dropped from the
+handshake. RealtimeMode: a thread steps the plant every 1/rate s of wall time (realtime.py)
+with the latest commands, stamps with the wall clock, counts overruns and falls to the safe
+state when the commands stop (the watchdog).
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+
+from eha_msgs_py import contract
+from eha_msgs_py.start_gate import StartGate
+from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, Lockstep
+from eha_sim.nodes.realtime import Ticker, realtime_priority
+
+INPUT_TOPICS = {"voltage": contract.VOLTAGE_COMMAND, "load": contract.EXTERNAL_FORCE}
+
+
+class LockstepMode:
+    def __init__(self, node) -> None:
+        self.node, cfg = node, node.cfg
+        self.lock = Lockstep(round(node.dt * 1e9), cfg["wait_for_load"], node.recorders,
+                             cfg["discovery_time"])
+        self.started = False
+        self.last_progress = time.monotonic()
+        node.create_subscription(contract.RECEIPT_TYPE, contract.RECORDED, self._on_receipt,
+                                 contract.QOS)
+        # the subscriber count must hold from one republish timer call to the next
+        self._gate = StartGate(0.5 * cfg["republish_period"])
+        node.create_timer(cfg["republish_period"], self._republish)
+
+    @property
+    def tick(self) -> int:
+        return self.lock.tick
+
+    def stamp(self):
+        return contract.to_stamp(self.lock.tick_ns * 1e-9)
+
+    def start(self) -> None:
+        self._start_if_ready()
+
+    def stop(self) -> None:
+        pass
+
+    # --- inputs ---------------------------------------------------------------------
+
+    def takes_voltage(self, stamp_ns: int) -> bool:
+        return self.lock.voltage(stamp_ns)
+
+    def force(self, stamp_ns: int, force: float) -> None:
+        node = self.node
+        verdict = self.lock.force(stamp_ns, force)
+        if verdict == "stale":
+            node.counts["stale"] += 1
+        elif verdict == "ahead":
+            node.counts["rejected"] += 1
+            node.warn_once("force_future", f"external force stamped {stamp_ns * 1e-9:.3f} s, more "
+                           f"than {FORCE_HORIZON_NS * 1e-9} s ahead of the plant's tick, refused "
+                           "(a load node without use_sim_time?)")
+        else:
+            self.try_step()
+
+    def _on_receipt(self, msg) -> None:
+        node, recorders = self.node, self.node.recorders
+        name, known = msg.source, msg.source in recorders.holds
+        recorders.receipt(name, contract.time_ns(msg.time_ref))
+        if not known and name in recorders.holds:
+            node.check_subscribers()  # it may want the pressures
+            node.get_logger().info(f"recorder {name} in the handshake")
+        if self.started:
+            self.try_step()
+        else:
+            self._start_if_ready()
+
+    # --- stepping -------------------------------------------------------------------
+
+    def try_step(self) -> None:
+        node = self.node
+        if node.stopped or not self.lock.may_step(time.monotonic()):
+            return
+        node.force = self.lock.force_at_tick(node.force)
+        rtf = node.cfg["real_time_factor"]
+        if rtf > 0:  # pace: simulated time may not run ahead of rtf x wall time
+            ahead = (self.tick + 1) * node.dt / rtf - (time.monotonic() - node.t_start)
+            if ahead > 0:
+                time.sleep(ahead)
+        if not node.step():
+            return
+        self.last_progress = time.monotonic()
+        node.publish_state(self.lock.tick_ns, clock=self.tick % node.cfg["clock_divider"] == 0)
+
+    def stepped(self) -> None:
+        self.lock.stepped()
+
+    def _start_if_ready(self) -> None:
+        """Publish tick 0 once the handshake allows it (Lockstep.may_start: discovered, every
+        recorder heard, every subscriber of the state topics matched) and start_subscribers
+        subscribers are known (the graph knows a subscriber a little before its data path is
+        matched, so that count must hold over one more republish period)."""
+        node, lock = self.node, self.lock
+        left_out = lock.left_out
+        unheard = node.count_publishers(contract.RECORDED) - len(node.recorders.holds)
+        unmatched = node.unmatched_subscribers()
+        if not lock.may_start(time.monotonic() - node.t_start, unheard, unmatched):
+            return
+        if lock.left_out and not left_out:
+            node.get_logger().error(f"{unheard} recorder(s) never said they were matched: "
+                                    "starting without them")
+        if unmatched:
+            node.warn_once("unmatched", f"{unmatched} subscriber(s) of the state topics not "
+                           "matched yet: they may miss tick 0")
+        need = node.cfg["start_subscribers"]
+        if self._gate.open(node.state_subscribers() >= need) or need == 0:
+            node.check_subscribers()
+            node.get_logger().info("tick 0; recorders in the handshake: "
+                                   f"{', '.join(sorted(node.recorders.holds)) or 'none'}")
+            self.started = True
+            self.last_progress = node.t_start = time.monotonic()
+            node.publish_state(0, clock=True)
+
+    def missing(self) -> list[str]:
+        """The input topics the current tick still waits for."""
+        return [INPUT_TOPICS[name] for name in self.lock.missing()]
+
+    def _republish(self) -> None:
+        """Every republish_period: a tick that waits is sent again (without the current) for a
+        node that joined late, except when it waits only for recorders that already hold
+        ticks (they are behind, not missing it); those silent for recorder_timeout are
+        dropped from the handshake."""
+        node, lock = self.node, self.lock
+        node.check_subscribers()
+        if not self.started:
+            self._start_if_ready()
+            return
+        if node.stopped or time.monotonic() - self.last_progress <= node.cfg["republish_period"]:
+            return
+        missing = self.missing()
+        if lock.waiting_on and not missing:
+            for name in node.recorders.drop_silent(lock.waiting_on, lock.tick_ns):
+                node.get_logger().error(
+                    f"recorder {name} silent for {node.cfg['recorder_timeout']} s at tick "
+                    f"{self.tick}: dropped from the handshake, its recording misses ticks from here")
+            self.try_step()
+            if not lock.fresh_waited():
+                return
+        elif missing:
+            node.warn_once("waiting", f"tick {self.tick} waits for {missing} (start the "
+                           "controller and the load node, or set wait_for_load:=false)")
+        node.publish_state(lock.tick_ns, clock=True, current=False)
+
+    # --- report ---------------------------------------------------------------------
+
+    def holds(self) -> tuple[int, float]:
+        """(ticks held back by recorders, the longest hold in s)."""
+        return self.lock.holds, self.lock.longest_hold
+
+    def late(self) -> bool:
+        return False
+
+    def waiting(self) -> list[str] | None:
+        """What simulated time waits for, when it has stopped for longer than it should."""
+        node = self.node
+        if self.started and not node.stopped and \
+                time.monotonic() - self.last_progress > max(node.cfg["command_timeout"], 1.0):
+            return self.missing() or [f"recorder {n}" for n in self.lock.waiting_on]
+        return None
+
+    def values(self) -> dict:
+        return {"recorder_holds_count": self.lock.holds}
+
+
+class RealtimeMode:
+    def __init__(self, node) -> None:
+        self.node = node
+        self.ticker = Ticker(node.dt)
+        self.ticks = 0
+        node.create_timer(node.cfg["republish_period"], node.check_subscribers)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+
+    @property
+    def tick(self) -> int:
+        return self.ticks
+
+    stamp = None  # /diagnostics stamped by the node's clock
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+
+    def takes_voltage(self, stamp_ns: int) -> bool:
+        return True
+
+    def force(self, stamp_ns: int, force: float) -> None:
+        self.node.force = force
+
+    def try_step(self) -> None:
+        pass  # the tick thread steps
+
+    def stepped(self) -> None:
+        self.ticks += 1
+
+    def _loop(self) -> None:
+        try:
+            self._ticks()
+        except Exception as exc:  # the tick thread must not end silently
+            self.node.stopped = self.node.failed = True
+            self.node.get_logger().error(f"real-time loop stopped: {type(exc).__name__}: {exc}")
+
+    def _ticks(self) -> None:
+        # The executor's thread must hand the GIL back within a fraction of a tick (Python's
+        # default switch interval is 5 ms).
+        sys.setswitchinterval(5e-5)
+        realtime_priority(threading.get_native_id())
+        node = self.node
+        while not self._stop.is_set() and not node.stopped:
+            self.ticker.wait()
+            node.counts["overruns"] = self.ticker.overruns
+            self._check_watchdog(time.monotonic())
+            if not node.step(0.0 if node.watchdog else node.voltage):
+                break
+            node.publish_state(node.get_clock().now().nanoseconds)
+
+    def _check_watchdog(self, now: float) -> None:
+        """No command for command_timeout -> the safe state (0 V: the shorted winding brakes
+        the motor). (In lockstep time stops instead: the plant waits.)"""
+        node = self.node
+        timeout = node.cfg["command_timeout"]
+        if timeout and not node.watchdog and now - node.last_command > timeout:
+            node.watchdog = True
+            node.get_logger().error(
+                f"no voltage command for {timeout} s: safe state (0 V, motor braked by its "
+                "shorted winding) until commands return")
+
+    def holds(self) -> tuple[int, float]:
+        return 0, 0.0
+
+    def late(self) -> bool:
+        return bool(self.ticker.stats()["overruns"])
+
+    def waiting(self) -> list[str] | None:
+        return None
+
+    def values(self) -> dict:
+        return {"recorder_holds_count": 0,
+                **{f"period_{k}": v for k, v in self.ticker.stats().items()}}
