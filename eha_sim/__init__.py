@@ -1,8 +1,9 @@
 """The EHA virtual actuator. The core, pure Python without ROS: the paper's model (model), its
 solvers and the plant object (solvers), headless experiments (experiments). On top: bags
 (bags), the ROS 2 nodes (nodes) and the `eha` command line with its benchmarks (tools).
-Dependencies run one way: model <- solvers <- experiments <- (eha_msgs_py, bags) <- nodes <-
-tools (tests/unit/test_layers.py)."""
+Dependencies run one way, B after A may import A: model, solvers, experiments (the core) and
+eha_msgs_py (the contract, which imports none of them) <- bags <- nodes <- tools
+(tests/unit/test_layers.py)."""
 
 from eha_sim.model import EhaParams, ParameterError, load_params
 from eha_sim.solvers import EhaPlant, IntegrationError, PlantState

@@ -1,5 +1,6 @@
 """Shared fixtures. DDS traffic stays on this host, on a domain of the tests' own."""
 
+import importlib.util
 import os
 import sys
 
@@ -16,6 +17,10 @@ from eha_sim import load_params  # noqa: E402
 def params():
     """The default parameter set of config/eha.yaml."""
     return load_params()
+
+
+# Without rclpy the rooms that need it are not even collected (`pytest -m "not ros"` then runs).
+collect_ignore_glob = [] if importlib.util.find_spec("rclpy") else ["nodes/*", "system/*"]
 
 
 def pytest_collection_modifyitems(config, items):

@@ -1,8 +1,5 @@
-"""The paper's scenarios (config/scenarios.yaml): definitions, runs and metrics.
-
-Each scenario has a `kind` that names its measures; each measure function returns plain
-numbers (SI) and `claims` returns the paper's statements checked against them.
-"""
+"""The paper's scenarios (config/scenarios.yaml): definitions, runs, and the plant and
+controller of each run. Each scenario has a `kind` that names its measures (metrics.py)."""
 
 from __future__ import annotations
 

@@ -243,7 +243,7 @@ def read_ros_params(path: Path | str, node: str) -> dict[str, Any]:
 
 def default_section(node: str) -> dict[str, Any]:
     """A node's section of config/eha.yaml: the defaults its node declares."""
-    return read_ros_params(config_dir() / "eha.yaml", node)
+    return read_section(None, node)
 
 
 def read_section(path: Path | str | None, node: str, node_keys=(), **overrides: Any) -> dict[str, Any]:

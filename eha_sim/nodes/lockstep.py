@@ -100,7 +100,7 @@ class Lockstep:
         if unheard > 0 or unmatched > 0:
             if waited < self.discovery_time + HELLO_S:
                 return False
-            self.left_out = unheard > 0
+            self.left_out = self.left_out or unheard > 0
         return True
 
     def fresh_waited(self) -> bool:

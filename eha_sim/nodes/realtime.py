@@ -24,8 +24,8 @@ def realtime_priority(tid: int, priority: int = RT_PRIORITY) -> bool:
 
 
 class Ticker:
-    def __init__(self, dt: float) -> None:
-        self.dt = dt
+    def __init__(self, dt: float, clock=time.perf_counter, sleep=time.sleep) -> None:
+        self.dt, self._clock, self._sleep = dt, clock, sleep
         self.overruns = 0  # since the start
         self._periods = np.zeros(PERIOD_WINDOW)  # ring of the last tick periods (s)
         self._n = 0
@@ -36,14 +36,14 @@ class Ticker:
         """Return at the next tick's deadline; a tick hopelessly behind (10 dt) resynchronises
         instead of bursting."""
         if self._next is None:
-            self._next = time.perf_counter()
+            self._next = self._clock()
         self._next += self.dt
-        delay = self._next - time.perf_counter() - SPIN_S
+        delay = self._next - self._clock() - SPIN_S
         if delay > 0:
-            time.sleep(delay)
-        while time.perf_counter() < self._next:
+            self._sleep(delay)
+        while self._clock() < self._next:
             pass
-        now = time.perf_counter()
+        now = self._clock()
         if self._last is not None:
             self._periods[self._n % PERIOD_WINDOW] = now - self._last
             self._n += 1

@@ -6,11 +6,10 @@ against (radau). `make_plant` picks the plant of a model name."""
 
 from eha_sim.solvers.linear import LinearEhaPlant, linearise
 from eha_sim.solvers.plant import EhaPlant, IntegrationError, PlantState
-from eha_sim.solvers.radau import ReferencePlant
 
 __all__ = [
     "EhaPlant", "IntegrationError", "LinearEhaPlant", "PLANT_CLASSES", "PlantState",
-    "ReferencePlant", "linearise", "make_plant",
+    "linearise", "make_plant",
 ]
 
 PLANT_CLASSES = {"nonlinear": EhaPlant, "linear": LinearEhaPlant}

@@ -59,6 +59,10 @@ class StateProbe(Node):
         if msg.source != self.get_fully_qualified_name():
             self.recorders[msg.source] = contract.time_ns(msg.time_ref)
 
+    def recorders_hold(self, ns: int) -> bool:
+        """Some other recorder is in the handshake and every one holds the tick stamped ns."""
+        return bool(self.recorders) and all(held > ns for held in self.recorders.values())
+
     def _put(self, topic: str, ns: int, value: float, key: str) -> None:
         self.samples.setdefault(ns, {})[key] = value
         self.receipt.hold(topic, ns)

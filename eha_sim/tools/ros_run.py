@@ -32,8 +32,7 @@ from eha_sim.experiments.scenarios import Run, Scenario, load_scenarios
 from eha_sim.model.params import config_dir, read_ros_params
 
 NODES = ("plant_node", "controller_node", "load_node")
-RECORDER = "/eha_bag_recorder"  # the bag_recorder's node
-RECORDER_END_S = 10.0  # at most this long for the recorder to hold the last tick
+RECORDER_END_S = 10.0  # at most this long for the recorders to hold the last tick
 # What a scenario's bag holds: the state, the pressures, the commands and the load.
 RECORDED = [*topics.STATE_TOPICS, topics.VOLTAGE_COMMAND, topics.EXTERNAL_FORCE]
 # one message a tick (the load is announced where it changes)
@@ -175,7 +174,7 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
             # the recorder's receipt says when it holds the last tick (the handshake lets it
             # be up to WINDOW ticks behind); its stop then writes what it holds
             end = time.monotonic() + RECORDER_END_S
-            while record and probe.recorders.get(RECORDER, 0) <= last_ns and time.monotonic() < end:
+            while record and not probe.recorders_hold(last_ns) and time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.05)
         finally:
             stop_nodes(procs)

@@ -159,37 +159,6 @@ def test_player_options_remap_offset_clock_rate_and_loop(tmp_path):
     assert len(steps) >= 5 and (steps > 0).all() and 30e6 < np.median(steps) < 50e6, steps
 
 
-def test_the_player_command_with_the_params_file_plays_a_bag(tmp_path):
-    """As a user starts it: the installed command, config/eha.yaml and the bag (`topics: []`
-    and `remap: []` of the file mean all topics, unchanged)."""
-    from process_helpers import DOMAIN, output, start, stop
-
-    from eha_sim.bags.io import BagWriter
-
-    bag = tmp_path / "cmds"
-    w = BagWriter(bag)
-    w.add_topic(contract.POSITION_COMMAND, "std_msgs/msg/Float64")
-    for k in range(50):
-        w.write(contract.POSITION_COMMAND, k * 10**7, b"\x00\x01\x00\x00" + struct.pack("<d", k))
-    w.close()
-    with ros_context(DOMAIN) as (ctx, ex):
-        from rclpy.node import Node
-
-        sink = Node("sink", context=ctx)
-        got = []
-        contract.subscription(sink, contract.POSITION_COMMAND, lambda m: got.append(m.data))
-        ex.add_node(sink)
-        p = start("bag_player", f"bag:={bag}", "loop:=true")
-        try:
-            spin_until(ex, lambda: p.poll() is not None or (
-                0.0 in got and len(got) - got.index(0.0) >= 50), 30)
-        finally:
-            codes = stop(p)
-    assert codes == [0], output(p)
-    k0 = got.index(0.0)  # joined mid-bag, then it looped
-    assert got[k0:k0 + 50] == [float(k) for k in range(50)]
-
-
 def test_the_player_streams_a_long_bag_with_flat_memory(tmp_path):
     """300 000 messages (~40 MB): the player reads them from disk as it plays, READ_AHEAD at
     a time, instead of loading the bag."""

@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parents[2]
 README = ROOT / "README.md"
 DOCS = ROOT / "docs"
 CONTRACT = ROOT / "eha_msgs_py" / "contract.py"
-README_MAX_BYTES = 9000
+README_MAX_BYTES = 8192
 TABLE_HEADER = "| topic | type | from -> to | content (SI) |"
 
 FENCE = re.compile(r"^```.*?^```", re.MULTILINE | re.DOTALL)

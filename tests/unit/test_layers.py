@@ -1,6 +1,7 @@
 """The dependency rule of the house: the core (model, solvers, experiments and the control
-law) imports nothing of the contract, the bags, the nodes or the tools; the contract
-(eha_msgs_py) imports nothing of eha_sim or eha_controller; the nodes import no tool."""
+law) imports nothing of the contract, the bags, the nodes or the tools, and nothing of ROS; the
+contract (eha_msgs_py) imports nothing of eha_sim or eha_controller; the nodes import no
+tool."""
 
 import ast
 from pathlib import Path
@@ -10,15 +11,19 @@ PACKAGES = ("eha_sim", "eha_controller", "eha_msgs_py")
 # layer -> the module prefixes in it (the longest prefix decides)
 LAYERS = {
     "model": ("eha_sim.model",),
-    "law": ("eha_controller.pid", "eha_controller"),
-    "solvers": ("eha_sim.solvers", "eha_sim"),  # eha_sim/__init__ exports model and solvers
+    "law": ("eha_controller.pid",),
+    "solvers": ("eha_sim.solvers",),
     "experiments": ("eha_sim.experiments",),
     "contract": ("eha_msgs_py",),
     "bags": ("eha_sim.bags",),
     "nodes": ("eha_sim.nodes", "eha_controller.controller_node"),
     "tools": ("eha_sim.tools",),
 }
+# the packages' own __init__: what they export decides their layer
+INITS = {"eha_sim": "solvers", "eha_controller": "law"}
 CORE = {"model", "law", "solvers", "experiments"}
+# what the core may not import from outside: ROS, its messages, bag files
+NOT_IN_CORE = ("rclpy", "rosbags", "rcl_interfaces", "builtin_interfaces", "rosidl", "mcap")
 ALLOWED = {
     "model": {"model"},
     "law": {"model", "law"},
@@ -32,6 +37,8 @@ ALLOWED = {
 
 
 def layer_of(module: str) -> str | None:
+    if module in INITS:
+        return INITS[module]
     best = max(((p, layer) for layer, prefixes in LAYERS.items() for p in prefixes
                 if module == p or module.startswith(p + ".")), default=None,
                key=lambda pl: len(pl[0]))
@@ -58,7 +65,11 @@ def imports(path: Path, text: str | None = None) -> set[str]:
                 base = ".".join(parts[:len(parts) - node.level + 1] + [base]).strip(".")
             out.add(base)
             out |= {f"{base}.{a.name}" for a in node.names}  # `from pkg import module`
-    return {m for m in out if m.split(".")[0] in PACKAGES}
+    return out
+
+
+def ours(modules: set[str]) -> set[str]:
+    return {m for m in modules if m.split(".")[0] in PACKAGES}
 
 
 def sources():
@@ -73,17 +84,24 @@ def test_dependencies_run_one_way():
     wrong = []
     for path in sources():
         mine = layer_of(module_name(path))
-        for target in imports(path):
+        for target in ours(imports(path)):
             theirs = layer_of(target)
             if theirs is not None and theirs not in ALLOWED[mine]:
                 wrong.append(f"{module_name(path)} ({mine}) imports {target} ({theirs})")
     assert wrong == []
 
 
+def test_the_core_imports_nothing_of_ros():
+    wrong = [f"{module_name(p)} imports {m}" for p in sources() if layer_of(module_name(p)) in CORE
+             for m in imports(p) if m.split(".")[0] in NOT_IN_CORE or m.split(".")[0].endswith("_msgs")]
+    assert wrong == []
+
+
 def test_the_rule_sees_wrong_imports():
     """The check itself: a contract module importing the core, a model module importing a
     node by a relative import inside a function."""
-    contract = imports(ROOT / "eha_msgs_py" / "x.py", "from eha_sim.solvers import PlantState\n")
+    contract = ours(imports(ROOT / "eha_msgs_py" / "x.py", "from eha_sim.solvers import PlantState\n"))
     assert {layer_of(t) for t in contract} == {"solvers"}
+    assert layer_of("eha_sim.newmodule") is None  # a module outside every room has no layer
     model = imports(ROOT / "eha_sim" / "model" / "x.py", "def f():\n    from ..nodes import plant_node\n")
     assert "eha_sim.nodes.plant_node" in model and "nodes" not in ALLOWED["model"]

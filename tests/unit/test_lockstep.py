@@ -1,7 +1,5 @@
 """The plant's lockstep handshake and real-time ticker, without ROS."""
 
-import time
-
 from eha_msgs_py.receipt import WINDOW, RecorderTable
 from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, HELLO_S, Lockstep
 from eha_sim.nodes.realtime import Ticker
@@ -68,14 +66,35 @@ def test_tick_0_waits_for_discovery_recorders_and_matching_within_bounds():
     assert lock.may_start(3.5 + HELLO_S, 1, 0) and lock.left_out  # a recorder left out
 
 
-def test_the_ticker_keeps_the_period_and_counts_a_late_tick():
-    ticker = Ticker(1e-3)
-    t0 = time.perf_counter()
+class FakeClock:
+    """Wall time that moves only when slept on (and by 1 us per reading, for the spin)."""
+
+    def __init__(self) -> None:
+        self.t = 0.0
+
+    def __call__(self) -> float:
+        self.t += 1e-6
+        return self.t
+
+    def sleep(self, s: float) -> None:
+        self.t += s
+
+
+def test_the_ticker_keeps_the_period_counts_a_late_tick_and_resynchronises():
+    clock = FakeClock()
+    ticker = Ticker(1e-3, clock, clock.sleep)
+    ticker.wait()
+    start = clock.t
     for _ in range(50):
         ticker.wait()
-    assert 0.045 < time.perf_counter() - t0 < 0.2
-    time.sleep(0.005)  # a stall of 5 periods
+    assert abs((clock.t - start) - 0.050) < 1e-4  # 50 periods of 1 ms
+    clock.sleep(0.005)  # a stall of 5 periods: the next deadline is late
     ticker.wait()
     stats = ticker.stats()
-    assert ticker.overruns == 1 and stats["overruns"] == 1 and stats["max_ms"] > 4.0
-    assert 1.0 < stats["mean_ms"] < 1.5  # the stall is in the mean
+    assert ticker.overruns == 1 and stats["overruns"] == 1 and 5.0 < stats["max_ms"] < 6.5
+    assert 0.999 < stats["mean_ms"] < 1.2
+    clock.sleep(0.05)  # hopelessly behind (50 periods): no burst of ticks to catch up
+    ticker.wait()
+    before = clock.t
+    ticker.wait()
+    assert clock.t - before > 0.9e-3 and ticker.overruns == 2

@@ -89,3 +89,10 @@ def test_a_params_file_of_the_user(tmp_path):
         """))
     with pytest.raises(ParameterError, match="no 'eha_plant: ros__parameters:' section"):
         load_params(bad)
+
+
+def test_every_plant_model_has_its_plant_class():
+    from eha_sim.model.params import PLANT_MODELS
+    from eha_sim.solvers import PLANT_CLASSES
+
+    assert tuple(PLANT_CLASSES) == PLANT_MODELS
