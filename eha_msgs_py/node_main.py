@@ -40,11 +40,12 @@ def make_executor(context=None):
     return EventsExecutor(context=context)
 
 
-def run_node(factory, args=None, start_errors: tuple[type[Exception], ...] = ()) -> int:
+def run_node(factory, args=None, start_errors: tuple[type[Exception], ...] = (), until=None) -> int:
     """Create the node, spin until Ctrl-C or SIGTERM, then shut down cleanly.
 
     A node that cannot start (a bad parameter, or one of `start_errors`) prints why and exits
-    with status 2. The loop
+    with status 2. `until(node)` may end the node with an exit status (the player at the end of
+    its bag); None keeps it running. The loop
     spins once at a time: the EventsExecutor's own spin() does not return on every error.
     Ctrl-C and SIGTERM take one path (`_stop`): the node stops after its current callback,
     and from the signal on the rest is bounded by SHUTDOWN_LIMIT_S up to the interpreter's
@@ -63,6 +64,7 @@ def run_node(factory, args=None, start_errors: tuple[type[Exception], ...] = ())
         return 2
     executor = None
     failures: set[str] = set()
+    code = 0
     try:
         # the start-up heap (modules, the compiled model) is left out of later collections: a
         # full collection over it stalls the process for tens of ms, tens of 1 kHz ticks
@@ -71,6 +73,9 @@ def run_node(factory, args=None, start_errors: tuple[type[Exception], ...] = ())
         executor = make_executor()
         executor.add_node(node)
         while rclpy.ok() and not _stopping["asked"]:
+            if until is not None and (done := until(node)) is not None:
+                code = done
+                break
             try:
                 executor.spin_once(timeout_sec=0.1)
             except ExternalShutdownException:
@@ -90,4 +95,4 @@ def run_node(factory, args=None, start_errors: tuple[type[Exception], ...] = ())
             executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code

@@ -10,7 +10,8 @@ flat however long the bag).
 Timing follows the node's clock: on the wall clock by default; with use_sim_time it follows
 the /clock of a running lockstep plant, so a recorded setpoint stream lands on the ticks it
 was recorded at (to the plant's /clock period); rate and loop do not apply then. When the
-bag is played out (and loop is off) `finished` turns true and the node logs it.
+bag is played out (and loop is off) `finished` turns true and the node logs it; the
+`bag_player` command then exits, as `ros2 bag play` does (status 1 if the bag broke on the way).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ RULES = {
     "topics": (strings(), "a list of topic names"),
     "remap": (strings(), 'a list of "/old:=/new"'),
 }
+END_GRACE_S = 0.5  # the command exits this long after the last message
 END, LOOP = object(), object()  # the end of the bag; the end of one pass of a loop
 READ_AHEAD = 10_000  # messages read ahead of playback (about 2 s of the full contract at 1 kHz)
 START_HOLD_S = 0.25  # wait_for_subscribers: the count must hold this long before playing
@@ -103,6 +105,7 @@ class PlayerNode(Node):
         self.error = ""
         self._start = None
         self.finished = False
+        self.finished_at = 0.0  # monotonic s
         self.published = self.loops = 0
         self._gate, self._checked = StartGate(START_HOLD_S), 0.0
         self._queue: queue.Queue = queue.Queue(maxsize=READ_AHEAD)
@@ -190,6 +193,7 @@ class PlayerNode(Node):
         else:
             self.get_logger().info(f"played {self.published} messages")
         self.finished = True
+        self.finished_at = time.monotonic()
         self._timer.cancel()
 
     def status(self) -> Status:
@@ -214,8 +218,16 @@ class PlayerNode(Node):
             self._clock_pub.publish(Clock(clock=contract.to_stamp(now_s)))
 
 
+def played_out(node: PlayerNode) -> int | None:
+    """The command ends as `ros2 bag play` does: END_GRACE_S after the last message (so it is
+    delivered), status 0, or 1 if the bag broke on the way; a loop plays on."""
+    if node.finished and time.monotonic() - node.finished_at > END_GRACE_S:
+        return 1 if node.error else 0
+    return None
+
+
 def main(args=None) -> int:
-    return run_node(PlayerNode, args, start_errors=(BagError,))
+    return run_node(PlayerNode, args, start_errors=(BagError,), until=played_out)
 
 
 if __name__ == "__main__":

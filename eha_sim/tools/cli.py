@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     rc.set_defaults(func=cmd_recover)
     rp = sub.add_parser("report", help="the paper's figures as PNG files, from the bags")
     rp.add_argument("--bags", help="folder of the bags (default: the project's bags/)")
-    rp.add_argument("--out", default="docs/figures", help="folder of the PNG files")
+    rp.add_argument("--out", default="figures", help="folder of the PNG files (default: ./figures)")
     rp.set_defaults(func=cmd_report)
     so = sub.add_parser("soak", help="real-time loop with random inputs and injected faults")
     so.add_argument("--seconds", type=float, default=float(os.environ.get("SOAK_SECONDS", 180)),

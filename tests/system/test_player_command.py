@@ -1,6 +1,7 @@
 """The bag player as a user starts it: its installed command with the params file."""
 
 import struct
+import time
 
 from process_helpers import DOMAIN, output, start, stop
 from rclpy.node import Node
@@ -33,3 +34,22 @@ def test_the_player_command_with_the_params_file_plays_a_bag(tmp_path):
     assert codes == [0], output(p)
     k0 = got.index(0.0)  # joined mid-bag, then it looped
     assert got[k0:k0 + 50] == [float(k) for k in range(50)]
+
+
+def test_the_player_command_exits_at_the_end_of_its_bag(tmp_path):
+    """As `ros2 bag play`: without loop the command plays the bag once and exits with 0."""
+    bag = tmp_path / "short"
+    w = BagWriter(bag)
+    w.add_topic(contract.POSITION_COMMAND, "std_msgs/msg/Float64")
+    for k in range(20):
+        w.write(contract.POSITION_COMMAND, k * 10**7, b"\x00\x01\x00\x00" + struct.pack("<d", k))
+    w.close()
+    t0 = time.monotonic()
+    p = start("bag_player", f"bag:={bag}")
+    try:
+        code = p.wait(timeout=60)
+    finally:
+        stop(p)
+    assert code == 0, output(p)
+    assert "played 20 messages" in output(p)
+    assert time.monotonic() - t0 < 30  # start-up, 0.19 s of bag, END_GRACE_S

@@ -5,6 +5,7 @@ import subprocess
 
 from process_helpers import EHA
 
+from eha_sim.bags.reference import bags_dir
 from eha_sim.tools import report
 from eha_sim.tools.report import make_figures
 
@@ -52,3 +53,13 @@ def test_a_broken_bag_is_a_clear_error(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2
     assert "not a readable rosbag2 bag" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_report_draws_into_the_users_folder_not_the_projects(tmp_path):
+    """Without --out the figures go to ./figures, never over the project's docs/figures."""
+    before = {p.name: p.stat().st_mtime_ns for p in (bags_dir().parent / "docs" / "figures").iterdir()}
+    r = subprocess.run([EHA, "report"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == sorted(before)
+    after = {p.name: p.stat().st_mtime_ns for p in (bags_dir().parent / "docs" / "figures").iterdir()}
+    assert after == before
