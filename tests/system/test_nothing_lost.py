@@ -64,6 +64,11 @@ def longest_hold(log) -> float:
     return float(log.read_text().split("held back by recorders ")[1].split("longest ")[1].split()[0])
 
 
+def run_wall(log) -> float:
+    """The wall time (s) of the plant's run, tick 0 to stop_time, from its last line."""
+    return float(log.read_text().split(" s wall")[0].rsplit(" in ", 1)[1])
+
+
 def bag_messages(bag):
     out = {}
     for topic, _, t_ns, data in read_raw(bag):
@@ -114,7 +119,10 @@ def test_a_stopped_recorder_makes_lockstep_wait_and_loses_nothing(tmp_path):
         if echo is not None:
             echo.kill()
             echo.wait()
-    assert longest_hold(log) > 1.5  # the stall made simulated time wait
+    # the 2 s stall made simulated time (paced at real time) wait: held back by the receipts,
+    # or before the window is used up by the publisher itself (DDS blocks a reliable writer
+    # whose stopped reader's shared-memory port is full)
+    assert run_wall(log) > DURATION + 1.5
     assert_every_tick_once(bag)
 
 
