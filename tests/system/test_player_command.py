@@ -11,15 +11,20 @@ from eha_msgs_py import contract
 from eha_sim.bags.io import BagWriter
 
 
+def command_bag(path, n: int):
+    """A bag of n position commands 0, 1, ... n - 1, 10 ms apart."""
+    w = BagWriter(path)
+    w.add_topic(contract.POSITION_COMMAND, "std_msgs/msg/Float64")
+    for k in range(n):
+        w.write(contract.POSITION_COMMAND, k * 10**7, b"\x00\x01\x00\x00" + struct.pack("<d", k))
+    w.close()
+    return path
+
+
 def test_the_player_command_with_the_params_file_plays_a_bag(tmp_path):
     """As a user starts it: the installed command, config/eha.yaml and the bag (`topics: []`
     and `remap: []` of the file mean all topics, unchanged)."""
-    bag = tmp_path / "cmds"
-    w = BagWriter(bag)
-    w.add_topic(contract.POSITION_COMMAND, "std_msgs/msg/Float64")
-    for k in range(50):
-        w.write(contract.POSITION_COMMAND, k * 10**7, b"\x00\x01\x00\x00" + struct.pack("<d", k))
-    w.close()
+    bag = command_bag(tmp_path / "cmds", 50)
     with ros_context(DOMAIN) as (ctx, ex):
         sink = Node("sink", context=ctx)
         got = []
@@ -38,12 +43,7 @@ def test_the_player_command_with_the_params_file_plays_a_bag(tmp_path):
 
 def test_the_player_command_exits_at_the_end_of_its_bag(tmp_path):
     """As `ros2 bag play`: without loop the command plays the bag once and exits with 0."""
-    bag = tmp_path / "short"
-    w = BagWriter(bag)
-    w.add_topic(contract.POSITION_COMMAND, "std_msgs/msg/Float64")
-    for k in range(20):
-        w.write(contract.POSITION_COMMAND, k * 10**7, b"\x00\x01\x00\x00" + struct.pack("<d", k))
-    w.close()
+    bag = command_bag(tmp_path / "short", 20)
     t0 = time.monotonic()
     p = start("bag_player", f"bag:={bag}")
     try:
