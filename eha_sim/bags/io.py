@@ -91,11 +91,18 @@ class BagWriter:
 
 
 def _unreadable(path: Path | str, exc: Exception) -> BagError:
+    """The error of a bag that cannot be read, with what to do: a cut-off MCAP recording (no
+    metadata.yaml, or a file that ends early) is for `eha recover`, which also takes the file."""
     path = Path(path)
+    recover = f"`eha recover {path}` writes its complete chunks into a new bag"
     hint = ""
-    if path.is_dir() and not (path / "metadata.yaml").exists() and any(path.glob("*.mcap")):
+    if path.is_file() and path.suffix == ".mcap":
+        hint = (f"; a rosbag2 bag is its folder ({path.parent}); if the recording was cut off, "
+                + recover)
+    elif path.is_dir() and any(path.glob("*.mcap")):
         hint = ("; it has no metadata.yaml: the recording was cut off (a killed recorder?), "
-                f"`eha recover {path}` writes its complete chunks into a new bag")
+                if not (path / "metadata.yaml").exists() else
+                "; if its MCAP file was cut off (a killed recorder, a full disk), ") + recover
     return BagError(f"{path}: not a readable rosbag2 bag ({type(exc).__name__}: {exc}){hint}")
 
 

@@ -91,6 +91,18 @@ def test_the_report_gives_a_clear_error_on_a_corrupt_bag(tmp_path):
     r = eha("report", "--bags", str(bags), "--out", str(tmp_path / "fig"))
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "step_load" in r.stderr and "not a readable rosbag2 bag" in r.stderr
+    assert "eha recover" in r.stderr  # metadata.yaml is there, the file is cut: what to do
+
+
+def test_a_cut_bag_given_as_its_mcap_file_names_recover(cut):
+    bag, complete = cut
+    mcap = next(bag.glob("*.mcap"))
+    p = start("bag_player", f"bag:={mcap}")
+    assert p.wait(timeout=30) == 2
+    text = output(p)
+    assert "cannot start" in text and f"eha recover {mcap}" in text and "Traceback" not in text
+    r = eha("recover", str(mcap))  # and recover takes the file as it is named
+    assert r.returncode == 0 and f"{complete} messages" in r.stdout, r.stderr
 
 
 def test_the_recover_command(cut):
