@@ -247,7 +247,7 @@ class RealtimeMode:
         return 0, 0.0
 
     def late(self) -> bool:
-        return bool(self.ticker.stats()["overruns"])
+        return self.ticker.late()
 
     def waiting(self) -> list[str] | None:
         return None

@@ -11,6 +11,8 @@ import numpy as np
 
 SPIN_S = 2e-4  # busy-wait this long before each tick's deadline
 PERIOD_WINDOW = 10_000  # tick periods kept for the statistics
+LATE_WINDOW = 1_000  # the plant is late while more than LATE_SHARE of these last ticks were
+LATE_SHARE = 0.01  # (a 2-vCPU VM's bare 1 kHz loop overruns 0.02-0.6 % of its ticks)
 RT_PRIORITY = 50  # SCHED_FIFO priority of the tick thread, where allowed
 
 
@@ -51,6 +53,12 @@ class Ticker:
         self._last = now
         if now - self._next > 10 * self.dt:
             self._next = now
+
+    def late(self) -> bool:
+        """More than LATE_SHARE of the last LATE_WINDOW tick periods were overruns."""
+        n = min(self._n, LATE_WINDOW)
+        idx = (self._n - 1 - np.arange(n)) % PERIOD_WINDOW
+        return int(np.count_nonzero(self._periods[idx] > 2 * self.dt)) > LATE_SHARE * LATE_WINDOW
 
     def stats(self) -> dict[str, float]:
         """Tick period statistics in ms (mean, p99, max, overruns) over the last

@@ -98,3 +98,20 @@ def test_the_ticker_keeps_the_period_counts_a_late_tick_and_resynchronises():
     before = clock.t
     ticker.wait()
     assert clock.t - before > 0.9e-3 and ticker.overruns == 2
+
+
+def test_the_ticker_is_late_while_many_recent_ticks_overran_not_for_ever():
+    clock = FakeClock()
+    ticker = Ticker(1e-3, clock, clock.sleep)
+    for _ in range(20):  # 20 stalls of 3 periods in 200 ticks: late
+        for _ in range(9):
+            ticker.wait()
+        clock.sleep(0.003)
+        ticker.wait()
+    assert ticker.late()
+    for _ in range(1000):  # a second of good ticks: no longer late, the overruns stay counted
+        ticker.wait()
+    assert not ticker.late() and ticker.overruns == 20
+    clock.sleep(0.003)  # one overrun now and then is not late
+    ticker.wait()
+    assert not ticker.late() and ticker.stats()["overruns"] == 21
