@@ -17,7 +17,7 @@ eha_plant:
     max_external_force: 1.0e+5       # N: a larger external force is clamped (and counted); 10x the paper's load
     start_subscribers: 0             # lockstep: tick 0 waits for this many /eha/joint_states subscribers
     discovery_time: 3.5              # s (wall), lockstep: tick 0 no sooner (Fast DDS re-announces each node every 3 s)
-    recorder_timeout: 10.0           # s (wall), lockstep: a recorder silent this long is dropped from the handshake
+    recorder_timeout: 10.0           # s (wall), lockstep: a recorder waited for that holds nothing more this long is dropped
     # Motor, eq. (1); current protection of Fig. 2
     supply_voltage: 270.0            # V, paper
     winding_resistance: 0.4          # ohm

@@ -87,7 +87,7 @@ class RecorderTable:
     def __init__(self, timeout_s: float) -> None:
         self.timeout_s = timeout_s
         self.holds: dict[str, int] = {}  # name -> holds every tick before this (ns)
-        self.heard: dict[str, float] = {}  # name -> monotonic time of its last receipt
+        self.heard: dict[str, float] = {}  # name -> monotonic time it last held more
         self.dropped: dict[str, int] = {}  # name -> tick (ns) it was dropped at
 
     def receipt(self, name: str, holds_before_ns: int) -> None:
@@ -95,8 +95,11 @@ class RecorderTable:
             self.holds.pop(name, None)
             self.heard.pop(name, None)
             return
+        # heard = since when it last moved on: a recorder that only repeats what it holds (its
+        # intake stuck) is as gone as a silent one (one dropped and back stays in `dropped`)
+        if name not in self.holds or holds_before_ns > self.holds[name]:
+            self.heard[name] = time.monotonic()
         self.holds[name] = max(holds_before_ns, self.holds.get(name, 0))
-        self.heard[name] = time.monotonic()  # (one dropped and back stays in `dropped`: its gap)
 
     def waiting_for(self, tick: int, dt_ns: int) -> list[str]:
         """The recorders that do not hold tick max(0, tick - WINDOW) yet."""
@@ -108,7 +111,8 @@ class RecorderTable:
         return [n for n, held in self.holds.items() if held == 0]
 
     def drop_silent(self, names: list[str], tick_ns: int) -> list[str]:
-        """Of `names` (waited for), those silent for longer than the timeout: dropped."""
+        """Of `names` (waited for), those that held nothing more for longer than the timeout
+        (silent, or repeating the same receipt): dropped."""
         now = time.monotonic()
         gone = [n for n in names if now - self.heard[n] > self.timeout_s]
         for n in gone:

@@ -54,6 +54,19 @@ def test_a_silent_recorder_is_dropped_and_remembered():
     assert "/a" in t.holds and t.dropped == {"/a": 7 * MS}
 
 
+def test_a_recorder_that_repeats_what_it_holds_is_dropped_too():
+    """Receipts that never hold more (a recorder whose intake is stuck) do not keep the plant
+    waiting for ever; one that moves on is not dropped however slowly."""
+    t = RecorderTable(timeout_s=0.05)
+    t.receipt("/stuck", 5 * MS)
+    t.receipt("/slow", 5 * MS)
+    for k in range(4):
+        time.sleep(0.02)
+        t.receipt("/stuck", 5 * MS)
+        t.receipt("/slow", (6 + k) * MS)
+    assert t.drop_silent(["/stuck", "/slow"], 9 * MS) == ["/stuck"]
+
+
 def test_sequence_numbers_count_what_was_missed():
     s = Sequence()
     assert s.see(4, 40) == 0 and s.joined_after == 3  # 1..3 before this reader matched
