@@ -66,8 +66,9 @@ class Lockstep:
             ("load", self.force_until >= self.tick_ns, self.wait_for_load)) if needed and not got]
 
     def may_step(self, now: float) -> bool:
-        """Whether the current tick may be stepped now; counts the holds by recorders."""
-        if self.missing():
+        """Whether the current tick may be stepped now; counts the holds by recorders (on the
+        per-tick path: no list built for the inputs, see missing() for their names)."""
+        if not self.got_voltage or (self.wait_for_load and self.force_until < self.tick_ns):
             return False
         self.waiting_on = self.recorders.waiting_for(self.tick + 1, self.dt_ns)
         if self.waiting_on:

@@ -174,7 +174,7 @@ class LockstepMode:
         return None
 
     def values(self) -> dict:
-        return {"recorder_holds_count": self.lock.holds}
+        return {}
 
 
 class RealtimeMode:
@@ -253,5 +253,4 @@ class RealtimeMode:
         return None
 
     def values(self) -> dict:
-        return {"recorder_holds_count": 0,
-                **{f"period_{k}": v for k, v in self.ticker.stats().items()}}
+        return {f"period_{k}": v for k, v in self.ticker.stats().items()}

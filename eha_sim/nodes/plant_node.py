@@ -186,7 +186,8 @@ class PlantNode(Node):
                   "recorders": ",".join(sorted(self.recorders.holds)) or "none",
                   "dropped_recorders": ",".join(sorted(self.recorders.dropped)) or "none",
                   "unknown_parameters": ",".join(self.unknown_parameters) or "none",
-                  **{f"{k}_count": v for k, v in self.counts.items()}, **self.mode.values()}
+                  **{f"{k}_count": v for k, v in self.counts.items()},
+                  "recorder_holds_count": self.mode.holds()[0], **self.mode.values()}
         return level, message, values
 
     def destroy_node(self) -> None:
