@@ -13,9 +13,10 @@ import time
 import pytest
 import yaml
 from process_helpers import DOMAIN, EHA, output, start, stop
-from ros_helpers import overrides
+from ros_helpers import overrides, ros_context, spin_until
 
 from eha_sim.bags.io import BagWriter, read_raw
+from eha_sim.tools.probe import DiagnosticsProbe
 
 DURATION = 4.0
 TICKS = round(DURATION * 1000) + 1
@@ -209,7 +210,11 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     nodes = [start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.01"),
              start("plant_node", "clock_mode:=realtime", "stop_time:=6.0", log=log)]
     try:
-        time.sleep(4.5)  # start-up and discovery (up to 3 s): the states reach the recorder
+        with ros_context(DOMAIN) as (ctx, ex):  # stopped only once the states reach it
+            probe = DiagnosticsProbe(context=ctx)
+            ex.add_node(probe)
+            spin_until(ex, lambda: int(probe.status.get("eha_bag_recorder: status", {}).get(
+                "written_count", 0)) > 1000, timeout=60)
         rec.send_signal(signal.SIGSTOP)
         time.sleep(0.5)
         rec.send_signal(signal.SIGCONT)
