@@ -18,6 +18,11 @@ eha_plant:
     start_subscribers: 0             # lockstep: tick 0 waits for this many /eha/joint_states subscribers
     discovery_time: 3.5              # s (wall), lockstep: tick 0 no sooner (Fast DDS re-announces each node every 3 s)
     recorder_timeout: 10.0           # s (wall), lockstep: a recorder waited for that holds nothing more this long is dropped
+    # Several actuators (docs/nodes.md, "Several actuators"): the topics are relative (eha/...),
+    # so a namespace (-r __ns:=/left) moves them; one plant node may host several actuators on
+    # one simulated clock, each under its name (left/eha/...), its joints prefixed "<name>_".
+    joint_prefix: ""                 # prefix of the joint names (left_ -> left_piston, left_motor)
+    actuators: []                    # names of hosted actuators; empty: one, in the node's namespace
     # Motor, eq. (1); current protection of Fig. 2
     supply_voltage: 270.0            # V, paper
     winding_resistance: 0.4          # ohm
@@ -73,6 +78,7 @@ eha_controller:
   ros__parameters:
     rate: 1000.0                     # Hz, the control period of the first tick
     position_limit: 0.05             # m: setpoints beyond +/- this (the stroke end) are clamped
+    joint_prefix: ""                 # the plant's joint names carry this prefix (left_piston)
     # A scripted setpoint evaluated on the tick's stamp (lands on the same tick every run);
     # with kind "off" the controller follows /eha/position_command.
     setpoint: {kind: "off", start: 0.0, value: 0.0, offset: 0.0, slope: 0.0, amplitude: 0.0, frequency: 0.0}

@@ -1,4 +1,5 @@
-"""ROS 2 node `eha_controller`: fixed or gain-variable PID on /eha/position_command.
+"""ROS 2 node `eha_controller`: fixed or gain-variable PID on eha/position_command (in its
+namespace; the joints it reads and commands carry joint_prefix).
 
 It answers each new /eha/joint_states with one voltage command stamped like that state (a
 state it has answered already gets the same answer again), so in lockstep the plant knows
@@ -60,6 +61,7 @@ class ControllerNode(Node):
         rate = check_rules(values, CONTROLLER_NODE_RULES)["rate"]
         profile = Profile.under(values, SETPOINT)
         self.period, self.setpoint_profile = 1.0 / rate, profile
+        self.joints = contract.joint_names(values["joint_prefix"])
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         ours = {p.name: p.value for p in params if p.name in self.values}  # not use_sim_time
@@ -101,7 +103,7 @@ class ControllerNode(Node):
             self.controller.reset()
             self._last_ns = None
         try:
-            _, x, v = contract.piston_measurement(data)
+            _, x, v = contract.piston_measurement(data, self.joints)
         except contract.MessageError as exc:
             self.counts["rejected"] += 1
             self.warn_once("state", f"joint state refused: {exc}")
@@ -116,7 +118,7 @@ class ControllerNode(Node):
             setpoint = self.command
         u = self.controller.update(setpoint, x, v, dt)
         self._last_ns = ns
-        self._last_msg = contract.voltage_message(u, ns)
+        self._last_msg = contract.voltage_message(u, ns, self.joints)
         self.counts["states"] += 1
         self._pub.publish(self._last_msg)
 

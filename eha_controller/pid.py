@@ -9,13 +9,14 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from eha_sim.model.rules import Rule, check_keys, number
+from eha_sim.model.rules import JOINT_PREFIX, Rule, check_keys, number
 
 MODES = ("fixed", "gain_variable")
 # The keys of the eha_controller section that configure the node, not the control law: these
 # with their rules, and the scripted setpoint (a profile under `setpoint.`).
 CONTROLLER_NODE_RULES: dict[str, Rule] = {"rate": (number(lambda x: x > 0), "> 0 Hz"),
-                                          "position_limit": (number(lambda x: x > 0), "> 0 m")}
+                                          "position_limit": (number(lambda x: x > 0), "> 0 m"),
+                                          "joint_prefix": JOINT_PREFIX}
 SETPOINT = "setpoint"
 CONTROLLER_NODE_KEYS = (*CONTROLLER_NODE_RULES, SETPOINT)
 TERMS = frozenset("pid")

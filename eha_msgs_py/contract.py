@@ -50,9 +50,10 @@ from .topics import (  # noqa: F401 - the topic names are part of the contract
     STATE_TOPICS,
     TICK_TOPICS,
     VOLTAGE_COMMAND,
+    relative,
 )
 
-JOINTS = ("piston", "motor")
+JOINTS = ("piston", "motor")  # each with the joint_prefix of its actuator (`left_piston`)
 FRAME_ID = "eha"
 
 TYPES = {
@@ -68,6 +69,7 @@ TYPES = {
     DIAGNOSTICS: DiagnosticArray,
 }
 RECEIPT_TYPE = TimeReference
+_ALL_TYPES = {**TYPES, RECORDED: RECEIPT_TYPE}  # the receipts are not recorded
 
 # Commands travel in JointState as topic-based ros2_control hardware interfaces carry them;
 # the stamp says which state a command answers (the lockstep handshake).
@@ -82,15 +84,18 @@ QOS_KEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
-def publisher(node, topic: str, qos: QoSProfile = QOS):
-    """A publisher of a contract topic, with the topic's type."""
-    return node.create_publisher(TYPES[topic], topic, qos)
+def publisher(node, topic: str, qos: QoSProfile = QOS, actuator: str = ""):
+    """A publisher of a contract topic, with the topic's type, in the node's namespace (and
+    under `actuator`: topics.relative)."""
+    return node.create_publisher(_ALL_TYPES[topic], relative(topic, actuator), qos)
 
 
-def subscription(node, topic: str, callback, qos: QoSProfile = QOS, raw: bool = False):
-    """A subscription to a contract topic, with the topic's type (raw: the callback gets the
-    serialized message)."""
-    return node.create_subscription(TYPES[topic], topic, callback, qos, raw=raw)
+def subscription(node, topic: str, callback, qos: QoSProfile = QOS, raw: bool = False,
+                 actuator: str = ""):
+    """A subscription to a contract topic, with the topic's type, in the node's namespace
+    (raw: the callback gets the serialized message)."""
+    return node.create_subscription(_ALL_TYPES[topic], relative(topic, actuator),
+                                    callback, qos, raw=raw)
 
 
 class PlantStateLike(Protocol):
@@ -122,10 +127,16 @@ def time_ns(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def joint_state_message(s: PlantStateLike, stamp_ns: int, area: float, torque_constant: float) -> bytes:
+def joint_names(prefix: str = "") -> tuple[str, str]:
+    """The (piston, motor) joint names of an actuator whose joints carry `prefix`."""
+    return tuple(prefix + j for j in JOINTS)
+
+
+def joint_state_message(s: PlantStateLike, stamp_ns: int, area: float, torque_constant: float,
+                        joints: tuple[str, str] = JOINTS) -> bytes:
     """/eha/joint_states of a plant state (serialized): piston and motor joints."""
     return cdr.joint_state(stamp_ns, (s.position, s.motor_angle), (s.velocity, s.motor_speed),
-                           (area * (s.p1 - s.p2), torque_constant * s.current), JOINTS, FRAME_ID)
+                           (area * (s.p1 - s.p2), torque_constant * s.current), joints, FRAME_ID)
 
 
 def optional_messages(s: PlantStateLike, stamp_ns: int, wanted) -> list:
@@ -143,12 +154,12 @@ def _joint_state(data) -> tuple[int, list[str], tuple, tuple, tuple]:
         raise MessageError(str(exc)) from None
 
 
-def piston_measurement(data) -> tuple[int, float, float]:
+def piston_measurement(data, joints: tuple[str, str] = JOINTS) -> tuple[int, float, float]:
     """(stamp ns, position m, velocity m/s) of the piston from a serialized JointState;
     MessageError if unusable."""
     t, names, pos, vel, _ = _joint_state(data)
     try:
-        i = names.index(JOINTS[0])
+        i = names.index(joints[0])
         x, v = pos[i], vel[i]
     except (ValueError, IndexError):
         raise MessageError(f"joint_states without piston position and velocity (names {names}, "
@@ -158,23 +169,23 @@ def piston_measurement(data) -> tuple[int, float, float]:
     return t, x, v
 
 
-def motor_measurement(data) -> tuple[float, float]:
+def motor_measurement(data, joints: tuple[str, str] = JOINTS) -> tuple[float, float]:
     """(angle rad, speed rad/s) of the motor from a serialized JointState of the plant."""
     _, names, pos, vel, _ = _joint_state(data)
-    i = names.index(JOINTS[1])
+    i = names.index(joints[1])
     return pos[i], vel[i]
 
 
-def voltage_message(voltage: float, stamp_ns: int) -> bytes:
+def voltage_message(voltage: float, stamp_ns: int, joints: tuple[str, str] = JOINTS) -> bytes:
     """The motor voltage command (V) answering the state stamped `stamp_ns`, serialized."""
-    return cdr.joint_state(stamp_ns, (), (), (voltage,), JOINTS[1:], FRAME_ID)
+    return cdr.joint_state(stamp_ns, (), (), (voltage,), joints[1:], FRAME_ID)
 
 
-def voltage_of(data) -> tuple[int, float]:
+def voltage_of(data, joints: tuple[str, str] = JOINTS) -> tuple[int, float]:
     """(stamp ns, voltage V) of a serialized voltage command; MessageError if unusable."""
     t, names, _, _, effort = _joint_state(data)
     try:
-        u = effort[names.index(JOINTS[1])]
+        u = effort[names.index(joints[1])]
     except (ValueError, IndexError):
         raise MessageError(f"voltage command without a motor effort (names {names}, "
                            f"{len(effort)} efforts)") from None

@@ -16,15 +16,21 @@ PERIOD_S = 1.0
 Status = tuple[int, str, dict[str, object]]  # level, message, values
 
 
-def diagnostic_array(stamp, node_name: str, level: int, message: str,
-                     values: dict[str, object]) -> DiagnosticArray:
-    """One status named `<node>: status` with its values as strings."""
-    st = DiagnosticStatus(level=level, name=f"{node_name}: status", message=message,
-                          hardware_id=HARDWARE_ID,
-                          values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+def status_name(node, actuator: str = "") -> str:
+    """`<namespace>/<node>: status` without the leading slash (`eha_plant: status`,
+    `left/eha_plant: status`); an actuator hosted by a plant node is named as if its node ran
+    in the actuator's namespace."""
+    ns = "/".join(p for p in (node.get_namespace().strip("/"), actuator) if p)
+    return f"{ns + '/' if ns else ''}{node.get_name()}: status"
+
+
+def diagnostic_array(stamp, statuses: dict[str, Status]) -> DiagnosticArray:
+    """The statuses by name, with their values as strings."""
     arr = DiagnosticArray()
     arr.header.stamp = stamp
-    arr.status = [st]
+    arr.status = [DiagnosticStatus(level=level, name=name, message=message, hardware_id=HARDWARE_ID,
+                                   values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+                  for name, (level, message, values) in statuses.items()]
     return arr
 
 
@@ -32,11 +38,17 @@ def publish_status(node, status: Callable[[], Status], stamp: Callable[[], objec
     """Publish `status()` of `node` on /diagnostics every PERIOD_S of wall time (steady clock:
     it goes on while simulated time stands still, which is when it matters), stamped with
     `stamp()` or the node's clock. Returns the timer."""
+    name = status_name(node)
+    return publish_statuses(node, lambda: {name: status()}, stamp)
+
+
+def publish_statuses(node, statuses: Callable[[], dict[str, Status]],
+                     stamp: Callable[[], object] | None = None):
+    """publish_status for a node with several statuses (by name)."""
     pub = node.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, contract.QOS)
 
     def once() -> None:
-        level, message, values = status()
         t = stamp() if stamp else node.get_clock().now().to_msg()
-        pub.publish(diagnostic_array(t, node.get_name(), level, message, values))
+        pub.publish(diagnostic_array(t, statuses()))
 
     return node.create_timer(PERIOD_S, once, clock=Clock(clock_type=ClockType.STEADY_TIME))

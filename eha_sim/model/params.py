@@ -19,7 +19,16 @@ from typing import Any
 import numpy as np
 import yaml
 
-from eha_sim.model.rules import Rule, check_keys, integer, is_bool, number
+from eha_sim.model.rules import (
+    ACTUATOR_NAME,
+    JOINT_PREFIX,
+    Rule,
+    check_keys,
+    integer,
+    is_bool,
+    number,
+    strings,
+)
 
 FRICTION_MODELS = ("viscous", "stribeck_sign", "stribeck_tanh")
 PLANT_MODELS = ("nonlinear", "linear")  # the paper's model, or the conventional linear one
@@ -40,6 +49,9 @@ PLANT_NODE_RULES: dict[str, Rule] = {
     "max_external_force": (number(lambda x: x > 0), "> 0 N"),
     "discovery_time": (number(lambda x: x >= 0), ">= 0 s"),
     "recorder_timeout": (number(lambda x: x > 0), "> 0 s"),
+    "joint_prefix": JOINT_PREFIX,
+    "actuators": (lambda x: strings(lambda t: re.fullmatch(ACTUATOR_NAME, t) is not None)(x)
+                  and len(set(x)) == len(x), "distinct names (letters, digits, _), or empty"),
 }
 PLANT_NODE_KEYS = tuple(PLANT_NODE_RULES)
 

@@ -7,6 +7,7 @@ rule, so a params file, a `-p` override and the core refuse a value with the sam
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from typing import Any
 
@@ -25,6 +26,15 @@ def integer(low: int) -> Callable[[Any], bool]:
 
 def is_bool(x: Any) -> bool:
     return isinstance(x, bool)
+
+
+def _name(pattern: str) -> Callable[[Any], bool]:
+    return lambda x: isinstance(x, str) and re.fullmatch(pattern, x) is not None
+
+
+# A joint name prefix (`left_`) and an actuator's name (a ROS namespace token, `left`).
+JOINT_PREFIX: Rule = (_name(r"[A-Za-z0-9_]*"), "letters, digits and _ (e.g. left_), or empty")
+ACTUATOR_NAME = r"[A-Za-z][A-Za-z0-9_]*"
 
 
 def strings(test: Callable[[str], bool] = lambda _: True) -> Callable[[Any], bool]:

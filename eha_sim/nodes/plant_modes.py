@@ -28,11 +28,14 @@ class LockstepMode:
     def __init__(self, node) -> None:
         self.node, cfg = node, node.cfg
         self.lock = Lockstep(round(node.dt * 1e9), cfg["wait_for_load"], node.recorders,
-                             cfg["discovery_time"])
+                             cfg["discovery_time"], len(node.actuators))
         self.started = False
         self.last_progress = time.monotonic()
-        node.create_subscription(contract.RECEIPT_TYPE, contract.RECORDED, self._on_receipt,
-                                 contract.QOS)
+        # receipts of the recorders in the node's namespace and in each hosted actuator's
+        self._receipt_topics = sorted({node.resolve_topic_name(contract.relative(
+            contract.RECORDED, name)) for name in ("", *(a.name for a in node.actuators))})
+        for topic in self._receipt_topics:
+            node.create_subscription(contract.RECEIPT_TYPE, topic, self._on_receipt, contract.QOS)
         # the subscriber count must hold from one republish timer call to the next
         self._gate = StartGate(0.5 * cfg["republish_period"])
         node.create_timer(cfg["republish_period"], self._republish)
@@ -52,16 +55,16 @@ class LockstepMode:
 
     # --- inputs ---------------------------------------------------------------------
 
-    def takes_voltage(self, stamp_ns: int) -> bool:
-        return self.lock.voltage(stamp_ns)
+    def takes_voltage(self, stamp_ns: int, actuator: int) -> bool:
+        return self.lock.voltage(stamp_ns, actuator)
 
-    def force(self, stamp_ns: int, force: float) -> None:
-        node = self.node
-        verdict = self.lock.force(stamp_ns, force)
+    def force(self, stamp_ns: int, force: float, actuator: int) -> None:
+        node, counts = self.node, self.node.actuators[actuator].counts
+        verdict = self.lock.force(stamp_ns, force, actuator)
         if verdict == "stale":
-            node.counts["stale"] += 1
+            counts["stale"] += 1
         elif verdict == "ahead":
-            node.counts["rejected"] += 1
+            counts["rejected"] += 1
             node.warn_once("force_future", f"external force stamped {stamp_ns * 1e-9:.3f} s, more "
                            f"than {FORCE_HORIZON_NS * 1e-9} s ahead of the plant's tick, refused "
                            "(a load node without use_sim_time?)")
@@ -86,7 +89,8 @@ class LockstepMode:
         node = self.node
         if node.stopped or not self.lock.may_step(time.monotonic()):
             return
-        node.force = self.lock.force_at_tick(node.force)
+        for a in node.actuators:
+            a.force = self.lock.force_at_tick(a.force, a.index)
         rtf = node.cfg["real_time_factor"]
         if rtf > 0:  # pace: simulated time may not run ahead of rtf x wall time
             ahead = (self.tick + 1) * node.dt / rtf - (time.monotonic() - node.t_start)
@@ -107,7 +111,7 @@ class LockstepMode:
         matched, so that count must hold over one more republish period)."""
         node, lock = self.node, self.lock
         left_out = lock.left_out
-        unheard = node.count_publishers(contract.RECORDED) - len(node.recorders.holds)
+        unheard = sum(map(node.count_publishers, self._receipt_topics)) - len(node.recorders.holds)
         unmatched = node.unmatched_subscribers()
         if not lock.may_start(time.monotonic() - node.t_start, unheard, unmatched):
             return
@@ -128,7 +132,7 @@ class LockstepMode:
 
     def missing(self) -> list[str]:
         """The input topics the current tick still waits for."""
-        return [INPUT_TOPICS[name] for name in self.lock.missing()]
+        return [self.node.actuators[i].topic(INPUT_TOPICS[name]) for i, name in self.lock.missing()]
 
     def _republish(self) -> None:
         """Every republish_period: a tick that waits is sent again (without the current) for a
@@ -199,11 +203,11 @@ class RealtimeMode:
         self._stop.set()
         self._thread.join(timeout=1.0)
 
-    def takes_voltage(self, stamp_ns: int) -> bool:
+    def takes_voltage(self, stamp_ns: int, actuator: int) -> bool:
         return True
 
-    def force(self, stamp_ns: int, force: float) -> None:
-        self.node.force = force
+    def force(self, stamp_ns: int, force: float, actuator: int) -> None:
+        self.node.actuators[actuator].force = force
 
     def try_step(self) -> None:
         pass  # the tick thread steps
@@ -227,21 +231,22 @@ class RealtimeMode:
         while not self._stop.is_set() and not node.stopped:
             self.ticker.wait()
             node.counts["overruns"] = self.ticker.overruns
-            self._check_watchdog(time.monotonic())
-            if not node.step(0.0 if node.watchdog else node.voltage):
+            now = time.monotonic()
+            for a in node.actuators:
+                self._check_watchdog(a, now)
+            if not node.step():
                 break
             node.publish_state(node.get_clock().now().nanoseconds)
 
-    def _check_watchdog(self, now: float) -> None:
+    def _check_watchdog(self, a, now: float) -> None:
         """No command for command_timeout -> the safe state (0 V: the shorted winding brakes
         the motor). (In lockstep time stops instead: the plant waits.)"""
-        node = self.node
-        timeout = node.cfg["command_timeout"]
-        if timeout and not node.watchdog and now - node.last_command > timeout:
-            node.watchdog = True
-            node.get_logger().error(
-                f"no voltage command for {timeout} s: safe state (0 V, motor braked by its "
-                "shorted winding) until commands return")
+        timeout = self.node.cfg["command_timeout"]
+        if timeout and not a.watchdog and now - a.last_command > timeout:
+            a.watchdog = True
+            self.node.get_logger().error(
+                f"no voltage command on {a.topic(contract.VOLTAGE_COMMAND)} for {timeout} s: "
+                "safe state (0 V, motor braked by its shorted winding) until commands return")
 
     def holds(self) -> tuple[int, float]:
         return 0, 0.0

@@ -72,7 +72,9 @@ class RecorderNode(Node):
         out = values["output"] or f"eha_{time.strftime('%Y%m%d_%H%M%S')}"
         # the writer thread owns the bag (sqlite3 is used from the thread that opened it)
         self._opened, self._ready, self.writer = threading.Event(), threading.Event(), None
-        recorded = [(t, msgtype_name(contract.TYPES[t])) for t in topics]
+        # in the bag under their names in this node's namespace (`/left/eha/...`)
+        self.bag_name = {t: self.resolve_topic_name(contract.relative(t)) for t in topics}
+        recorded = [(self.bag_name[t], msgtype_name(contract.TYPES[t])) for t in topics]
         self._writer = threading.Thread(target=self._writer_loop, name="writer", daemon=True,
                                         args=(Path(out), values["storage"], values["compress"], recorded))
         self._queue: queue.Queue = queue.Queue(maxsize=QUEUE_MESSAGES)
@@ -90,13 +92,14 @@ class RecorderNode(Node):
             name = msgtype_name(cls)
             cls.__class__.__import_type_support__()  # as create_subscription does
             with self.handle:
-                handle = _rclpy.Subscription(self.handle, cls, topic, contract.QOS_KEEP.get_c_qos_profile())
+                handle = _rclpy.Subscription(self.handle, cls, contract.relative(topic),
+                                             contract.QOS_KEEP.get_c_qos_profile())
             self._subs.append((topic, handle, cls, name in STAMPED))
         tick_topics = [t for t in topics if t in contract.TICK_TOPICS]
         self.receipt = Receipt(tick_topics)
         self._states = [h for t, h, _, _ in self._subs if t in contract.STATE_TOPICS]
         # in the lockstep handshake only if it records a tick topic
-        self._receipt_pub = self.create_publisher(contract.RECEIPT_TYPE, contract.RECORDED, contract.QOS) \
+        self._receipt_pub = contract.publisher(self, contract.RECORDED) \
             if tick_topics else None
         self.sequences = {t: Sequence() for t in topics if t not in contract.SHARED_TOPICS}
         self.untracked: set[str] = set()  # topics with several publishers: no sequence
@@ -255,7 +258,7 @@ class RecorderNode(Node):
             self.lost_failed += 1
             return
         try:
-            self.writer.write(topic, t_ns, data)
+            self.writer.write(self.bag_name[topic], t_ns, data)
         except OSError as exc:
             self.lost_failed += 1
             self._fail(f"cannot write to {self.writer.path}: {exc}")
@@ -295,17 +298,18 @@ class RecorderNode(Node):
             seq = self.sequences.get(topic)
             missed = seq.lost if seq is not None and topic not in self.untracked else 0
             if missed + dropped:
-                out[topic] = missed + dropped
+                out[self.bag_name[topic]] = missed + dropped
         return out
 
     def joined_after(self) -> dict[str, int]:
         """Messages sent on each topic before this recorder matched its publisher."""
-        return {t: s.joined_after for t, s in self.sequences.items() if s.joined_after}
+        return {self.bag_name[t]: s.joined_after for t, s in self.sequences.items()
+                if s.joined_after}
 
     def gap_spans(self) -> list[list]:
         """[topic, messages missed, stamp before (ns), stamp after (ns)] of each gap seen."""
-        return [[t, *g] for t, s in self.sequences.items() if t not in self.untracked
-                for g in s.gaps]
+        return [[self.bag_name[t], *g] for t, s in self.sequences.items()
+                if t not in self.untracked for g in s.gaps]
 
     def status(self) -> Status:
         lost = self.losses()
@@ -324,7 +328,7 @@ class RecorderNode(Node):
             "lost_count": sum(lost.values()) + self.lost_failed,
             "lost": json.dumps(lost), "joined_after": json.dumps(self.joined_after()),
             "repeats_skipped_count": self.receipt.repeats, "queue": self._queue.qsize(),
-            "loss_not_counted_on": ",".join(sorted(list(self.untracked))) or "none",
+            "loss_not_counted_on": ",".join(sorted(self.bag_name[t] for t in self.untracked)) or "none",
             "topics": len(self.writer.counts), "clock_check": self.clock_check,
             "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
 
@@ -352,7 +356,7 @@ class RecorderNode(Node):
             for key, value in (("lost_messages", self.losses()), ("lost_spans", self.gap_spans()),
                                ("joined_after", self.joined_after()),
                                ("repeats_skipped", self.receipt.repeats),
-                               ("loss_not_counted_on", sorted(self.untracked))):
+                               ("loss_not_counted_on", sorted(self.bag_name[t] for t in self.untracked))):
                 self.writer.set_custom_data(f"eha.{key}", json.dumps(value))
             try:
                 self.writer.close()

@@ -42,12 +42,11 @@ class StateProbe(Node):
                 contract.QOS_KEEP, raw=True)
             topics.append(contract.VOLTAGE_COMMAND)
         self.receipt = Receipt(topics)
-        self._receipts = self.create_publisher(contract.RECEIPT_TYPE, contract.RECORDED, contract.QOS)
+        self._receipts = contract.publisher(self, contract.RECORDED)
         self._sent, self._since = -1, 0
         self.create_timer(0.25, self._send_receipt)
         self.recorders: dict[str, int] = {}  # what the other recorders hold (their receipts)
-        self.create_subscription(contract.RECEIPT_TYPE, contract.RECORDED, self._on_receipt,
-                                 contract.QOS)
+        contract.subscription(self, contract.RECORDED, self._on_receipt)
         self.wanted = {"position"} | ({"p_acc"} if pressures else set()) | (
             {"voltage"} if voltage else set())
 

@@ -38,9 +38,9 @@ def test_setpoint_beyond_the_stroke_and_huge_force_are_clamped():
         spin_until(ex, lambda: cmd.get_subscription_count() and force.get_subscription_count(), 10)
         cmd.publish(Float64(data=0.2))
         force.publish(contract.force_message(-1e12, contract.to_stamp(0.0)))
-        spin_until(ex, lambda: ctrl.counts["clamped"] and plant.counts["clamped"], 10)
+        spin_until(ex, lambda: ctrl.counts["clamped"] and plant.actuators[0].counts["clamped"], 10)
         assert ctrl.command == 0.05
-        assert plant.mode.lock.forces[-1][1] == -1e5
+        assert plant.mode.lock.inputs[0].forces[-1][1] == -1e5
 
 
 def test_a_failed_tick_is_retried_in_parts(monkeypatch):
@@ -62,9 +62,9 @@ def test_a_failed_tick_is_retried_in_parts(monkeypatch):
         for n in (ctrl, plant):
             ex.add_node(n)
         spin_until(ex, lambda: plant.stopped, 60)
-    assert plant.counts["retried_ticks"] == 10 and not plant.failed
+    assert plant.actuators[0].counts["retried_ticks"] == 10 and not plant.failed
     assert plant.tick == 300
-    assert abs(plant.plant.state.position - 0.01) < 1e-3
+    assert abs(plant.actuators[0].plant.state.position - 0.01) < 1e-3
 
 
 @pytest.fixture(scope="module")
@@ -101,8 +101,8 @@ def test_random_messages_never_break_the_plant(live_loop, sp, volt, force, js, s
     pubs[contract.JOINT_STATES].publish(junk)
     tick = plant.tick
     spin_until(ex, lambda: plant.tick > tick + 5, 10)  # the loop goes on
-    s, params = plant.plant.state, plant.params
-    y = plant.plant.y
+    s, params = plant.actuators[0].plant.state, plant.params
+    y = plant.actuators[0].plant.y
     assert np.all(np.isfinite(y))
     f_max = plant.cfg["max_external_force"]
     # inside the stroke but for the stops' give under the largest load plus the relief force
@@ -112,5 +112,5 @@ def test_random_messages_never_break_the_plant(live_loop, sp, volt, force, js, s
     # no more than the relief valves or the largest load can make
     assert max(s.p1, s.p2) < max(params.relief_pressure, f_max / params.piston_area) + 1e7
     assert abs(s.current) <= params.current_limit * (1 + 1e-6)
-    assert math.isfinite(plant.force) and abs(plant.force) <= f_max
+    assert math.isfinite(plant.actuators[0].force) and abs(plant.actuators[0].force) <= f_max
     assert not plant.failed

@@ -99,9 +99,10 @@ def test_the_recorder_says_when_its_clock_is_not_the_plants(tmp_path, sim_time, 
 
 def plant_at(ctx, volts: float, force: float, ticks: int, **extra) -> PlantNode:
     node = PlantNode(context=ctx, parameter_overrides=overrides(start_subscribers=1, **extra))
-    node.force = force
+    a = node.actuators[0]
+    a.voltage, a.force = volts, force
     for _ in range(ticks):
-        assert node.step(volts)
+        assert node.step()
     return node
 
 
@@ -119,12 +120,12 @@ def test_limits_are_reported_with_a_level_and_values():
         checks = [(start, {"current_limited"}, OK), (stall, {"end_stop", "relief_open"}, WARN),
                   (pulled, {"end_stop"}, WARN), (cav, {"cavitation"}, WARN)]
         for node, expected, expected_level in checks:
-            level, message, values = node.status()
+            level, message, values = node.status(node.actuators[0])
             active = set(values["conditions"].split(","))
             assert expected <= active, (expected, active)
             assert level == expected_level
             assert level == OK or all(w in message for w in expected)
-            s = node.plant.state
+            s = node.actuators[0].plant.state
             assert all(math.isfinite(v) for v in (s.position, s.p1, s.p2, s.p_acc, s.current))
             p = node.params  # inside the stroke, but for the end stops' give under the largest force
             f_max = node.cfg["max_external_force"]

@@ -45,7 +45,7 @@ def test_lockstep_over_topics_equals_headless_loop(headless):
     assert np.array_equal(tr["position"], headless["position"])
     assert np.array_equal(tr["p1"], headless["p1"])
     assert np.array_equal(tr["voltage"][:-1], headless["voltage"][:-1])
-    assert plant.counts["rejected"] == 0
+    assert plant.actuators[0].counts["rejected"] == 0
     # the scenario happened: step reached, load sag at 2.5 s
     assert abs(tr["position"][2400] - 0.01) < 2e-4
     assert tr["position"][2500:].min() < 0.0095

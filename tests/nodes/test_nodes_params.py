@@ -79,7 +79,7 @@ def test_switch_between_fixed_and_gain_variable_while_running():
         assert ctrl.set_parameters([Parameter("mode", value="fixed")])[0].successful
         spin_until(ex, lambda: plant.tick >= 540, 60)
         assert ctrl.controller.kv == 1.0
-        assert plant.counts["rejected"] == 0
+        assert plant.actuators[0].counts["rejected"] == 0
 
 
 def test_bad_load_value_is_refused_with_reason_and_old_value_kept():

@@ -13,21 +13,35 @@ def lockstep(wait_for_load=True, discovery=3.5):
 
 def test_a_tick_steps_only_with_its_voltage_and_the_load_announced():
     lock = lockstep()
-    assert lock.missing() == ["voltage", "load"] and not lock.may_step(0.0)
+    assert lock.missing() == [(0, "voltage"), (0, "load")] and not lock.may_step(0.0)
     assert not lock.voltage(5 * DT)  # an answer to another tick is not taken
-    assert lock.voltage(0) and lock.missing() == ["load"]
+    assert lock.voltage(0) and lock.missing() == [(0, "load")]
     assert lock.force(3 * DT, 100.0) == "taken"  # "100 N from tick 3 on" reaches tick 0
     assert lock.may_step(0.0)
     assert lock.force_at_tick(0.0) == 0.0  # not in force yet at tick 0
     lock.stepped()
-    assert lock.tick == 1 and lock.missing() == ["voltage"]  # each tick needs its answer
+    assert lock.tick == 1 and lock.missing() == [(0, "voltage")]  # each tick needs its answer
     for k in (1, 2, 3):
         lock.voltage(k * DT)
         assert lock.may_step(0.0)
         f = lock.force_at_tick(0.0)
         lock.stepped()
     assert f == 100.0 and lock.tick == 4
-    assert lock.missing() == ["voltage", "load"]  # the announcement reached tick 3 only
+    assert lock.missing() == [(0, "voltage"), (0, "load")]  # the announcement reached tick 3 only
+
+
+def test_hosted_actuators_share_the_tick_each_with_its_own_inputs():
+    lock = Lockstep(DT, True, RecorderTable(10.0), 3.5, actuators=2)
+    assert lock.voltage(0, 1) and lock.force(0, 5.0, 1) == "taken"
+    assert lock.missing() == [(0, "voltage"), (0, "load")] and not lock.may_step(0.0)
+    lock.voltage(0, 0)
+    lock.force(2 * DT, -7.0, 0)  # actuator 0's load: -7 N from tick 2 on
+    assert lock.may_step(0.0)
+    assert lock.force_at_tick(0.0, 0) == 0.0 and lock.force_at_tick(0.0, 1) == 5.0
+    lock.stepped()
+    assert lock.missing() == [(0, "voltage"), (1, "voltage"), (1, "load")]
+    lock.voltage(DT, 0)
+    assert not lock.may_step(0.0)  # one actuator's answer does not step the other
 
 
 def test_stale_and_far_ahead_forces_are_refused():
@@ -37,7 +51,7 @@ def test_stale_and_far_ahead_forces_are_refused():
     lock.stepped()
     assert lock.force(0, 2.0) == "stale"
     assert lock.force(DT + FORCE_HORIZON_NS + 1, 3.0) == "ahead"
-    assert lock.force_until == 0
+    assert lock.inputs[0].force_until == 0
 
 
 def test_recorders_hold_the_tick_back_and_the_hold_is_measured():

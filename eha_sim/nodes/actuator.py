@@ -1,0 +1,109 @@
+"""One actuator of the plant node: its model, its topics, the checks of its inputs, its step.
+
+A plant node hosts one actuator in its own namespace (topics `eha/...`, joints
+`<joint_prefix>piston` and `<joint_prefix>motor`), or several on one simulated clock
+(`actuators:=[left, right]`: topics `left/eha/...`, joints `<joint_prefix>left_piston`, ...).
+Each takes its own voltage commands and external force; the node steps them all each tick.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from eha_msgs_py import contract
+from eha_sim.solvers import IntegrationError
+
+RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
+
+
+class Actuator:
+    def __init__(self, node, index: int, name: str, plant, joints: tuple[str, str]) -> None:
+        self.node, self.index, self.name, self.plant, self.joints = node, index, name, plant, joints
+        self.voltage = 0.0
+        self.force = 0.0
+        self.last_command = time.monotonic()
+        self.watchdog = False  # real time: no voltage command for longer than command_timeout
+        self.counts = {"voltage": 0, "force": 0, "rejected": 0, "clamped": 0, "stale": 0,
+                       "retried_ticks": 0}
+        self.pubs = [contract.publisher(node, t, actuator=name) for t in contract.STATE_TOPICS]
+        self.optional = [True] * 4  # the pressure and current topics have subscribers
+        contract.subscription(node, contract.VOLTAGE_COMMAND, self._on_voltage, raw=True,
+                              actuator=name)
+        contract.subscription(node, contract.EXTERNAL_FORCE, self._on_force, actuator=name)
+
+    def topic(self, name: str) -> str:
+        """The resolved name of one of this actuator's contract topics."""
+        return self.node.resolve_topic_name(contract.relative(name, self.name))
+
+    def _warn_once(self, key: str, text: str) -> None:
+        self.node.warn_once(f"{self.name}:{key}", f"{self.name}: {text}" if self.name else text)
+
+    # --- inputs ---------------------------------------------------------------------
+
+    def _on_voltage(self, data: bytes) -> None:
+        try:
+            t_ns, u = contract.voltage_of(data, self.joints)
+        except contract.MessageError as exc:
+            self.counts["rejected"] += 1
+            self._warn_once("voltage", f"voltage command refused: {exc}")
+            return
+        mode = self.node.mode
+        if not mode.takes_voltage(t_ns, self.index):
+            self.counts["stale"] += 1
+            return
+        self.counts["voltage"] += 1
+        self.voltage = u
+        self.last_command = time.monotonic()
+        if self.watchdog:
+            self.watchdog = False
+            self.node.get_logger().info(f"{self.name or 'voltage'}: voltage commands are back: "
+                                        "watchdog released")
+        mode.try_step()
+
+    def _on_force(self, msg) -> None:
+        f = msg.wrench.force.x
+        if not math.isfinite(f):
+            self.counts["rejected"] += 1
+            self._warn_once("force", f"non-finite external force refused: {f!r}")
+            return
+        self.counts["force"] += 1
+        limit = self.node.cfg["max_external_force"]
+        if abs(f) > limit:
+            self.counts["clamped"] += 1
+            self._warn_once("force_clamp", f"external force {f!r} N clamped to +/-{limit} N")
+            f = math.copysign(limit, f)
+        self.node.mode.force(contract.time_ns(msg.header.stamp), f, self.index)
+
+    # --- step and publish -----------------------------------------------------------
+
+    def step(self, dt: float) -> str:
+        """One tick with the command in force (0 V while the watchdog holds); if the integrator
+        fails, the tick again in RETRY_SPLIT parts. Returns why it failed ('' if it did not)."""
+        u = 0.0 if self.watchdog else self.voltage
+        try:
+            self.plant.step(dt, u, self.force)
+        except IntegrationError as exc:
+            self.counts["retried_ticks"] += 1
+            self._warn_once("retry", f"{exc}; retrying the tick in {RETRY_SPLIT} parts")
+            try:
+                for _ in range(RETRY_SPLIT):
+                    self.plant.step(dt / RETRY_SPLIT, u, self.force)
+            except IntegrationError as exc2:
+                return str(exc2)
+        return ""
+
+    def publish_joint_state(self, stamp_ns: int) -> None:
+        p = self.plant.params
+        self.pubs[0].publish(contract.joint_state_message(
+            self.plant.state, stamp_ns, p.piston_area, p.torque_constant, self.joints))
+
+    def publish_optional(self, stamp_ns: int, current: bool = True) -> None:
+        wanted = self.optional if current else self.optional[:3] + [False]
+        for pub, msg in zip(self.pubs[1:], contract.optional_messages(
+                self.plant.state, stamp_ns, wanted), strict=True):
+            if msg is not None:
+                pub.publish(msg)
+
+    def check_subscribers(self) -> None:
+        self.optional = [pub.get_subscription_count() > 0 for pub in self.pubs[1:]]
