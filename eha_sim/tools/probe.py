@@ -20,8 +20,9 @@ class StateProbe(Node):
     """Keeps every /eha/joint_states and pressure sample, by stamp (a repeat overwrites)."""
 
     def __init__(self, name: str = "eha_probe", *, pressures: bool = True, voltage: bool = True,
-                 **kwargs) -> None:
+                 joints: tuple[str, str] = contract.JOINTS, **kwargs) -> None:
         super().__init__(name, **kwargs)
+        self.joints = joints
         self.samples: dict[int, dict[str, float]] = {}
         self.first_wall: float | None = None  # perf_counter at the first and latest state
         self.last_wall: float | None = None
@@ -38,7 +39,7 @@ class StateProbe(Node):
         if voltage:
             contract.subscription(
                 self, contract.VOLTAGE_COMMAND,
-                lambda d: self._put(contract.VOLTAGE_COMMAND, *contract.voltage_of(d), "voltage"),
+                lambda d: self._put(contract.VOLTAGE_COMMAND, *contract.voltage_of(d, joints), "voltage"),
                 contract.QOS_KEEP, raw=True)
             topics.append(contract.VOLTAGE_COMMAND)
         self.receipt = Receipt(topics)
@@ -81,8 +82,8 @@ class StateProbe(Node):
         self.last_wall = time.perf_counter()
         if self.first_wall is None:
             self.first_wall = self.last_wall
-        ns, x, v = contract.piston_measurement(data)
-        angle, speed = contract.motor_measurement(data)
+        ns, x, v = contract.piston_measurement(data, self.joints)
+        angle, speed = contract.motor_measurement(data, self.joints)
         self.samples.setdefault(ns, {}).update(position=x, velocity=v, motor_angle=angle,
                                                motor_speed=speed)
         self.receipt.hold(contract.JOINT_STATES, ns)

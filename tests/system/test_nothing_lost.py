@@ -208,7 +208,7 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     bag, log = tmp_path / "bag", tmp_path / "plant.log"
     rec = start("bag_recorder", f"output:={bag}")
     nodes = [start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.01"),
-             start("plant_node", "clock_mode:=realtime", "stop_time:=6.0", log=log)]
+             start("plant_node", "clock_mode:=realtime", "stop_time:=9.0", log=log)]
     try:
         with ros_context(DOMAIN) as (ctx, ex):  # stopped only once the states reach it
             probe = DiagnosticsProbe(context=ctx)
@@ -216,7 +216,7 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
             spin_until(ex, lambda: int(probe.status.get("eha_bag_recorder: status", {}).get(
                 "written_count", 0)) > 1000, timeout=60)
         rec.send_signal(signal.SIGSTOP)
-        time.sleep(0.5)
+        time.sleep(2.0)  # longer than what the transports' buffers hold of 1 kHz x 5 topics
         rec.send_signal(signal.SIGCONT)
         wait_for(log, "stop_time", nodes[-1], timeout=30)
         time.sleep(1.0)
@@ -229,7 +229,7 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     recorded = len(bag_messages(bag)["/eha/joint_states"])
     lost = data["eha.lost_messages"].get("/eha/joint_states", 0)
     before = data["eha.joined_after"].get("/eha/joint_states", 0)
-    assert lost > 100  # the stop cost messages ...
+    assert lost > 100, (lost, recorded, before, ticks)  # the stop cost messages ...
     assert recorded + lost + before == ticks  # ... and the count is exact
     spans = [s for s in data["eha.lost_spans"] if s[0] == "/eha/joint_states"]
     assert sum(s[1] for s in spans) == lost and all(s[2] < s[3] for s in spans)
