@@ -55,6 +55,13 @@ class ControllerNode(Node):
         self._last_msg = None
         self.counts = {"states": 0, "commands": 0, "rejected": 0, "clamped": 0, "repeated": 0}
         publish_status(self, self.status)
+        kind = self.setpoint_profile.kind
+        self.get_logger().info(
+            f"{self.controller.config.mode} PID: answers each state on "
+            f"{self.resolve_topic_name(contract.relative(contract.JOINT_STATES))} "
+            f"({self.joints[0]}) on {self._pub.topic_name}; setpoint "
+            + (f"scripted ({kind})" if kind != "off" else
+               f"from {self.resolve_topic_name(contract.relative(contract.POSITION_COMMAND))}"))
 
     def _apply(self, values: dict) -> None:
         """Take the node's own settings (rate, scripted setpoint); nothing changes on error."""

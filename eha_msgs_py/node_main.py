@@ -7,6 +7,9 @@ import gc
 import os
 import signal
 import sys
+import threading
+import time
+import traceback
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -15,6 +18,9 @@ from rclpy.signals import SignalHandlerOptions
 
 # a teardown that takes longer prints every thread's stack and exits 1
 SHUTDOWN_LIMIT_S = float(os.environ.get("EHA_SHUTDOWN_LIMIT_S", 10.0))
+# the node's own teardown done, rclpy's (the DDS participant's deletion) may take this long
+DDS_TEARDOWN_S = 3.0
+RCLPY_DIR = os.path.dirname(rclpy.__file__)
 
 
 _stopping = {"asked": False}  # set by a Ctrl-C or SIGTERM
@@ -91,8 +97,31 @@ def run_node(factory, args=None, start_errors: tuple[type[Exception], ...] = (),
         pass
     finally:
         faulthandler.dump_traceback_later(SHUTDOWN_LIMIT_S, exit=True)
+        threading.Thread(target=_guard_teardown, args=(threading.get_ident(), code),
+                         daemon=True).start()
         if executor is not None:
             executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _guard_teardown(main_id: int, code: int) -> None:
+    """While the main thread tears down: stuck inside rclpy (the DDS participant's deletion,
+    which Fast DDS now and then never finishes) for DDS_TEARDOWN_S after the node's own
+    teardown, the process exits with its code and says so; stuck in the node's own code, the
+    SHUTDOWN_LIMIT_S dump and exit 1 stay."""
+    since = None
+    while True:
+        time.sleep(0.1)
+        frame = sys._current_frames().get(main_id)
+        if frame is None:
+            return
+        in_rclpy = frame.f_code.co_filename.startswith(RCLPY_DIR)
+        since = (since or time.monotonic()) if in_rclpy else None
+        if since is not None and time.monotonic() - since > DDS_TEARDOWN_S:
+            where = traceback.format_stack(frame)[-1].strip().replace("\n", ": ")
+            print(f"[WARN] the DDS teardown did not end within {DDS_TEARDOWN_S} s ({where}); "
+                  f"the node's own was done: exiting with {code}", file=sys.stderr, flush=True)
+            sys.stdout.flush()
+            os._exit(code)

@@ -1,19 +1,22 @@
 """ROS 2 node `eha_load`: the external force F_ex on /eha/external_force.
 
-With use_sim_time (the plant in lockstep) the profile is announced ahead of time: on each
-/clock = t it publishes, for every plant tick up to t + lookahead, the ticks where the force
-changes and the last tick (so the plant knows how far the announcement reaches), each message
-stamped with its tick and meaning "F from this tick on". A step profile costs one message per
-/clock; the plant never waits for it, and the force lands on the same tick in every run.
-Without use_sim_time it publishes at `rate` on the wall clock, the profile's time counting
-from the node's start.
+It follows the plant's time, whatever use_sim_time says. While a lockstep plant publishes
+/clock, the profile is announced ahead of time: on each /clock = t it publishes, for every
+plant tick up to t + lookahead, the ticks where the force changes and the last tick (so the
+plant knows how far the announcement reaches), each message stamped with its tick and meaning
+"F from this tick on". A step profile costs one message per /clock; the plant never waits for
+it, and the force lands on the same tick in every run. With no /clock publisher in the graph
+for WALL_AFTER_S (a real-time plant), it publishes at `rate` on the wall clock, the profile's
+time counting from then.
 """
 
 from __future__ import annotations
 
 import sys
+import time
 
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from eha_msgs_py import contract
@@ -24,6 +27,7 @@ from eha_sim.experiments.profiles import Profile
 from eha_sim.model.params import default_section
 from eha_sim.model.rules import check_rules, number
 
+WALL_AFTER_S = 1.0  # no /clock publisher discovered this long after the start: the wall clock
 RULES = {"rate": (number(lambda x: 0 < x <= 1e5), "> 0 and <= 100000 Hz"),
          "lookahead": (number(lambda x: x > 0), "> 0 s")}
 
@@ -43,11 +47,16 @@ class LoadNode(Node):
         self.counts = {"published": 0, "clock": 0, "restarts": 0}
         self.force = self.profile(0.0)  # the last force sent (N)
         publish_status(self, self.status)
-        if self.get_parameter("use_sim_time").value:
-            contract.subscription(self, contract.CLOCK, self._on_clock)
-        else:
-            self._t0 = self.get_clock().now()
-            self.create_timer(1.0 / rate, self._on_timer)
+        self._wall = Clock(clock_type=ClockType.SYSTEM_TIME)
+        self._t0_ns: int | None = None  # wall clock: the profile's time 0
+        self._start, self._rate = time.monotonic(), rate
+        self.follows = "deciding"  # the time it follows: 'clock' (a lockstep plant's) or 'wall'
+        self._wall_timer = None
+        contract.subscription(self, contract.CLOCK, self._on_clock)
+        self.create_timer(0.5, self._decide, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"{self.profile.kind} force profile on {self._pub.topic_name}:"
+            f" announced ahead on /clock (lockstep plant), else at {rate:g} Hz on the wall clock")
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         candidate = {**self.values, **{p.name: p.value for p in params}}
@@ -66,20 +75,38 @@ class LoadNode(Node):
         self.force = f
         self.counts["published"] += 1
 
+    def _decide(self) -> None:
+        """Twice a second: a /clock publisher in the graph -> its time; none for WALL_AFTER_S
+        since the start -> the wall clock, at `rate`."""
+        if self.counts["clock"] or self.count_publishers(contract.CLOCK):
+            self._follow_clock()
+        elif self.follows == "deciding" and time.monotonic() - self._start > WALL_AFTER_S:
+            self.follows, self._t0_ns = "wall", None
+            self._wall_timer = self.create_timer(1.0 / self._rate, self._on_timer,
+                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _follow_clock(self) -> None:
+        self.follows = "clock"
+        if self._wall_timer is not None:
+            self.destroy_timer(self._wall_timer)
+            self._wall_timer = None
+
     def status(self) -> Status:
-        sim = self.get_parameter("use_sim_time").value
-        waiting = sim and not self.counts["clock"]
-        values = {"profile": self.profile.kind, "force_N": f"{self.force:.1f}",
-                  "announced_until_s": "n/a" if self._announced_ns is None or not sim
+        follows = self.follows
+        values = {"profile": self.profile.kind, "force_N": f"{self.force:.1f}", "follows": follows,
+                  "announced_until_s": "n/a" if self._announced_ns is None or follows != "clock"
                   else f"{self._announced_ns * 1e-9:.3f}",
                   "unknown_parameters": ",".join(self.unknown_parameters) or "none",
                   **{f"{k}_count": v for k, v in self.counts.items()}}
+        waiting = follows == "clock" and not self.counts["clock"]
         return OK, "waiting for /clock from the plant" if waiting else "running", values
 
     def _on_clock(self, msg) -> None:
         """Announce the force for the ticks up to /clock + lookahead (changes and the last)."""
         now = contract.time_ns(msg.clock)
         self.counts["clock"] += 1
+        if self.follows != "clock":
+            self._follow_clock()
         if self._announced_ns is not None and now <= self._last_clock_ns:
             # time went back (a plant restarted), or the plant sends its tick again: it waits,
             # perhaps for an announcement lost before it matched this node; announce anew
@@ -98,8 +125,10 @@ class LoadNode(Node):
             j += self.period_ns
 
     def _on_timer(self) -> None:
-        now = self.get_clock().now()
-        self._publish(self.profile((now - self._t0).nanoseconds * 1e-9), now.to_msg())
+        now = self._wall.now()
+        if self._t0_ns is None:
+            self._t0_ns = now.nanoseconds
+        self._publish(self.profile((now.nanoseconds - self._t0_ns) * 1e-9), now.to_msg())
 
 
 def main(args=None) -> int:

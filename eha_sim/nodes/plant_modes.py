@@ -155,7 +155,7 @@ class LockstepMode:
             self.try_step()
             if not lock.fresh_waited():
                 return
-        elif missing:
+        elif missing and self._stalled():
             node.warn_once("waiting", f"tick {self.tick} waits for {missing} (start the "
                            "controller and the load node, or set wait_for_load:=false)")
         node.publish_state(lock.tick_ns, clock=True, current=False)
@@ -171,11 +171,13 @@ class LockstepMode:
 
     def waiting(self) -> list[str] | None:
         """What simulated time waits for, when it has stopped for longer than it should."""
-        node = self.node
-        if self.started and not node.stopped and \
-                time.monotonic() - self.last_progress > max(node.cfg["command_timeout"], 1.0):
+        if self.started and not self.node.stopped and self._stalled():
             return self.missing() or [f"recorder {n}" for n in self.lock.waiting_on]
         return None
+
+    def _stalled(self) -> bool:
+        """Simulated time has stood still longer than a start or a slow answer explains."""
+        return time.monotonic() - self.last_progress > max(self.node.cfg["command_timeout"], 1.0)
 
     def values(self) -> dict:
         return {}

@@ -58,7 +58,24 @@ class PlantNode(Node):
         self.mode = LockstepMode(self) if lockstep else RealtimeMode(self)
         publish_statuses(self, self.statuses, self.mode.stamp)
         self.check_subscribers()
+        self.get_logger().info(self.describe())
         self.mode.start()
+
+    def describe(self) -> str:
+        """One line on what it does: mode, rate, topics, what it waits for."""
+        cfg = self.cfg
+        states = ", ".join(f"{a.pubs[0].topic_name} ({a.joints[0]})" for a in self.actuators)
+        inputs = [a.topic(t) for a in self.actuators for t in (
+            contract.VOLTAGE_COMMAND, *([contract.EXTERNAL_FORCE] * cfg["wait_for_load"]))]
+        if cfg["clock_mode"] == "lockstep":
+            how = (f"each tick waits for {', '.join(inputs)} and the recorders; /clock every "
+                   f"{cfg['clock_divider']} ticks; tick 0 after {cfg['discovery_time']:g} s")
+        else:
+            how = (f"latest commands, safe state after {cfg['command_timeout']:g} s without "
+                   "a voltage command")
+        stop = f", stop at {cfg['stop_time']:g} s" if cfg["stop_time"] else ""
+        return (f"{cfg['model']} model, {cfg['clock_mode']} at {cfg['rate']:g} Hz{stop}: "
+                f"states on {states}; {how}")
 
     @property
     def tick(self) -> int:
