@@ -16,11 +16,11 @@ PARAMS = str(config_dir() / "eha.yaml")
 DOMAIN = int(os.environ["ROS_DOMAIN_ID"]) + 1
 
 
-def start(name, *overrides, log=None, preexec=None, ns=None):
-    """A node process from its installed command (in namespace `ns`: `-r __ns:=`); its output
-    to the file `log`, else to a temporary file (never an unread pipe: a full pipe blocks the
-    node). `output(p)` reads it."""
-    args = [executable(name), "--ros-args", "--params-file", PARAMS]
+def start(name, *overrides, log=None, preexec=None, ns=None, params=True):
+    """A node process from its installed command, with the params file (`params`) and in
+    namespace `ns` (`-r __ns:=`); its output to the file `log`, else to a temporary file (never
+    an unread pipe: a full pipe blocks the node). `output(p)` reads it."""
+    args = [executable(name), "--ros-args"] + ["--params-file", PARAMS] * params
     if ns:
         args += ["-r", f"__ns:={ns}"]
     for o in overrides:
