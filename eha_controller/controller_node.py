@@ -15,7 +15,7 @@ import sys
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
-from eha_msgs_py import cdr, contract
+from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section
@@ -31,6 +31,7 @@ from .pid import (
     PidConfig,
     PositionController,
 )
+from .timeline import Timeline
 
 
 def _law(values: dict) -> PidConfig:
@@ -51,9 +52,10 @@ class ControllerNode(Node):
         contract.subscription(self, contract.JOINT_STATES, self._on_state, raw=True)
         contract.subscription(self, contract.POSITION_COMMAND, self._on_command)
         self.command: float | None = None
-        self._last_ns: int | None = None
+        self.timeline = Timeline()
         self._last_msg = None
-        self.counts = {"states": 0, "commands": 0, "rejected": 0, "clamped": 0, "repeated": 0}
+        self.counts = {"states": 0, "commands": 0, "rejected": 0, "clamped": 0, "repeated": 0,
+                       "held": 0}
         publish_status(self, self.status)
         kind = self.setpoint_profile.kind
         self.get_logger().info(
@@ -98,24 +100,30 @@ class ControllerNode(Node):
         self.command = min(max(msg.data, -limit), limit)
 
     def _on_state(self, data: bytes) -> None:
-        ns = cdr.stamp_ns(data)
-        if self._last_ns is not None and ns == self._last_ns:
-            if self._last_msg is not None:
-                self.counts["repeated"] += 1
-                self._pub.publish(self._last_msg)
-            return
-        if self._last_ns is not None and ns < self._last_ns:
-            # time went back: a plant restarted (DDS keeps one publisher's order)
-            self.get_logger().info(f"state time went back to {ns * 1e-9:.3f} s: a new run")
-            self.controller.reset()
-            self._last_ns = None
-        try:
-            _, x, v = contract.piston_measurement(data, self.joints)
+        try:  # validated before anything is done with it
+            ns, x, v = contract.piston_measurement(data, self.joints)
         except contract.MessageError as exc:
             self.counts["rejected"] += 1
             self.warn_once("state", f"joint state refused: {exc}")
             return
-        dt = self.period if self._last_ns is None else (ns - self._last_ns) * 1e-9
+        last = self.timeline.last
+        verdict = self.timeline.judge(ns)
+        if verdict == "repeat":  # a tick sent again: the same answer again
+            if self._last_msg is not None:
+                self.counts["repeated"] += 1
+                self._pub.publish(self._last_msg)
+            return
+        if verdict == "held":
+            self.counts["held"] += 1
+            self.warn_once("held", f"joint state stamped {ns * 1e-9:.3f} s, off the plant's "
+                           f"timeline at {last * 1e-9:.3f} s: held until a second one confirms "
+                           "it (a stray message is dropped)")
+            return
+        if verdict == "new" and last is not None:
+            self.get_logger().info(f"state time jumped from {last * 1e-9:.3f} to "
+                                   f"{ns * 1e-9:.3f} s and went on: a new run")
+            self.controller.reset()
+        dt = self.period if verdict == "new" else (ns - last) * 1e-9
         t = ns * 1e-9
         if self.setpoint_profile.kind != "off":
             setpoint = self.setpoint_profile(t)
@@ -124,7 +132,6 @@ class ControllerNode(Node):
                 self.command = x  # no command yet: hold where the piston is
             setpoint = self.command
         u = self.controller.update(setpoint, x, v, dt)
-        self._last_ns = ns
         self._last_msg = contract.voltage_message(u, ns, self.joints)
         self.counts["states"] += 1
         self._pub.publish(self._last_msg)

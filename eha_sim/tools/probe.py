@@ -24,6 +24,7 @@ class StateProbe(Node):
         super().__init__(name, **kwargs)
         self.joints = joints
         self.samples: dict[int, dict[str, float]] = {}
+        self.refused = 0  # joint states that are not the plant's
         self.first_wall: float | None = None  # perf_counter at the first and latest state
         self.last_wall: float | None = None
         self._js = contract.subscription(self, contract.JOINT_STATES, self._on_js, contract.QOS_KEEP,
@@ -82,8 +83,12 @@ class StateProbe(Node):
         self.last_wall = time.perf_counter()
         if self.first_wall is None:
             self.first_wall = self.last_wall
-        ns, x, v = contract.piston_measurement(data, self.joints)
-        angle, speed = contract.motor_measurement(data, self.joints)
+        try:
+            ns, x, v = contract.piston_measurement(data, self.joints)
+            angle, speed = contract.motor_measurement(data, self.joints)
+        except (contract.MessageError, ValueError):  # not the plant's (a stray message)
+            self.refused += 1
+            return
         self.samples.setdefault(ns, {}).update(position=x, velocity=v, motor_angle=angle,
                                                motor_speed=speed)
         self.receipt.hold(contract.JOINT_STATES, ns)

@@ -1,0 +1,40 @@
+"""Which plant states the controller acts on, judged by their stamps alone.
+
+A plant's states come one tick apart (lockstep: exactly; real time: about, a late tick a few
+apart). A state stamped back in time is a restarted plant, or a stray message (`ros2 topic
+pub` with stamp 0, a bag played into the graph); one stamped far ahead is a stray message too,
+or a plant back after a long stall. Neither is acted on alone: it is held, and only when the
+next state continues its timeline (within JUMP_NS) is it a new run (the controller resets its
+integral and filter and follows it); otherwise it is dropped and the loop goes on untouched.
+A lockstep plant sends an unanswered tick again, so a restart costs one republish period.
+(The publisher's id would tell it at once, but the EventsExecutor passes no message info.)
+"""
+
+from __future__ import annotations
+
+JUMP_NS = 1_000_000_000  # a state more than this after the last is held like one back in time
+
+
+class Timeline:
+    def __init__(self, jump_ns: int = JUMP_NS) -> None:
+        self.jump_ns = jump_ns
+        self.last: int | None = None  # the stamp of the last state acted on
+        self.held: int | None = None  # a state off the timeline, waiting for a second one
+
+    def judge(self, ns: int) -> str:
+        """'next' (act on it), 'repeat' (the last one again), 'new' (the first state, or a
+        new run confirmed: reset, then act on it) or 'held' (not acted on)."""
+        last = self.last
+        if last is not None and ns == last:
+            return "repeat"
+        if last is not None and last < ns <= last + self.jump_ns:
+            self.last, self.held = ns, None
+            return "next"
+        if last is None or (self.held is not None and self.held <= ns <= self.held + self.jump_ns):
+            self.last, self.held = ns, None
+            return "new"
+        self.held = ns
+        return "held"
+
+    def reset(self) -> None:
+        self.last = self.held = None
