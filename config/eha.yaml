@@ -13,7 +13,7 @@ eha_plant:
     initial_position: 0.0            # m
     republish_period: 0.25           # s (wall): lockstep re-sends a tick nobody answered
     clock_divider: 10                # lockstep: /clock every N ticks (100 Hz); every state is stamped
-    command_timeout: 0.5             # s (wall) without a voltage command: watchdog (0 = off)
+    command_timeout: 0.01            # s (wall), real time: no voltage command for 10 ticks -> safe state (0 = off)
     max_external_force: 1.0e+5       # N: a larger external force is clamped (and counted); 10x the paper's load
     start_subscribers: 0             # lockstep: tick 0 waits for this many /eha/joint_states subscribers
     discovery_time: 3.5              # s (wall), lockstep: tick 0 no sooner (Fast DDS re-announces each node every 3 s)

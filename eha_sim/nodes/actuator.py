@@ -15,6 +15,7 @@ from eha_msgs_py import contract
 from eha_sim.solvers import IntegrationError
 
 RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
+RELEASE_LOG_S = 0.5  # commands back after a safe state this long is logged
 
 
 class Actuator:
@@ -24,8 +25,9 @@ class Actuator:
         self.force = 0.0
         self.last_command = time.monotonic()
         self.watchdog = False  # real time: no voltage command for longer than command_timeout
+        self.tripped_at = self.trip_logged_at = -math.inf  # monotonic s
         self.counts = {"voltage": 0, "force": 0, "rejected": 0, "clamped": 0, "stale": 0,
-                       "retried_ticks": 0}
+                       "retried_ticks": 0, "watchdog_trips": 0}
         self.pubs = [contract.publisher(node, t, actuator=name) for t in contract.STATE_TOPICS]
         self.optional = [True] * 4  # the pressure and current topics have subscribers
         contract.subscription(node, contract.VOLTAGE_COMMAND, self._on_voltage, raw=True,
@@ -57,8 +59,9 @@ class Actuator:
         self.last_command = time.monotonic()
         if self.watchdog:
             self.watchdog = False
-            self.node.get_logger().info(f"{self.name or 'voltage'}: voltage commands are back: "
-                                        "watchdog released")
+            if self.last_command - self.tripped_at > RELEASE_LOG_S:  # an outage, not a stall
+                self.node.get_logger().info(f"{self.topic(contract.VOLTAGE_COMMAND)}: commands "
+                                            "are back: watchdog released")
         mode.try_step()
 
     def _on_force(self, msg) -> None:

@@ -21,6 +21,7 @@ from eha_msgs_py.start_gate import StartGate
 from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, Lockstep
 from eha_sim.nodes.realtime import Ticker, realtime_priority
 
+LOG_EVERY_S = 10.0  # real time: a watchdog trip is logged at most this often (all are counted)
 INPUT_TOPICS = {"voltage": contract.VOLTAGE_COMMAND, "load": contract.EXTERNAL_FORCE}
 
 
@@ -241,14 +242,20 @@ class RealtimeMode:
             node.publish_state(node.get_clock().now().nanoseconds)
 
     def _check_watchdog(self, a, now: float) -> None:
-        """No command for command_timeout -> the safe state (0 V: the shorted winding brakes
-        the motor). (In lockstep time stops instead: the plant waits.)"""
+        """No command for command_timeout (a few ticks, as a drive's command timeout) -> the
+        safe state (0 V: the shorted winding brakes the motor) until commands return, ERROR on
+        /diagnostics while it lasts; logged the first time, then at most every LOG_EVERY_S.
+        (In lockstep time stops instead: the plant waits.)"""
         timeout = self.node.cfg["command_timeout"]
         if timeout and not a.watchdog and now - a.last_command > timeout:
-            a.watchdog = True
-            self.node.get_logger().error(
-                f"no voltage command on {a.topic(contract.VOLTAGE_COMMAND)} for {timeout} s: "
-                "safe state (0 V, motor braked by its shorted winding) until commands return")
+            a.watchdog, a.tripped_at = True, now
+            a.counts["watchdog_trips"] += 1
+            if now - a.trip_logged_at > LOG_EVERY_S:
+                a.trip_logged_at = now
+                self.node.get_logger().error(
+                    f"no voltage command on {a.topic(contract.VOLTAGE_COMMAND)} for {timeout:g} s: "
+                    "safe state (0 V, motor braked by its shorted winding) until commands return "
+                    f"({a.counts['watchdog_trips']} time(s) so far; counted on /diagnostics)")
 
     def holds(self) -> tuple[int, float]:
         return 0, 0.0

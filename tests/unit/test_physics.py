@@ -284,3 +284,26 @@ def test_relief_valves_bound_the_stall_pressure(params):
     # the pump's flow now goes through the relief valve at the relief pressure
     q_relief = params.relief_flow_gain * (s.p1 - params.relief_pressure)
     assert q_relief == pytest.approx(params.pump_displacement * s.motor_speed, rel=0.05)
+
+
+def test_the_safe_state_under_the_load_creeps_at_the_rate_the_damped_motor_and_leakage_allow(params):
+    """0 V (the watchdog's safe state) under the paper's 10 kN: the shorted winding is a damper,
+    not a brake. On average the pump turns back at omega = -D dP / (K_i K_c / R + k_fric) and,
+    with the leakage, lets the piston creep at A v = D omega - (K_ip + K_ij) dP - K_ep (P1 - P_ac),
+    about 4.7 mm/s, in stick-slip (the friction's static peak): docs/faults.md."""
+    p = params
+    plant = EhaPlant(p)
+    settle(plant, 1e-3, 1000, 0.0, 1.0e4)  # the line pressures' level settles slowly
+    x0, t0, rows = plant.state.position, plant.state.time, []
+    for _ in range(2500):
+        s = settle(plant, 1e-3, 1, 0.0, 1.0e4)
+        rows.append((s.motor_speed, s.p1 - s.p2, s.p1 - s.p_acc, s.velocity))
+    omega, dp, p1_ac, v = np.array(rows).T
+    v_mean = (s.position - x0) / (s.time - t0)
+    damping = p.torque_constant * p.back_emf_constant / p.winding_resistance + p.motor_viscous_friction
+    assert omega.mean() == pytest.approx(-p.pump_displacement * dp.mean() / damping, rel=1e-2)
+    flow = (p.pump_displacement * omega.mean() - (p.pump_internal_leakage + p.jack_internal_leakage)
+            * dp.mean() - p.pump_external_leakage * p1_ac.mean())
+    assert v_mean == pytest.approx(flow / p.piston_area, rel=2e-2)
+    assert -5.2e-3 < v_mean < -4.2e-3  # m/s: the creep the docs state
+    assert np.abs(v).min() < 1e-4 and np.abs(v).max() > 1e-2  # sticks and slips
