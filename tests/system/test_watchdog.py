@@ -52,3 +52,35 @@ def test_realtime_plant_survives_a_killed_controller():
     finally:
         codes = stop(plant, ctrl)
     assert codes[0] == 0, output(plant)
+
+
+def test_a_stalled_controller_puts_the_realtime_plant_in_its_safe_state_within_ticks():
+    """The controller process stopped for 130 ms while it drives a 5 mm sine: the plant holds
+    the last command for command_timeout (10 ticks), then 0 V; the piston stays near the
+    setpoint instead of running off at full voltage (before: -27 to +19.5 mm)."""
+    plant = start("plant_node", "clock_mode:=realtime")
+    ctrl = start("controller_node", "setpoint.kind:=sine", "setpoint.amplitude:=0.005",
+                 "setpoint.frequency:=2.0")
+    x, trips = [], []
+    try:
+        with ros_context(DOMAIN, events=True) as (ctx, ex):
+            probe = DiagnosticsProbe(context=ctx)
+            contract.subscription(probe, contract.JOINT_STATES,
+                                  lambda m: x.append(m.position[0]))
+            ex.add_node(probe)
+            deadline = time.monotonic() + 30
+            while len(x) < 2000 and time.monotonic() < deadline:  # the loop runs
+                spin_for(ex, 0.1)
+            for _ in range(5):
+                ctrl.send_signal(signal.SIGSTOP)
+                spin_for(ex, 0.13)
+                ctrl.send_signal(signal.SIGCONT)
+                spin_for(ex, 0.4)
+            spin_for(ex, 1.2)
+            trips.append(probe.status["eha_plant: status"]["watchdog_trips_count"])
+    finally:
+        ctrl.send_signal(signal.SIGCONT)
+        codes = stop(plant, ctrl)
+    assert codes == [0, 0], [output(p) for p in (plant, ctrl)]
+    assert int(trips[0]) >= 5  # each stall tripped it
+    assert max(abs(v) for v in x[2000:]) < 0.0065  # no run-off: within 1.5 mm of the sine's peak
