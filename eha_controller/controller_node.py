@@ -20,12 +20,13 @@ from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section
 from eha_sim.experiments.profiles import Profile
-from eha_sim.model.params import default_section
+from eha_sim.model.params import node_section, texts
 from eha_sim.model.rules import check_rules
 
 from .pid import (
     CONTROLLER_NODE_KEYS,
     CONTROLLER_NODE_RULES,
+    PID_RULES,
     SETPOINT,
     GainError,
     PidConfig,
@@ -44,7 +45,8 @@ class ControllerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("eha_controller", **kwargs)
         self.warn_once = WarnOnce(self.get_logger())
-        self.values, self.unknown_parameters = declare_section(self, default_section("eha_controller"))
+        self.values, self.unknown_parameters = declare_section(
+            self, *node_section("eha_controller"), texts({**CONTROLLER_NODE_RULES, **PID_RULES}))
         self._apply(self.values)
         self.controller = PositionController(_law(self.values))
         self.add_on_set_parameters_callback(self._on_set_parameters)

@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from eha_sim.model.rules import JOINT_PREFIX, Rule, check_keys, number
+from eha_sim.model.rules import JOINT_PREFIX, Rule, check_keys, check_rules, number
 
 MODES = ("fixed", "gain_variable")
 # The keys of the eha_controller section that configure the node, not the control law: these
@@ -17,9 +17,20 @@ MODES = ("fixed", "gain_variable")
 CONTROLLER_NODE_RULES: dict[str, Rule] = {"rate": (number(lambda x: x > 0), "> 0 Hz"),
                                           "position_limit": (number(lambda x: x > 0), "> 0 m"),
                                           "joint_prefix": JOINT_PREFIX}
+TERMS = frozenset("pid")
+_GAIN = (number(lambda x: x >= 0), ">= 0")
+# The control law's settings and their rules (the refusals and the ROS descriptors say these).
+PID_RULES: dict[str, Rule] = {
+    "mode": (lambda x: x in MODES, f"one of {MODES}"),
+    "kp": _GAIN, "ki": _GAIN, "kd": _GAIN, "gain_k1": _GAIN,
+    "derivative_filter_time": (number(lambda x: x >= 0), ">= 0 s"),
+    "gain_t": (number(lambda x: x >= 0), ">= 0 s/m"),
+    "output_limit": (number(lambda x: x > 0), "> 0 V"),
+    "scaled_terms": (lambda x: isinstance(x, str) and bool(x) and set(x) <= TERMS,
+                     "letters from 'pid'"),
+}
 SETPOINT = "setpoint"
 CONTROLLER_NODE_KEYS = (*CONTROLLER_NODE_RULES, SETPOINT)
-TERMS = frozenset("pid")
 
 
 class GainError(ValueError):
@@ -45,17 +56,10 @@ class PidConfig:
     scaled_terms: str  # letters of the terms K_v multiplies: any of "p", "i", "d"
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise GainError(f"mode={self.mode!r}: must be one of {MODES}")
-        for key in ("kp", "ki", "kd", "derivative_filter_time", "gain_k1", "gain_t", "output_limit"):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise GainError(f"{key}={v!r}: must be a finite number >= 0")
-        if not self.output_limit > 0:
-            raise GainError(f"output_limit={self.output_limit!r}: must be a finite number > 0 V")
-        if not isinstance(self.scaled_terms, str) or not self.scaled_terms or \
-                not set(self.scaled_terms) <= TERMS:
-            raise GainError(f"scaled_terms={self.scaled_terms!r}: must be letters from 'pid'")
+        try:
+            check_rules(self.__dict__, PID_RULES)
+        except ValueError as exc:
+            raise GainError(str(exc)) from None
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> PidConfig:

@@ -8,10 +8,19 @@ and the core agree on the rules.
 
 from __future__ import annotations
 
+import re
+import sys
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 ROS_BUILTIN = {"use_sim_time", "start_type_description_service"}
 
@@ -35,22 +44,79 @@ def overridden(node: Node) -> set[str]:
     return set(node._parameter_overrides)
 
 
-def declare_section(node: Node, section: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
-    """Declare the keys of `section` (nested, the file's defaults); return the values in force
-    (flat, dotted) and the overrides that name no declared key, which are logged as errors:
-    a typo must not be ignored silently."""
+def declare_section(node: Node, section: dict[str, Any], notes: dict[str, str] | None = None,
+                    rules: dict[str, str] | None = None,
+                    read_only: bool = False) -> tuple[dict[str, Any], list[str]]:
+    """Declare the keys of `section` (nested, the file's defaults) with their types and a
+    descriptor (`ros2 param describe`: the description from `notes`, the rule from `rules`, a
+    range where the rule is one, read_only for a node that reads its parameters at start);
+    return the values in force (flat, dotted) and the overrides that name no declared key,
+    which are logged as errors: a typo must not be ignored silently. An integer given for a
+    float, or a YAML 1.1 boolean (`off`) for a string, is taken as what was meant (coerce)."""
     defaults = flatten(section)
+    notes, rules = notes or {}, rules or {}
+    overrides = node._parameter_overrides  # rclpy has no public accessor (Jazzy)
     for key, value in defaults.items():
-        node.declare_parameter(key, value, ParameterDescriptor(dynamic_typing=True))
+        if key in overrides:
+            overrides[key] = Parameter(key, value=coerce(overrides[key].value, value))
+        try:
+            node.declare_parameter(key, _ros_type(value), descriptor(
+                notes.get(key) or key, rules.get(key, ""), value, read_only))
+        except ParameterException as exc:  # a value outside the range, or of another type
+            given = overrides[key].value if key in overrides else value
+            rule = rules.get(key) or f"of the type of {value!r}"
+            raise ValueError(f"{key}={given!r}: must be {rule}") from exc
+    node.add_pre_set_parameters_callback(lambda params: [
+        Parameter(p.name, value=coerce(p.value, defaults[p.name])) if p.name in defaults else p
+        for p in params])
     unknown = sorted(overridden(node) - set(defaults) - ROS_BUILTIN)
     if unknown:
         node.get_logger().error(
             f"unknown parameter(s) {unknown} for {node.get_name()} (ignored); "
             f"known: {sorted(defaults)}")
-    values = {k: node.get_parameter(k).value for k in defaults}
-    # an empty list has no ROS type: rclpy gives None for `topics: []` (file or -p)
-    return {k: [] if v is None and isinstance(defaults[k], list) else v
-            for k, v in values.items()}, unknown
+    return {k: _value(node, k) for k in defaults}, unknown
+
+
+def _value(node: Node, key: str) -> Any:
+    """A parameter's value; an empty list for a list declared by its type alone (an empty list
+    has no ROS value: `topics: []` in the file or from -p leaves it unset)."""
+    try:
+        value = node.get_parameter(key).value
+    except ParameterUninitializedException:
+        return []
+    return [] if value is None else value
+
+
+def _ros_type(value: Any) -> Any:
+    """The default to declare: the value, or for an empty list its type (a list of strings)."""
+    return Parameter.Type.STRING_ARRAY if value == [] else value
+
+
+def coerce(value: Any, default: Any) -> Any:
+    """`value` in the type of `default` where the command line or YAML changed it: an integer
+    for a float (`-p rate:=500`), a YAML 1.1 boolean for a string (`off`, `on`)."""
+    if isinstance(default, float) and type(value) is int:
+        return float(value)
+    if isinstance(default, str) and isinstance(value, bool):
+        return "on" if value else "off"
+    return value
+
+
+def descriptor(description: str, rule: str, default: Any, read_only: bool) -> ParameterDescriptor:
+    """A ParameterDescriptor; a rule `>= x`, `> x` (a float from x up) or `an integer >= n`, or
+    `within [a, b]`, becomes its range (ROS ranges are closed: `> 0` is checked by the rule)."""
+    d = ParameterDescriptor(description=description, additional_constraints=rule,
+                            read_only=read_only)
+    low = re.match(r"(?:an integer )?>=? (-?[\d.e+-]+)", rule)
+    within = re.match(r"within \[(-?[\d.e+-]+), (-?[\d.e+-]+)\]", rule)
+    if isinstance(default, bool):
+        pass
+    elif isinstance(default, float) and (within or low):
+        lo, hi = (float(within[1]), float(within[2])) if within else (float(low[1]), sys.float_info.max)
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi)]
+    elif isinstance(default, int) and low:
+        d.integer_range = [IntegerRange(from_value=int(float(low[1])), to_value=2**62, step=1)]
+    return d
 
 
 def refuse_changes(node: Node) -> None:

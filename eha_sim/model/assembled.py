@@ -90,7 +90,12 @@ def conditions(y, u, p, table) -> int:
 
 
 def initial_state(p, position: float = 0.0) -> np.ndarray:
-    """The paper's rest state: at rest, both chambers at the accumulator pressure."""
+    """The paper's rest state: at rest, both chambers at the accumulator pressure, the piston
+    at `position` inside the stroke (ValueError outside it: the end stops would fling it)."""
+    half = p[P.X_MAX]  # packed as stroke / 2
+    if not abs(position) <= half:
+        raise ValueError(f"initial_position={position!r}: must be within the stroke, "
+                         f"-{half:g} to {half:g} m")
     y = np.zeros(N_STATES)
     y[S.POSITION] = position
     y[S.P1] = y[S.P2] = p[P.PACI]

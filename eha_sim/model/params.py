@@ -253,9 +253,59 @@ def read_ros_params(path: Path | str, node: str) -> dict[str, Any]:
     return dict(section)
 
 
+def rule_texts() -> dict[str, str]:
+    """What each model parameter allows, as its refusal says it (for the ROS descriptors)."""
+    out = {}
+    for f in fields(EhaParams):
+        rule, unit = f.metadata["rule"], f.metadata["unit"]
+        text = {"positive": "> 0", "nonnegative": ">= 0", "bool": "true or false",
+                "table": "a list of numbers"}.get(rule, "")
+        if rule.startswith("range:"):
+            lo, hi = rule.split(":")[1:]
+            text = f"within [{float(lo)}, {float(hi)}]"
+        out[f.name] = f"{text} ({unit})" if text and unit != "-" else text
+    out["friction_model"] = f"one of {FRICTION_MODELS}"
+    return out
+
+
+def section_notes(node: str) -> dict[str, str]:
+    """The comment of each key in a node's section of config/eha.yaml (flat names): its line's
+    own comment, else the comment lines just above it. The descriptions of the ROS parameters."""
+    notes, above, inside = {}, [], False
+    for line in (config_dir() / "eha.yaml").read_text().splitlines():
+        if line and not line[0].isspace():
+            inside = line.rstrip(":") == node
+            continue
+        stripped = line.strip()
+        if not inside or stripped == "ros__parameters:":
+            continue
+        if stripped.startswith("#"):
+            above.append(stripped.lstrip("# "))
+            continue
+        m = re.match(r"(\w+):\s*(\{.*\}|[^#]*?)\s*(?:#\s*(.*))?$", stripped)
+        if m:
+            key, value, comment = m.groups()
+            note = comment or " ".join(above)
+            subkeys = re.findall(r"(\w+):", value) if value.startswith("{") else [""]
+            for sub in subkeys:
+                notes[f"{key}.{sub}" if sub else key] = note
+        above = []
+    return notes
+
+
 def default_section(node: str) -> dict[str, Any]:
     """A node's section of config/eha.yaml: the defaults its node declares."""
     return read_section(None, node)
+
+
+def node_section(node: str) -> tuple[dict[str, Any], dict[str, str]]:
+    """(default_section, section_notes) of a node: what it declares, and the descriptions."""
+    return default_section(node), section_notes(node)
+
+
+def texts(rules: dict[str, Rule]) -> dict[str, str]:
+    """The allowed-value texts of rules."""
+    return {k: text for k, (_, text) in rules.items()}
 
 
 def read_section(path: Path | str | None, node: str, node_keys=(), **overrides: Any) -> dict[str, Any]:

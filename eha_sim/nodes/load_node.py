@@ -24,7 +24,7 @@ from eha_msgs_py.diagnostics import OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section
 from eha_sim.experiments.profiles import Profile
-from eha_sim.model.params import default_section
+from eha_sim.model.params import node_section, texts
 from eha_sim.model.rules import check_rules, number
 
 WALL_AFTER_S = 1.0  # no /clock publisher discovered this long after the start: the wall clock
@@ -35,7 +35,8 @@ RULES = {"rate": (number(lambda x: 0 < x <= 1e5), "> 0 and <= 100000 Hz"),
 class LoadNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("eha_load", **kwargs)
-        self.values, self.unknown_parameters = declare_section(self, default_section("eha_load"))
+        self.values, self.unknown_parameters = declare_section(
+            self, *node_section("eha_load"), texts(RULES))
         self.profile = Profile.under(self.values, "profile")
         rate = check_rules(self.values, RULES)["rate"]
         self.period_ns = round(1e9 / rate)

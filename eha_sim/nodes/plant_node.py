@@ -23,7 +23,13 @@ from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section, refuse_changes, split
 from eha_msgs_py.receipt import RecorderTable
 from eha_sim.model import EhaParams, initial_state, pack
-from eha_sim.model.params import PLANT_NODE_KEYS, PLANT_NODE_RULES, default_section
+from eha_sim.model.params import (
+    PLANT_NODE_KEYS,
+    PLANT_NODE_RULES,
+    node_section,
+    rule_texts,
+    texts,
+)
 from eha_sim.model.rules import check_rules
 from eha_sim.nodes.actuator import Actuator
 from eha_sim.nodes.plant_modes import LockstepMode, RealtimeMode
@@ -37,7 +43,9 @@ class PlantNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("eha_plant", **kwargs)
         self.warn_once = WarnOnce(self.get_logger())
-        values, self.unknown_parameters = declare_section(self, default_section("eha_plant"))
+        values, self.unknown_parameters = declare_section(
+            self, *node_section("eha_plant"), {**texts(PLANT_NODE_RULES), **rule_texts()},
+            read_only=True)
         node_values, model_values = split(values, PLANT_NODE_KEYS)
         self.cfg = check_rules(node_values, PLANT_NODE_RULES)
         self.params = EhaParams.from_dict(model_values)

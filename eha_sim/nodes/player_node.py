@@ -31,7 +31,7 @@ from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section, refuse_changes
 from eha_msgs_py.start_gate import StartGate
 from eha_sim.bags.io import BagError, bag_index, check_recorded, read_raw
-from eha_sim.model.params import default_section
+from eha_sim.model.params import node_section, texts
 from eha_sim.model.rules import check_rules, integer, is_bool, number, strings
 
 RULES = {
@@ -69,7 +69,8 @@ def parse_remaps(remap: list[str]) -> dict[str, str]:
 class PlayerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("eha_bag_player", **kwargs)
-        v, self.unknown_parameters = declare_section(self, default_section("eha_bag_player"))
+        v, self.unknown_parameters = declare_section(
+            self, *node_section("eha_bag_player"), texts(RULES), read_only=True)
         check_rules(v, RULES)
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         if self.sim_time and v["clock"]:

@@ -38,7 +38,7 @@ from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section, refuse_changes
 from eha_msgs_py.receipt import GONE_NS, Receipt, Sequence
 from eha_sim.bags.io import STAMPED, STORAGES, BagError, BagWriter
-from eha_sim.model.params import default_section
+from eha_sim.model.params import node_section, texts
 from eha_sim.model.rules import check_rules, is_bool, strings
 
 SYNC_PERIOD_S = 1.0
@@ -66,7 +66,8 @@ def msgtype_name(cls) -> str:
 class RecorderNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("eha_bag_recorder", **kwargs)
-        values, self.unknown_parameters = declare_section(self, default_section("eha_bag_recorder"))
+        values, self.unknown_parameters = declare_section(
+            self, *node_section("eha_bag_recorder"), texts(RULES), read_only=True)
         check_rules(values, RULES)
         topics = list(dict.fromkeys(values["topics"])) or list(contract.TYPES)
         out = values["output"] or f"eha_{time.strftime('%Y%m%d_%H%M%S')}"

@@ -37,7 +37,10 @@ def test_bad_controller_value_is_refused_with_reason_and_old_value_kept():
         node = ControllerNode(context=ctx)
         old = node.get_parameter("kp").value
         res = node.set_parameters([Parameter("kp", value=-1.0)])[0]
-        assert not res.successful and "kp=-1.0: must be a finite number >= 0" in res.reason
+        # the descriptor's range is the rule: rclpy refuses with it (`ros2 param set` shows it)
+        assert not res.successful and "kp out of range Min: 0.0" in res.reason, res.reason
+        res = node.set_parameters([Parameter("output_limit", value=0.0)])[0]  # > 0: the rule's
+        assert not res.successful and "output_limit=0.0: must be > 0 V" in res.reason
         assert node.get_parameter("kp").value == old and node.controller.config.kp == old
         res = node.set_parameters([Parameter("mode", value="adaptive")])[0]
         assert not res.successful and "mode='adaptive'" in res.reason
@@ -61,7 +64,7 @@ def test_bad_plant_or_load_value_stops_the_start_with_reason():
             LoadNode(context=ctx, parameter_overrides=overrides(profile__kind="pulse"))
         plant = PlantNode(context=ctx, parameter_overrides=overrides(start_subscribers=1))
         res = plant.set_parameters([Parameter("moving_mass", value=50.0)])[0]
-        assert not res.successful and "restart the node" in res.reason
+        assert not res.successful and "read-only parameter: moving_mass" in res.reason  # described so
 
 
 def test_switch_between_fixed_and_gain_variable_while_running():
@@ -87,7 +90,7 @@ def test_bad_load_value_is_refused_with_reason_and_old_value_kept():
         load = LoadNode(context=ctx)
         old = load.profile
         for name, value, reason in (("profile.frequency", -1.0, "frequency=-1.0: must be >= 0 Hz"),
-                                    ("profile.value", "big", "value='big': must be a finite number"),
+                                    ("profile.value", "big", "expected 'Type.DOUBLE'"),
                                     ("profile.kind", "pulse", "kind='pulse'"),
                                     ("rate", 500.0, "fixed while the node runs")):
             res = load.set_parameters([Parameter(name, value=value)])[0]
@@ -111,7 +114,7 @@ def test_recorder_and_player_settings_are_fixed_while_they_run(tmp_path):
         for node, name, value in ((rec, "topics", ["/clock"]), (player, "rate", 2.0)):
             old = node.get_parameter(name).value
             res = node.set_parameters([Parameter(name, value=value)])[0]
-            assert not res.successful and "restart the node" in res.reason
+            assert not res.successful and "read-only parameter" in res.reason
             assert node.get_parameter(name).value == old
 
 
