@@ -4,6 +4,7 @@ is an error that names it."""
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -88,7 +89,8 @@ def assert_every_tick_once(bag):
     for topic in TICK_TOPICS:
         assert [t for t, _ in got[topic]] == every, topic  # each tick, once, in order
     assert len(got["/eha/motor_current"]) == TICKS
-    assert [t for t, _ in got["/clock"]] == every[::10]
+    clocks = [t for t, _ in got["/clock"]]  # every 10th tick, and a tick sent again if it waited
+    assert set(every[::10]) <= set(clocks) and clocks == sorted(set(clocks)), clocks
     forces = got["/eha/external_force"]
     assert len(set(forces)) == len(forces)  # an announcement repeated is filtered out
     data = custom_data(bag)
@@ -224,7 +226,7 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     finally:
         rec.send_signal(signal.SIGCONT)
         stop(rec, *nodes)
-    ticks = int(log.read_text().split("after ")[1].split()[0])  # states the plant published
+    ticks = int(re.search(r"reached after (\d+) ticks", log.read_text())[1])  # states published
     data = custom_data(bag)
     recorded = len(bag_messages(bag)["/eha/joint_states"])
     lost = data["eha.lost_messages"].get("/eha/joint_states", 0)
