@@ -77,7 +77,11 @@ eha_plant:
 eha_controller:
   ros__parameters:
     rate: 1000.0                     # Hz, the control period of the first tick
-    position_limit: 0.05             # m: setpoints beyond +/- this (the stroke end) are clamped
+    position_limit: 0.045            # m: setpoints beyond +/- this are clamped (5 mm inside the end stops at 50 mm)
+    # A position command from the topic is shaped as a drive's command input (the scripted
+    # setpoints are not): at most this rate and acceleration, braking to arrive at rest.
+    command_rate_limit: 0.2          # m/s, 0 = off; the no-load rate is about 0.25 m/s
+    command_accel_limit: 3.0         # m/s^2, 0 = off; the current limit allows about 2-4 m/s^2
     joint_prefix: ""                 # the plant's joint names carry this prefix (left_piston)
     # A scripted setpoint evaluated on the tick's stamp (lands on the same tick every run);
     # with kind "off" the controller follows /eha/position_command.
@@ -95,7 +99,7 @@ eha_controller:
     # breakaway force from a smaller position error; at speed K_v -> 1 so the loop keeps the
     # stability margins of the base gains. Scaling I as well gave no real gain on the
     # ramp scenarios' PI (docs/model.md).
-    gain_k1: 9.0                     # -, K_v = 10 at standstill
+    gain_k1: 2.0                     # -, K_v = 3 at standstill (9, as Figs. 19/20 use on their PI, hunts on these stiff gains)
     gain_t: 1000.0                   # s/m, K_v - 1 halves at 0.7 mm/s
     scaled_terms: p
 

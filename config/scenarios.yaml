@@ -55,7 +55,8 @@ friction_compensation:
   control_period: 1.0e-3
   setpoint: {kind: ramp, start: 0.0, slope: 7.5e-5}
   load: {kind: "off"}
-  controller: {kp: 3000.0, ki: 3000.0, kd: 0.0}
+  # K_v = 10 at standstill on this moderate PI (the node's default K_1 suits its stiffer PID)
+  controller: {kp: 3000.0, ki: 3000.0, kd: 0.0, gain_k1: 9.0, gain_t: 1000.0}
   runs:
     fixed: {controller: {mode: fixed}}
     gain_variable: {controller: {mode: gain_variable}}

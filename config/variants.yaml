@@ -46,6 +46,7 @@ stiff_pid_tracking:
   control_period: 1.0e-3
   setpoint: *ramp
   load: *off
+  controller: {gain_k1: 9.0, gain_t: 1000.0}  # the K_v of Figs. 19/20 on the stiff gains
   runs: &controllers
     fixed: {controller: {mode: fixed}}
     gain_variable: {controller: {mode: gain_variable}}
@@ -57,5 +58,5 @@ scaled_pi_tracking:
   control_period: 1.0e-3
   setpoint: *ramp
   load: *off
-  controller: {kp: 3000.0, ki: 3000.0, kd: 0.0, scaled_terms: pi}
+  controller: {kp: 3000.0, ki: 3000.0, kd: 0.0, scaled_terms: pi, gain_k1: 9.0, gain_t: 1000.0}
   runs: *controllers

@@ -32,6 +32,7 @@ from .pid import (
     PidConfig,
     PositionController,
 )
+from .shaping import CommandShaper
 from .timeline import Timeline
 
 
@@ -73,6 +74,10 @@ class ControllerNode(Node):
         profile = Profile.under(values, SETPOINT)
         self.period, self.setpoint_profile = 1.0 / rate, profile
         self.joints = contract.joint_names(values["joint_prefix"])
+        shaper = CommandShaper(values["command_rate_limit"], values["command_accel_limit"])
+        if getattr(self, "shaper", None) is not None and self.shaper.position is not None:
+            shaper.reset(self.shaper.position)  # limits changed while it runs: from where it is
+        self.shaper = shaper
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         ours = {p.name: p.value for p in params if p.name in self.values}  # not use_sim_time
@@ -125,14 +130,17 @@ class ControllerNode(Node):
             self.get_logger().info(f"state time jumped from {last * 1e-9:.3f} to "
                                    f"{ns * 1e-9:.3f} s and went on: a new run")
             self.controller.reset()
+        if verdict == "new":
+            self.shaper.reset(x)
         dt = self.period if verdict == "new" else (ns - last) * 1e-9
         t = ns * 1e-9
         if self.setpoint_profile.kind != "off":
             setpoint = self.setpoint_profile(t)
+            self.shaper.reset(setpoint)  # a command from the topic later starts from here
         else:
             if self.command is None:
                 self.command = x  # no command yet: hold where the piston is
-            setpoint = self.command
+            setpoint = self.shaper.update(self.command, dt)
         u = self.controller.update(setpoint, x, v, dt)
         self._last_msg = contract.voltage_message(u, ns, self.joints)
         self.counts["states"] += 1

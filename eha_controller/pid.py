@@ -16,7 +16,9 @@ MODES = ("fixed", "gain_variable")
 # with their rules, and the scripted setpoint (a profile under `setpoint.`).
 CONTROLLER_NODE_RULES: dict[str, Rule] = {"rate": (number(lambda x: x > 0), "> 0 Hz"),
                                           "position_limit": (number(lambda x: x > 0), "> 0 m"),
-                                          "joint_prefix": JOINT_PREFIX}
+                                          "joint_prefix": JOINT_PREFIX,
+                                          "command_rate_limit": (number(lambda x: x >= 0), ">= 0 m/s"),
+                                          "command_accel_limit": (number(lambda x: x >= 0), ">= 0 m/s^2")}
 TERMS = frozenset("pid")
 _GAIN = (number(lambda x: x >= 0), ">= 0")
 # The control law's settings and their rules (the refusals and the ROS descriptors say these).

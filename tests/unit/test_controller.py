@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from eha_controller import GainError, PidConfig, PositionController, gain_factor
@@ -83,3 +84,24 @@ def test_invalid_settings_are_refused(key, value, match):
         PidConfig(**{**BASE, key: value})
     with pytest.raises(GainError, match="unknown controller key"):
         PidConfig.from_dict({**BASE, "kq": 1.0})
+
+
+def test_the_command_shaper_limits_rate_and_acceleration_and_arrives_at_rest():
+    from eha_controller.shaping import CommandShaper
+
+    dt, target = 1e-3, 0.045
+    sh = CommandShaper(0.2, 3.0)
+    sh.reset(0.0)
+    ys = [sh.update(target, dt) for _ in range(600)]
+    v = np.diff([0.0, *ys]) / dt
+    assert np.abs(v).max() <= 0.2 + 1e-12  # the rate limit
+    acc = np.abs(np.diff(v)) / dt
+    arrival = ys.index(target)
+    assert np.delete(acc, arrival - 1).max() <= 3.0 * (1 + 1e-9)  # the acceleration limit
+    assert acc[arrival - 1] <= 3.0 * 1.2  # the last step lands on the target (discrete)
+    assert max(ys) == target and ys[-1] == target and sh.velocity == 0.0  # no overshoot, at rest
+    # a triangle/trapezoid: 0.045 m at 0.2 m/s and 3 m/s^2 takes d/v + v/a = 0.292 s
+    assert abs(ys.index(target) * dt - (target / 0.2 + 0.2 / 3.0)) < 5e-3
+    off = CommandShaper(0.0, 0.0)
+    off.reset(0.0)
+    assert off.update(target, dt) == target  # off: the command as it is

@@ -11,7 +11,7 @@ PACKAGES = ("eha_sim", "eha_controller", "eha_msgs_py")
 # layer -> the module prefixes in it (the longest prefix decides)
 LAYERS = {
     "model": ("eha_sim.model",),
-    "law": ("eha_controller.pid", "eha_controller.timeline"),
+    "law": ("eha_controller.pid", "eha_controller.timeline", "eha_controller.shaping"),
     "solvers": ("eha_sim.solvers",),
     "experiments": ("eha_sim.experiments",),
     "contract": ("eha_msgs_py",),
