@@ -6,7 +6,7 @@ Only common_interfaces types are used, so rqt, PlotJuggler and Foxglove show the
 
 | topic | type | from -> to | content (SI) |
 |---|---|---|---|
-| /eha/joint_states | sensor_msgs/JointState | plant -> any | joints `piston` (position m, velocity m/s, effort = hydraulic force A (P1 - P2) N) and `motor` (angle rad, speed rad/s, torque K_i i N m) |
+| /eha/joint_states | sensor_msgs/JointState | plant -> any | joints `piston` (`joint_prefix` first; position m, velocity m/s, effort = hydraulic force A (P1 - P2) N) and `motor` (angle rad, speed rad/s, torque K_i i N m) |
 | /eha/chamber1_pressure, /eha/chamber2_pressure, /eha/accumulator_pressure | sensor_msgs/FluidPressure | plant -> any | absolute pressure, Pa |
 | /eha/motor_current | std_msgs/Float64 | plant -> any | winding current, A |
 | /eha/position_command | std_msgs/Float64 | any -> controller | piston position setpoint, m |
