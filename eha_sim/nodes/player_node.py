@@ -115,6 +115,12 @@ class PlayerNode(Node):
         self._reader.start()
         publish_status(self, self.status)
         refuse_changes(self)
+        pace = "on the plant's /clock" if self.sim_time else f"at {self.rate:g}x" + (
+            ", looping" if self.loop else "")
+        clock = f", /clock at {v['clock']:g} Hz" if v["clock"] else ""
+        self.get_logger().info(
+            f"playing {self.bag_messages} messages of {self.bag} on {sorted(self._pubs)} {pace}"
+            f"{clock}; starts once each topic has {self.need} subscriber(s)")
         self._timer = self.create_timer(1e-3, self._play)
         if self._clock_pub is not None:
             self.create_timer(1.0 / v["clock"], self._publish_clock)
