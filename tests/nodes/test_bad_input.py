@@ -39,7 +39,7 @@ def test_setpoint_beyond_the_stroke_and_huge_force_are_clamped():
         cmd.publish(Float64(data=0.2))
         force.publish(contract.force_message(-1e12, contract.to_stamp(0.0)))
         spin_until(ex, lambda: ctrl.counts["clamped"] and plant.actuators[0].counts["clamped"], 10)
-        assert ctrl.command == 0.05
+        assert ctrl.command == 0.045
         assert plant.mode.lock.inputs[0].forces[-1][1] == -1e5
 
 

@@ -60,7 +60,7 @@ def test_ramp_over_topics_equals_headless_loop():
         probe = StateProbe(context=ctx, pressures=False, voltage=False)
         ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
             use_sim_time=True, setpoint__kind="ramp", setpoint__slope=7.5e-5, kp=3000.0,
-            ki=3000.0, kd=0.0, mode="gain_variable"))
+            ki=3000.0, kd=0.0, mode="gain_variable", gain_k1=9.0, gain_t=1000.0))
         for n in (probe, ctrl):
             ex.add_node(n)
         plant = PlantNode(context=ctx, parameter_overrides=overrides(
