@@ -56,8 +56,8 @@ def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Traje
     forces: dict[str, list[tuple[int, float]]] = {}
     stamps_of: dict[str, list[int]] = {}  # per topic with one message a tick
     for topic, t_ns, msg in read_messages(path):
-        run, _, base = topic.rpartition("/eha/")
-        base = "/eha/" + base  # a merged bag has /RUN/eha/...
+        # a merged bag has /RUN/eha/..., one recorded in a namespace /NS/eha/...
+        run, base = topics.namespace_of(topic), topics.contract_name(topic)
         if base in topics.TICK_TOPICS:
             stamps_of.setdefault(topic, []).append(t_ns)
         row = rows.setdefault(run.strip("/"), {}).setdefault(t_ns, {})

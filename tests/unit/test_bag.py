@@ -45,3 +45,20 @@ def test_a_bag_is_never_overwritten_and_bad_input_is_explained(tmp_path):
         BagWriter(tmp_path / "y", "tape")
     with pytest.raises(BagError, match="not a readable rosbag2 bag"):
         list(read_messages(tmp_path / "missing"))
+
+
+def test_a_bag_recorded_in_two_namespaces_reads_as_one_run_per_actuator(tmp_path):
+    from eha_msgs_py import cdr
+    from eha_sim.bags.reference import trajectories
+
+    w = BagWriter(tmp_path / "b")
+    for ns, x0 in (("/left", 0.01), ("/right", -0.005)):
+        w.add_topic(f"{ns}/eha/joint_states", "sensor_msgs/msg/JointState")
+        for k in range(3):
+            w.write(f"{ns}/eha/joint_states", k * 1_000_000, cdr.joint_state(
+                k * 1_000_000, (x0 + k * 1e-6, 0.0), (0.0, 0.0), (0.0, 0.0),
+                (f"{ns[1:]}_piston", f"{ns[1:]}_motor"), "eha"))
+    w.close()
+    tr = trajectories(tmp_path / "b")
+    assert sorted(tr) == ["left", "right"]
+    assert tr["left"]["position"][2] == 0.01 + 2e-6 and tr["right"]["position"][0] == -0.005
