@@ -27,7 +27,7 @@ class Actuator:
         self.watchdog = False  # real time: no voltage command for longer than command_timeout
         self.tripped_at = self.trip_logged_at = -math.inf  # monotonic s
         self.counts = {"voltage": 0, "force": 0, "rejected": 0, "clamped": 0, "stale": 0,
-                       "retried_ticks": 0, "watchdog_trips": 0}
+                       "retried_ticks": 0, "watchdog_trips": 0, "other_clock": 0}
         self.pubs = [contract.publisher(node, t, actuator=name) for t in contract.STATE_TOPICS]
         self.optional = [True] * 4  # the pressure and current topics have subscribers
         contract.subscription(node, contract.VOLTAGE_COMMAND, self._on_voltage, raw=True,

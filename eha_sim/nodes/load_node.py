@@ -27,7 +27,11 @@ from eha_sim.experiments.profiles import Profile
 from eha_sim.model.params import node_section, texts
 from eha_sim.model.rules import check_rules, number
 
-WALL_AFTER_S = 1.0  # no /clock publisher discovered this long after the start: the wall clock
+# no /clock publisher discovered this long after the start: the wall clock (as the plant's
+# discovery_time: Fast DDS announces every node again every 3 s, so all are known by then)
+WALL_AFTER_S = 3.5
+NEW_PLANT_S = 0.5  # wall clock: a newly matched plant gets no force this long (a lockstep one's
+# /clock publisher may not be in the graph yet)
 RULES = {"rate": (number(lambda x: 0 < x <= 1e5), "> 0 and <= 100000 Hz"),
          "lookahead": (number(lambda x: x > 0), "> 0 s")}
 
@@ -53,6 +57,8 @@ class LoadNode(Node):
         self._start, self._rate = time.monotonic(), rate
         self.follows = "deciding"  # the time it follows: 'clock' (a lockstep plant's) or 'wall'
         self._wall_timer = None
+        self._matched = 0  # subscribers of the force matched (wall clock: checked each period)
+        self._held_until = 0.0  # monotonic s: no wall-clock force before, a new plant is matched
         contract.subscription(self, contract.CLOCK, self._on_clock)
         self.create_timer(0.5, self._decide, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -77,8 +83,8 @@ class LoadNode(Node):
         self.counts["published"] += 1
 
     def _decide(self) -> None:
-        """Twice a second: a /clock publisher in the graph -> its time; none for WALL_AFTER_S
-        since the start -> the wall clock, at `rate`."""
+        """Twice a second, and when a plant subscribes: a /clock publisher in the graph -> its
+        time; none for WALL_AFTER_S since the start -> the wall clock, at `rate`."""
         if self.counts["clock"] or self.count_publishers(contract.CLOCK):
             self._follow_clock()
         elif self.follows == "deciding" and time.monotonic() - self._start > WALL_AFTER_S:
@@ -126,6 +132,13 @@ class LoadNode(Node):
             j += self.period_ns
 
     def _on_timer(self) -> None:
+        matched, wall_s = self._pub.get_subscription_count(), time.monotonic()
+        if matched > self._matched:  # a new plant, perhaps a lockstep one: its /clock comes
+            self._held_until = wall_s + NEW_PLANT_S  # into the graph a little after its match
+        self._matched = matched
+        if wall_s < self._held_until:
+            self._decide()
+            return
         now = self._wall.now()
         if self._t0_ns is None:
             self._t0_ns = now.nanoseconds

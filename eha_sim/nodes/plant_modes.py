@@ -60,15 +60,12 @@ class LockstepMode:
         return self.lock.voltage(stamp_ns, actuator)
 
     def force(self, stamp_ns: int, force: float, actuator: int) -> None:
-        node, counts = self.node, self.node.actuators[actuator].counts
+        counts = self.node.actuators[actuator].counts
         verdict = self.lock.force(stamp_ns, force, actuator)
         if verdict == "stale":
             counts["stale"] += 1
-        elif verdict == "ahead":
-            counts["rejected"] += 1
-            node.warn_once("force_future", f"external force stamped {stamp_ns * 1e-9:.3f} s, more "
-                           f"than {FORCE_HORIZON_NS * 1e-9} s ahead of the plant's tick, refused "
-                           "(a load node without use_sim_time?)")
+        elif verdict == "ahead":  # on another clock: a load node still on the wall clock
+            counts["other_clock"] += 1  # (said while the tick waits for its load: missing())
         else:
             self.try_step()
 
@@ -132,8 +129,16 @@ class LockstepMode:
             node.publish_state(0, clock=True)
 
     def missing(self) -> list[str]:
-        """The input topics the current tick still waits for."""
-        return [self.node.actuators[i].topic(INPUT_TOPICS[name]) for i, name in self.lock.missing()]
+        """The input topics the current tick still waits for (with the forces refused as
+        stamped on another clock, more than FORCE_HORIZON_NS ahead of the tick)."""
+        out = []
+        for i, name in self.lock.missing():
+            a = self.node.actuators[i]
+            other = a.counts["other_clock"] if name == "load" else 0
+            out.append(a.topic(INPUT_TOPICS[name]) + (
+                f" ({other} forces stamped more than {FORCE_HORIZON_NS * 1e-9:g} s ahead of the "
+                "tick, refused: a load node on another clock?)" if other else ""))
+        return out
 
     def _republish(self) -> None:
         """Every republish_period: a tick that waits is sent again (without the current) for a

@@ -132,3 +132,27 @@ def test_limits_are_reported_with_a_level_and_values():
             give = (f_max + p.relief_pressure * p.piston_area) / p.end_stop_stiffness
             assert abs(s.position) < p.stroke / 2 + give
             assert min(s.p1, s.p2) >= p.vapour_pressure - 1.0  # never below vapour pressure
+
+
+def test_forces_on_another_clock_are_named_while_the_tick_waits_for_the_load():
+    """A load node on the wall clock (before it finds the plant's /clock): its forces are not
+    bad input, so they do not make the plant WARN; while the tick waits for the load, the
+    ERROR says what came instead."""
+    from rclpy.node import Node
+
+    from eha_msgs_py import contract
+
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx)
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(discovery_time=0.0))
+        wall = Node("wall_load", context=ctx)
+        pub = contract.publisher(wall, contract.EXTERNAL_FORCE)
+        for n in (ctrl, plant, wall):
+            ex.add_node(n)
+        spin_until(ex, lambda: plant.mode.started and pub.get_subscription_count(), 30)
+        wall.create_timer(0.01, lambda: pub.publish(contract.force_message(
+            1.0e4, contract.to_stamp(1.8e9))))  # stamped with a wall clock's seconds
+        spin_until(ex, lambda: plant.status(plant.actuators[0])[0] == ERROR, 10)
+        level, message, values = plant.status(plant.actuators[0])
+    assert "eha/external_force (" in message and "forces stamped more than 1 s ahead" in message
+    assert values["rejected_count"] == 0 and values["other_clock_count"] > 0

@@ -29,9 +29,12 @@ def loaded(nodes, timeout=40.0):
         return states, dict(probe.status)
 
 
-@pytest.mark.parametrize("params", [False, True], ids=["no arguments", "params file only"])
-def test_the_three_nodes_with_their_defaults_run_the_loop_with_the_load(params):
-    nodes = [start(n, params=params) for n in ("controller_node", "load_node", "plant_node")]
+@pytest.mark.parametrize("params, later", [(False, 0.0), (True, 0.0), (True, 6.0)],
+                         ids=["no arguments", "params file only", "the plant 6 s later"])
+def test_the_three_nodes_with_their_defaults_run_the_loop_with_the_load(params, later):
+    nodes = [start(n, params=params) for n in ("controller_node", "load_node")]
+    time.sleep(later)  # the load node has gone to the wall clock: a lockstep plant brings it back
+    nodes.append(start("plant_node", params=params))
     try:
         states, statuses = loaded(nodes)
     finally:
