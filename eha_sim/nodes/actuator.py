@@ -96,15 +96,16 @@ class Actuator:
                 return str(exc2)
         return ""
 
-    def publish_joint_state(self, stamp_ns: int) -> None:
+    def publish_joint_state(self, stamp_ns: int, s) -> None:
+        """The joint state of `s`, the plant's state (built once per tick: it costs)."""
         p = self.plant.params
         self.pubs[0].publish(contract.joint_state_message(
-            self.plant.state, stamp_ns, p.piston_area, p.torque_constant, self.joints))
+            s, stamp_ns, p.piston_area, p.torque_constant, self.joints))
 
-    def publish_optional(self, stamp_ns: int, current: bool = True) -> None:
+    def publish_optional(self, stamp_ns: int, s, current: bool = True) -> None:
         wanted = self.optional if current else self.optional[:3] + [False]
-        for pub, msg in zip(self.pubs[1:], contract.optional_messages(
-                self.plant.state, stamp_ns, wanted), strict=True):
+        for pub, msg in zip(self.pubs[1:], contract.optional_messages(s, stamp_ns, wanted),
+                            strict=True):
             if msg is not None:
                 pub.publish(msg)
 

@@ -90,11 +90,6 @@ class PlantNode(Node):
         """Ticks stepped since the start."""
         return self.mode.tick
 
-    @property
-    def time(self) -> float:
-        """Simulated time (s) of the actuators."""
-        return self.actuators[0].plant.time
-
     # --- stepping and publishing ----------------------------------------------------
 
     def step(self) -> bool:
@@ -120,12 +115,13 @@ class PlantNode(Node):
     def publish_state(self, stamp_ns: int, clock: bool = False, current: bool = True) -> None:
         """The state topics (and /clock in lockstep); a tick sent again leaves out the
         (unstamped) current, which a reader could not tell from the next tick's."""
-        for a in self.actuators:  # the controllers' input first: the lockstep loop's critical path
-            a.publish_joint_state(stamp_ns)
+        states = [a.plant.state for a in self.actuators]
+        for a, s in zip(self.actuators, states, strict=True):  # the controllers' input first:
+            a.publish_joint_state(stamp_ns, s)  # the lockstep loop's critical path
         if clock:
             self._clock_pub.publish(cdr.clock(stamp_ns))
-        for a in self.actuators:
-            a.publish_optional(stamp_ns, current)
+        for a, s in zip(self.actuators, states, strict=True):
+            a.publish_optional(stamp_ns, s, current)
 
     def check_subscribers(self) -> None:
         for a in self.actuators:
