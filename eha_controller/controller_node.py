@@ -48,6 +48,7 @@ class ControllerNode(Node):
         self.warn_once = WarnOnce(self.get_logger())
         self.values, self.unknown_parameters = declare_section(
             self, *node_section("eha_controller"), texts({**CONTROLLER_NODE_RULES, **PID_RULES}))
+        self.shaper: CommandShaper | None = None
         self._apply(self.values)
         self.controller = PositionController(_law(self.values))
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -75,7 +76,7 @@ class ControllerNode(Node):
         self.period, self.setpoint_profile = 1.0 / rate, profile
         self.joints = contract.joint_names(values["joint_prefix"])
         shaper = CommandShaper(values["command_rate_limit"], values["command_accel_limit"])
-        if getattr(self, "shaper", None) is not None and self.shaper.position is not None:
+        if self.shaper is not None and self.shaper.position is not None:
             shaper.reset(self.shaper.position)  # limits changed while it runs: from where it is
         self.shaper = shaper
 

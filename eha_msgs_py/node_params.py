@@ -37,11 +37,11 @@ def flatten(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def overridden(node: Node) -> set[str]:
-    """The names the node's overrides (--params-file, -p, parameter_overrides) set. rclpy has
-    no public accessor for them (Jazzy); its automatic declaration from overrides fails on an
-    empty list (no ROS type), so this reads the node's own table."""
-    return set(node._parameter_overrides)
+def overrides_of(node: Node) -> dict[str, Parameter]:
+    """The node's overrides (--params-file, -p, parameter_overrides) by name, its own table:
+    rclpy has no public accessor for them (Jazzy), and its automatic declaration from
+    overrides fails on an empty list (no ROS type)."""
+    return node._parameter_overrides
 
 
 def declare_section(node: Node, section: dict[str, Any], notes: dict[str, str] | None = None,
@@ -55,7 +55,7 @@ def declare_section(node: Node, section: dict[str, Any], notes: dict[str, str] |
     float, or a YAML 1.1 boolean (`off`) for a string, is taken as what was meant (coerce)."""
     defaults = flatten(section)
     notes, rules = notes or {}, rules or {}
-    overrides = node._parameter_overrides  # rclpy has no public accessor (Jazzy)
+    overrides = overrides_of(node)
     for key, value in defaults.items():
         if key in overrides:
             overrides[key] = Parameter(key, value=coerce(overrides[key].value, value))
@@ -69,7 +69,7 @@ def declare_section(node: Node, section: dict[str, Any], notes: dict[str, str] |
     node.add_pre_set_parameters_callback(lambda params: [
         Parameter(p.name, value=coerce(p.value, defaults[p.name])) if p.name in defaults else p
         for p in params])
-    unknown = sorted(overridden(node) - set(defaults) - ROS_BUILTIN)
+    unknown = sorted(set(overrides) - set(defaults) - ROS_BUILTIN)
     if unknown:
         node.get_logger().error(
             f"unknown parameter(s) {unknown} for {node.get_name()} (ignored); "

@@ -137,8 +137,12 @@ class LoadNode(Node):
             self._held_until = wall_s + NEW_PLANT_S  # into the graph a little after its match
         self._matched = matched
         if wall_s < self._held_until:
-            self._decide()
             return
+        if self._held_until:  # the hold is over: a lockstep plant's /clock is in the graph now
+            self._held_until = 0.0
+            self._decide()
+            if self.follows != "wall":
+                return
         now = self._wall.now()
         if self._t0_ns is None:
             self._t0_ns = now.nanoseconds
