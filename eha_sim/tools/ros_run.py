@@ -33,6 +33,7 @@ from eha_sim.model.params import config_dir, read_ros_params
 
 NODES = ("plant_node", "controller_node", "load_node")
 RECORDER_END_S = 10.0  # at most this long for the recorders to hold the last tick
+RECORDER_START_S = 60.0  # at most this long for a recorder to start before the other nodes
 # What a scenario's bag holds: the state, the pressures, the commands and the load.
 RECORDED = [*topics.STATE_TOPICS, topics.VOLTAGE_COMMAND, topics.EXTERNAL_FORCE]
 # one message a tick (the load is announced where it changes)
@@ -88,12 +89,19 @@ def params_for(s: Scenario, run: Run, params_file: Path | str | None = None,
 
 
 def start_nodes(params_path: Path, env: dict, log_dir: Path, names=NODES) -> list[subprocess.Popen]:
-    """Start the named node commands (the plant last: its first tick then finds the others)."""
+    """Start the named node commands: a recorder first, the others once it records (a cold
+    start, the first in a fresh venv, can take longer than the plant's discovery_time, and
+    tick 0 would go without it), the plant last (its first tick then finds the others)."""
     procs = []
-    for name in sorted(names, key=lambda n: n == "plant_node"):
-        log = open(log_dir / f"{name}.log", "w")  # noqa: SIM115 - closed with the process
+    for name in sorted(names, key=lambda n: (n != "bag_recorder", n == "plant_node")):
+        path = log_dir / f"{name}.log"
+        log = open(path, "w")  # noqa: SIM115 - closed with the process
         procs.append(subprocess.Popen([executable(name), "--ros-args", "--params-file", str(params_path)],
                                       env=env, stdout=log, stderr=subprocess.STDOUT))
+        deadline = time.monotonic() + RECORDER_START_S
+        while name == "bag_recorder" and "recording [" not in path.read_text() and \
+                procs[-1].poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
     return procs
 
 
