@@ -61,6 +61,16 @@ def lockstep_nodes(tmp_path, *plant_overrides):
     return nodes, log
 
 
+def recorder_status(ready, timeout=60.0) -> dict:
+    """The bag recorder's /diagnostics values once `ready(values)` holds."""
+    with ros_context(DOMAIN) as (ctx, ex):
+        probe = DiagnosticsProbe(context=ctx)
+        ex.add_node(probe)
+        spin_until(ex, lambda: ready(probe.status.get("eha_bag_recorder: status", {})),
+                   timeout=timeout)
+        return probe.status["eha_bag_recorder: status"]
+
+
 def longest_hold(log) -> float:
     """The longest time (s) the plant held a tick back for a recorder, from its last line."""
     return float(log.read_text().split("held back by recorders ")[1].split("longest ")[1].split()[0])
@@ -188,9 +198,10 @@ def test_a_recorder_gone_for_good_is_dropped_and_its_loss_counted(tmp_path):
         rec.send_signal(signal.SIGSTOP)
         wait_for(log, "stop_time", nodes[-1], timeout=60)  # the plant went on without it
         rec.send_signal(signal.SIGCONT)
-        # what the publishers still hold comes with their next heartbeat (Fast DDS: 3 s), and
-        # with it the gap before it
-        time.sleep(4.0)
+        # what the publishers still hold comes with their next heartbeat (Fast DDS: 3 s, more
+        # on a loaded machine), and with it the gap before it: stopped once every tick topic
+        # has shown its gap
+        recorder_status(lambda s: set(TICK_TOPICS) <= set(json.loads(s.get("lost", "{}"))))
         assert stop(rec) == [0], output(rec)
     finally:
         rec.send_signal(signal.SIGCONT)
@@ -212,11 +223,8 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     nodes = [start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.01"),
              start("plant_node", "clock_mode:=realtime", "stop_time:=9.0", log=log)]
     try:
-        with ros_context(DOMAIN) as (ctx, ex):  # stopped only once the states reach it
-            probe = DiagnosticsProbe(context=ctx)
-            ex.add_node(probe)
-            spin_until(ex, lambda: int(probe.status.get("eha_bag_recorder: status", {}).get(
-                "written_count", 0)) > 1000, timeout=60)
+        # stopped only once the states reach it
+        recorder_status(lambda s: int(s.get("written_count", 0)) > 1000)
         rec.send_signal(signal.SIGSTOP)
         time.sleep(2.0)  # longer than what the transports' buffers hold of 1 kHz x 5 topics
         rec.send_signal(signal.SIGCONT)
