@@ -20,6 +20,7 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosbags (bag files without rosbag2) is on PyPI only: pip install rosbags -->
+  <!-- python-control (the linear model's Bode data of eha datasheet) too: pip install control -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

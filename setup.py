@@ -19,7 +19,7 @@ setup(
     python_requires=">=3.10",
     # rclpy and the message packages come from ROS 2 Jazzy (the system's, or the PyPI wheels
     # in requirements-ros.txt): they are not install requirements of the package.
-    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib"],
+    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib", "control"],
     zip_safe=True,
     maintainer="EHA virtual actuator developers",
     maintainer_email="eha-dev@example.com",

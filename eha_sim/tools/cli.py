@@ -6,6 +6,7 @@
     eha report                     the paper's figures (PNG) from the bags
     eha soak [--seconds S]         random inputs and a killed controller, real time, across processes
     eha bench                      speed and accuracy of the headless core (name=value lines)
+    eha datasheet                  frequency response, dynamic stiffness and limits of the actuator
 """
 
 from __future__ import annotations
@@ -153,6 +154,25 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _setting(text: str) -> tuple[str, object]:
+    """KEY=VALUE of --set, the value read as YAML (a number, a list)."""
+    import yaml
+
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be KEY=VALUE")
+    return key, yaml.safe_load(value)
+
+
+def cmd_datasheet(args: argparse.Namespace) -> int:
+    from eha_sim.tools.datasheet import run_datasheet
+
+    result = run_datasheet(args.out, args.params, args.controller, args.spec, dict(args.set),
+                           args.workers)
+    print(f"datasheet: {Path(args.out) / 'datasheet.md'} ({result['wall_s']:.1f} s)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="eha", description="EHA virtual actuator")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -187,6 +207,17 @@ def main(argv: list[str] | None = None) -> int:
     be.add_argument("--no-reference", action="store_true", help="skip the slow reference run")
     be.add_argument("--no-ros", action="store_true", help="only the headless core")
     be.set_defaults(func=cmd_bench)
+    ds = sub.add_parser("datasheet", help="frequency response, dynamic stiffness and limits")
+    ds.add_argument("--params", help="ROS params file of the plant and the controller "
+                    "(default: config/eha.yaml)")
+    ds.add_argument("--controller", choices=("fixed", "gain_variable"),
+                    help="the PID mode (default: the params file's)")
+    ds.add_argument("--spec", help="what is measured (default: config/datasheet.yaml)")
+    ds.add_argument("--set", type=_setting, action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key of the spec (repeatable)")
+    ds.add_argument("--out", default="datasheet", help="output folder (default: ./datasheet)")
+    ds.add_argument("--workers", type=int, help="processes (default: one per core)")
+    ds.set_defaults(func=cmd_datasheet)
     args = ap.parse_args(argv)
     try:
         return args.func(args)

@@ -1,0 +1,26 @@
+# eha datasheet: what is measured and how. SI units. `eha datasheet --set KEY=VALUE` overrides
+# a key; docs/datasheet.md says what each measured number means.
+control_period: 1.0e-3          # s, the loop's tick (the plant's and controller's rate: 1 kHz)
+# Frequency response setpoint -> position, by stepped sines (one frequency at a time)
+frequency_min: 0.5              # Hz
+frequency_max: 200.0            # Hz, below half the control rate
+frequencies: 20                 # log-spaced, each snapped to a whole number of ticks per period
+amplitudes: [1.0e-4, 1.0e-3, 1.0e-2, 4.0e-2]   # m: 0.1 %, 1 %, 10 % and 40 % of the stroke
+# Dynamic stiffness -F_ex / x, setpoint held
+force_amplitude: 2000.0         # N, the sine of the external force (a fifth of the paper's load)
+stiffness_frequency_min: 0.05   # Hz, low enough to show the integral action
+# Each frequency: settle, then fit whole periods
+settle_time: 3.0                # s, at least (the loop's slowest mode is ~3 s, its residue small)
+settle_periods: 2               # periods, at least
+measure_time: 0.5               # s, at least
+measure_periods: 3              # periods, at least
+# Limits
+rate_step: 0.04                 # m: the no-load rate limit is the peak velocity of a step this large
+stall_force_rate: 5000.0        # N/s: the opposing force ramp of the stall test
+stall_yield: 1.0e-3             # m: the force is no longer held once the piston yields this much
+threshold_window: 0.1           # s: a step moves the piston when it travels half of it in this time
+threshold_min: 1.0e-7           # m: the steps tried, log-spaced from here ...
+threshold_max: 1.0e-3           # m: ... to here
+threshold_steps_per_decade: 20
+accuracy_load: 10000.0          # N: the steady load of the accuracy test (the paper's)
+accuracy_time: 3.0              # s: the load at 0.1 s, the error over the last second

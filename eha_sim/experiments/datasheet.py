@@ -1,0 +1,297 @@
+"""The actuator's datasheet, measured on the nonlinear closed loop (plant + controller).
+
+What an actuator is specified and accepted by (SAE ARP5879 and ARP1281 frame these tests):
+- frequency response setpoint -> position by stepped sines at several amplitudes (a nonlinear
+  actuator's response depends on it), with the harmonic distortion;
+- dynamic stiffness -F_ex / x against frequency, setpoint held, at a stated force amplitude;
+- no-load rate limit, stall force, threshold (the smallest step that moves the piston within a
+  stated time, fixed and gain-variable PID) and positioning accuracy under a steady load.
+
+Each measurement is one `Task`, independent of the others, so that the tool can run them in
+parallel. The settings are a spec file (config/datasheet.yaml), each key with a rule.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from eha_controller import PidConfig, PositionController
+from eha_sim.experiments import sinestream
+from eha_sim.experiments.closed_loop import Trajectory, run_closed_loop
+from eha_sim.experiments.profiles import Profile
+from eha_sim.experiments.scenarios import controller_config
+from eha_sim.model.params import EhaParams, config_dir, load_params
+from eha_sim.model.rules import check_keys, check_rules, integer, number
+from eha_sim.solvers import make_plant
+
+SPEC_RULES = {
+    "control_period": (number(lambda x: 0 < x <= 0.1), "> 0 and <= 0.1 s"),
+    "frequency_min": (number(lambda x: x > 0), "> 0 Hz"),
+    "frequency_max": (number(lambda x: x > 0), "> 0 Hz"),
+    "frequencies": (integer(2), "a whole number >= 2"),
+    "amplitudes": (lambda x: isinstance(x, list) and len(x) > 0 and all(
+        number(lambda a: a > 0)(a) for a in x), "a list of amplitudes > 0 m"),
+    "force_amplitude": (number(lambda x: x > 0), "> 0 N"),
+    "stiffness_frequency_min": (number(lambda x: x > 0), "> 0 Hz"),
+    "settle_time": (number(lambda x: x >= 0), ">= 0 s"),
+    "settle_periods": (integer(0), "a whole number >= 0"),
+    "measure_time": (number(lambda x: x >= 0), ">= 0 s"),
+    "measure_periods": (integer(1), "a whole number >= 1"),
+    "rate_step": (number(lambda x: x > 0), "> 0 m"),
+    "stall_force_rate": (number(lambda x: x > 0), "> 0 N/s"),
+    "stall_yield": (number(lambda x: x > 0), "> 0 m"),
+    "threshold_window": (number(lambda x: x > 0), "> 0 s"),
+    "threshold_min": (number(lambda x: x > 0), "> 0 m"),
+    "threshold_max": (number(lambda x: x > 0), "> 0 m"),
+    "threshold_steps_per_decade": (integer(1), "a whole number >= 1"),
+    "accuracy_load": (number(lambda x: True), "a force in N"),
+    "accuracy_time": (number(lambda x: x > 1), "> 1 s"),
+}
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What the datasheet measures and how (config/datasheet.yaml says what each key means)."""
+
+    control_period: float
+    frequency_min: float
+    frequency_max: float
+    frequencies: int
+    amplitudes: list
+    force_amplitude: float
+    stiffness_frequency_min: float
+    settle_time: float
+    settle_periods: int
+    measure_time: float
+    measure_periods: int
+    rate_step: float
+    stall_force_rate: float
+    stall_yield: float
+    threshold_window: float
+    threshold_min: float
+    threshold_max: float
+    threshold_steps_per_decade: int
+    accuracy_load: float
+    accuracy_time: float
+
+    @classmethod
+    def load(cls, path: Path | str | None = None, **overrides: Any) -> Spec:
+        """The spec of a file (default: config/datasheet.yaml) with overrides; ValueError
+        naming an unknown key or a value against its rule."""
+        path = Path(path or config_dir() / "datasheet.yaml")
+        values = yaml.safe_load(path.read_text()) or {}
+        check_keys(overrides, SPEC_RULES, "datasheet", required=False)
+        values.update(overrides)
+        check_keys(values, SPEC_RULES, f"datasheet ({path})")
+        check_rules(values, SPEC_RULES)
+        return cls(**values)
+
+    def check(self, params: EhaParams) -> None:
+        """What depends on the actuator: the amplitudes within the stroke, the frequencies
+        below half the control rate."""
+        half = params.stroke / 2
+        nyquist = 0.5 / self.control_period
+        for key in ("frequency_min", "stiffness_frequency_min"):
+            if getattr(self, key) >= self.frequency_max:
+                raise ValueError(f"{key}={getattr(self, key)!r}: must be below frequency_max")
+        if self.frequency_max >= nyquist:
+            raise ValueError(f"frequency_max={self.frequency_max!r}: must be below half the "
+                             f"control rate ({nyquist:g} Hz)")
+        for key, value in (("amplitudes", max(self.amplitudes)), ("rate_step", self.rate_step),
+                           ("threshold_max", self.threshold_max)):
+            if value >= half:
+                raise ValueError(f"{key}: {value!r} m is beyond the stroke (+/- {half:g} m)")
+        if self.threshold_min >= self.threshold_max:
+            raise ValueError("threshold_min must be below threshold_max")
+
+    def grid(self, low: float) -> list[float]:
+        """Log-spaced frequencies from `low` to frequency_max, snapped to whole ticks."""
+        raw = np.geomspace(low, self.frequency_max, self.frequencies)
+        return sorted({sinestream.snap(f, self.control_period) for f in raw})
+
+
+@dataclass(frozen=True)
+class Actuator:
+    """The closed loop measured: plant parameters and controller, at a control period."""
+
+    params: EhaParams
+    controller: PidConfig
+    dt: float
+    model: str = "nonlinear"  # or "linear": the conventional model through the same tests
+
+    @classmethod
+    def of(cls, params_file=None, mode: str | None = None, dt: float = 1e-3) -> Actuator:
+        cfg = controller_config({"mode": mode} if mode else {}, params_file)
+        return cls(load_params(params_file), cfg, dt)
+
+    def run(self, setpoint: Profile, load: Profile, duration: float,
+            mode: str | None = None) -> Trajectory:
+        cfg = replace(self.controller, mode=mode) if mode else self.controller
+        return run_closed_loop(make_plant(self.model, self.params), PositionController(cfg),
+                               setpoint, load, duration, self.dt)
+
+
+# A fundamental of the position below this is no motion: the piston stays stuck in its
+# friction and only creeps (its gain is kept, its phase says nothing)
+MOTION_FLOOR = 1e-7  # m
+
+
+# --- one measurement each ------------------------------------------------------------
+
+
+def sine_point(act: Actuator, spec: Spec, response: str, amplitude: float,
+               frequency: float) -> dict:
+    """One stepped-sine point: `response` "position" (a setpoint sine of `amplitude` m) or
+    "stiffness" (an external force sine of `amplitude` N), measured on whole periods after
+    the transient. Gain in m/m or N/m, phase in degrees."""
+    period = 1.0 / frequency
+    periods = max(spec.measure_periods, math.ceil(spec.measure_time / period - 1e-9))
+    settle = max(spec.settle_periods * period, spec.settle_time)
+    sine = Profile(kind="sine", amplitude=amplitude, frequency=frequency)
+    held = Profile()
+    tr = act.run(sine, held, settle + periods * period) if response == "position" else \
+        act.run(held, sine, settle + periods * period)
+    n = periods * sinestream.ticks_per_period(frequency, act.dt)
+    window = slice(len(tr["t"]) - 1 - n, len(tr["t"]) - 1)  # whole periods, the last sample out
+    u = tr["setpoint" if response == "position" else "force"][window]
+    h, thd = sinestream.response(tr["t"][window], u, tr["position"][window], frequency)
+    motion = abs(h) * amplitude  # the position's fundamental, m
+    if response == "stiffness":
+        h = -1.0 / h
+    return {"test": response, "amplitude": amplitude, "frequency_hz": frequency,
+            "gain": abs(h), "gain_db": float(sinestream.db(h)),
+            "phase_deg": math.degrees(math.atan2(h.imag, h.real)), "distortion": thd,
+            "peak_velocity_mps": float(np.abs(tr["velocity"][window]).max()),
+            "moved": bool(motion >= MOTION_FLOOR)}
+
+
+def rate_limit(act: Actuator, spec: Spec) -> dict:
+    """No-load rate limit: the largest piston velocity of a step of rate_step out and back."""
+    d = spec.rate_step
+    duration = 0.5 + d / 0.05  # room for any rate above 50 mm/s
+    tr = act.run(Profile(kind="step", value=d), Profile(), duration)
+    back = act.run(Profile(kind="step", value=-d), Profile(), duration)
+    return {"test": "rate_limit", "extend_mps": float(tr["velocity"].max()),
+            "retract_mps": float(-back["velocity"].min()),
+            "rate_limit_mps": float(min(tr["velocity"].max(), -back["velocity"].min()))}
+
+
+def stall_force(act: Actuator, spec: Spec) -> dict:
+    """Stall force: setpoint held at mid-stroke, the opposing external force ramped at
+    stall_force_rate; the largest force held is the force when the piston has yielded
+    stall_yield (the relief valve opens or the motor runs out of torque)."""
+    ceiling = 2.0 * expected_stall_force(act.params)
+    ramp = Profile(kind="ramp", slope=spec.stall_force_rate, value=ceiling)
+    tr = act.run(Profile(), ramp, ceiling / spec.stall_force_rate)
+    yielded = np.nonzero(tr["position"] < -spec.stall_yield)[0]
+    force = float(tr["force"][yielded[0]]) if len(yielded) else math.nan
+    return {"test": "stall_force", "stall_force_n": force,
+            "expected_n": expected_stall_force(act.params),
+            "held_to_ceiling": not len(yielded)}
+
+
+def expected_stall_force(params: EhaParams) -> float:
+    """What the current limit and the relief valves allow: A min(K_i I_max / D, P_relief -
+    P_ac0), the loaded line at the smaller of the two pressures, the other at the
+    accumulator's precharge."""
+    torque_limited = params.torque_constant * params.current_limit / params.pump_displacement
+    relief_limited = params.relief_pressure - params.accumulator_initial_pressure
+    return params.piston_area * min(torque_limited, relief_limited)
+
+
+def moves(act: Actuator, spec: Spec, step: float, mode: str) -> bool:
+    """Whether a step of `step` m from rest moves the piston half of it within the window."""
+    tr = act.run(Profile(kind="step", value=step), Profile(), spec.threshold_window, mode=mode)
+    return bool(tr["position"].max() >= 0.5 * step)
+
+
+def threshold(act: Actuator, spec: Spec, mode: str) -> dict:
+    """Threshold: the smallest step command that moves the piston half of it within
+    threshold_window, and from which on every larger step does (the steps of a log grid
+    from threshold_min to threshold_max). Stick-slip makes "moves" not monotonic in the step,
+    so the grid is scanned, not bisected; below the threshold the piston only creeps (the
+    tanh friction of eq. (10) is a steep damper, F_s / beta, at standstill)."""
+    decades = math.log10(spec.threshold_max / spec.threshold_min)
+    grid = np.geomspace(spec.threshold_min, spec.threshold_max,
+                        max(2, round(decades * spec.threshold_steps_per_decade) + 1))
+    value = math.inf
+    for step in grid[::-1]:
+        if not moves(act, spec, float(step), mode):
+            break
+        value = float(step)
+    return {"test": "threshold", "mode": mode, "threshold_m": value,
+            "window_s": spec.threshold_window}
+
+
+def accuracy(act: Actuator, spec: Spec) -> dict:
+    """Positioning accuracy under a steady load: setpoint held, accuracy_load applied at
+    0.1 s; the error of the last second of accuracy_time (mean and largest)."""
+    tr = act.run(Profile(), Profile(kind="step", start=0.1, value=spec.accuracy_load),
+                 spec.accuracy_time)
+    last = tr.window(spec.accuracy_time - 1.0, spec.accuracy_time)
+    err = tr["setpoint"][last] - tr["position"][last]
+    return {"test": "accuracy", "load_n": spec.accuracy_load,
+            "mean_error_m": float(err.mean()), "max_error_m": float(np.abs(err).max())}
+
+
+# --- the whole datasheet as tasks ------------------------------------------------------
+
+MEASURES = {"sine": sine_point, "rate_limit": rate_limit, "stall_force": stall_force,
+            "threshold": threshold, "accuracy": accuracy}
+
+
+@dataclass(frozen=True)
+class Task:
+    """One measurement: MEASURES[name](actuator, spec, *args)."""
+
+    name: str
+    args: tuple = ()
+
+    def __call__(self, act: Actuator, spec: Spec) -> dict:
+        return MEASURES[self.name](act, spec, *self.args)
+
+
+def tasks(spec: Spec) -> list[Task]:
+    """Every measurement of the datasheet, the longest first (they finish together)."""
+    out = [Task("threshold", (m,)) for m in ("fixed", "gain_variable")]
+    out += [Task("stall_force"), Task("accuracy"), Task("rate_limit")]
+    sines = [Task("sine", ("stiffness", spec.force_amplitude, f))
+             for f in spec.grid(spec.stiffness_frequency_min)]
+    sines += [Task("sine", ("position", a, f)) for a in spec.amplitudes
+              for f in spec.grid(spec.frequency_min)]
+    return out + sorted(sines, key=lambda t: t.args[2])
+
+
+def summary(rows: list[dict]) -> dict:
+    """Per amplitude: bandwidth at -3 dB, frequency at -90 degrees, resonance peak; the
+    stiffness minimum; and the limits, from the rows of all tasks."""
+    out: dict[str, Any] = {"position": {}, "stiffness": {}}
+    for amp in sorted({r["amplitude"] for r in rows if r["test"] == "position"}):
+        pts = sorted((r for r in rows if r["test"] == "position" and r["amplitude"] == amp),
+                     key=lambda r: r["frequency_hz"])
+        f = np.array([r["frequency_hz"] for r in pts])
+        g = np.array([r["gain_db"] for r in pts])
+        ph = np.degrees(np.unwrap(np.radians([r["phase_deg"] for r in pts])))
+        peak = int(np.argmax(g))
+        out["position"][amp] = {"bandwidth_3db_hz": sinestream.crossing(f, g, -3.0),
+                                "phase_90_hz": sinestream.crossing(f, ph, -90.0),
+                                "peak_db": float(g[peak]), "peak_hz": float(f[peak])}
+    stiff = sorted((r for r in rows if r["test"] == "stiffness"), key=lambda r: r["frequency_hz"])
+    if stiff:
+        low = min(stiff, key=lambda r: r["gain"])
+        out["stiffness"] = {"amplitude_n": stiff[0]["amplitude"],
+                            "lowest_hz": stiff[0]["frequency_hz"], "at_lowest_npm": stiff[0]["gain"],
+                            "minimum_npm": low["gain"], "minimum_hz": low["frequency_hz"]}
+    for r in rows:
+        if r["test"] == "threshold":
+            out[f"threshold_{r['mode']}_m"] = r["threshold_m"]
+        elif r["test"] in ("rate_limit", "stall_force", "accuracy"):
+            out[r["test"]] = {k: v for k, v in r.items() if k != "test"}
+    return out
+

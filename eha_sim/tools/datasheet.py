@@ -1,0 +1,243 @@
+"""`eha datasheet`: the actuator's datasheet, its measurements run in parallel, written out.
+
+Runs every task of `experiments.datasheet` in worker processes (one per core), prints each as
+it finishes, adds the linear model's analytic responses, and writes into the output folder:
+response.csv (one row per measured point, with the linear model's value beside it),
+datasheet.json (the settings, the actuator, the summary), bode.png, stiffness.png and
+datasheet.md (the one-page summary with every figure and number).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import multiprocessing
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from eha_sim.experiments import linear_loop, sinestream  # noqa: E402
+from eha_sim.experiments.datasheet import Actuator, Spec, Task, summary, tasks  # noqa: E402
+
+CURVE_POINTS = 200  # of each analytic curve
+COLUMNS = ("test", "amplitude", "frequency_hz", "gain", "gain_db", "phase_deg", "distortion",
+           "peak_velocity_mps", "moved", "linear_gain", "linear_gain_db", "linear_phase_deg")
+
+
+def _run(task: Task, act: Actuator, spec: Spec) -> dict:
+    return task(act, spec)
+
+
+def _label(row: dict) -> str:
+    if row["test"] in ("position", "stiffness"):
+        at = f"{row['frequency_hz']:.3g} Hz: "
+        gain = f"{row['gain_db']:.2f} dB" if row["test"] == "position" else f"{row['gain']:.3g} N/m"
+        head = (f"position {row['amplitude'] * 1e3:g} mm " if row["test"] == "position" else
+                f"stiffness {row['amplitude']:g} N ")
+        return head + at + gain + (f", {row['phase_deg']:.1f} deg" if row["moved"] else ", no motion")
+    return ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                     for k, v in row.items())
+
+
+def measure(act: Actuator, spec: Spec, workers: int | None = None, echo=print) -> list[dict]:
+    """Every task's row, in parallel over `workers` processes (default: one per core)."""
+    todo = tasks(spec)
+    workers = workers or os.cpu_count() or 1
+    rows = []
+    if workers == 1:
+        done = (_run(t, act, spec) for t in todo)
+        for k, row in enumerate(done, 1):
+            rows.append(row)
+            echo(f"[{k}/{len(todo)}] {_label(row)}", flush=True)
+        return rows
+    ctx = multiprocessing.get_context("spawn")  # no fork of a caller's threads
+    with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+        futures = [pool.submit(_run, t, act, spec) for t in todo]
+        for k, fut in enumerate(as_completed(futures), 1):
+            rows.append(fut.result())
+            echo(f"[{k}/{len(todo)}] {_label(rows[-1])}", flush=True)
+    return rows
+
+
+def linear_curves(act: Actuator, spec: Spec) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The linear model's analytic responses on dense grids, for the figures."""
+    out = {}
+    for name, low in (("position", spec.frequency_min), ("stiffness", spec.stiffness_frequency_min)):
+        f = np.geomspace(low, spec.frequency_max, CURVE_POINTS)
+        out[name] = (f, linear_loop.responses(act.params, act.controller, act.dt, f)[name])
+    return out
+
+
+def _with_linear(act: Actuator, rows: list[dict]) -> list[dict]:
+    """The rows of the sine points with the linear model's response at the same frequency."""
+    sines = [r for r in rows if r["test"] in ("position", "stiffness")]
+    for r in sines:
+        h = linear_loop.responses(act.params, act.controller, act.dt, [r["frequency_hz"]])[r["test"]][0]
+        r.update(linear_gain=abs(h), linear_gain_db=float(sinestream.db(h)),
+                 linear_phase_deg=math.degrees(math.atan2(h.imag, h.real)))
+    return sorted(sines, key=lambda r: (r["test"], r["amplitude"], r["frequency_hz"]))
+
+
+def linear_summary(curves) -> dict:
+    f, h = curves["position"]
+    g, ph = sinestream.db(h), np.degrees(np.unwrap(np.angle(h)))
+    fs, k = curves["stiffness"]
+    return {"bandwidth_3db_hz": sinestream.crossing(f, g, -3.0),
+            "phase_90_hz": sinestream.crossing(f, ph, -90.0), "peak_db": float(g.max()),
+            "peak_hz": float(f[np.argmax(g)]), "stiffness_minimum_npm": float(np.abs(k).min()),
+            "stiffness_minimum_hz": float(fs[np.argmin(np.abs(k))])}
+
+
+def _phase(h) -> np.ndarray:
+    return np.degrees(np.unwrap(np.angle(h)))
+
+
+def _measured(ax_gain, ax_phase, pts: list[dict], key: str, label: str, loglog: bool) -> None:
+    """Gain of every point (hollow where the piston did not move), phase where it moved."""
+    f = np.array([r["frequency_hz"] for r in pts])
+    g = np.array([r[key] for r in pts])
+    moved = np.array([r["moved"] for r in pts])
+    plot = ax_gain.loglog if loglog else ax_gain.semilogx
+    line, = plot(f, g, "o-", ms=3, label=label)
+    plot(f[~moved], g[~moved], "o", ms=5, mfc="white", color=line.get_color())
+    ph = np.degrees(np.unwrap(np.radians([r["phase_deg"] for r in pts])))
+    ax_phase.semilogx(f[moved], ph[moved], "o-", ms=3, color=line.get_color(), label=label)
+
+
+def bode_figure(path: Path, sines: list[dict], curves, stroke: float) -> None:
+    fig, (ax_g, ax_p) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    f, h = curves["position"]
+    ax_g.semilogx(f, sinestream.db(h), "k--", label="linear model (analytic)")
+    ax_p.semilogx(f, _phase(h), "k--", label="linear model (analytic)")
+    for amp in sorted({r["amplitude"] for r in sines if r["test"] == "position"}):
+        pts = [r for r in sines if r["test"] == "position" and r["amplitude"] == amp]
+        _measured(ax_g, ax_p, pts, "gain_db",
+                  f"nonlinear, {amp * 1e3:g} mm ({100 * amp / stroke:g} % of stroke)", False)
+    ax_g.axhline(-3.0, color="0.6", lw=0.8)
+    ax_p.axhline(-90.0, color="0.6", lw=0.8)
+    ax_g.set(ylabel="gain x / x_set (dB)",
+             title="Frequency response, setpoint to position (hollow: no motion)",
+             ylim=(max(-80, ax_g.get_ylim()[0]), 6))
+    ax_p.set(xlabel="frequency (Hz)", ylabel="phase (deg)", ylim=(-540, 45))
+    for ax in (ax_g, ax_p):
+        ax.grid(True, which="both", lw=0.3)
+    ax_g.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def stiffness_figure(path: Path, sines: list[dict], curves) -> None:
+    fig, (ax_k, ax_p) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    f, k = curves["stiffness"]
+    ax_k.loglog(f, np.abs(k), "k--", label="linear model (analytic)")
+    ax_p.semilogx(f, _phase(k), "k--", label="linear model (analytic)")
+    pts = [r for r in sines if r["test"] == "stiffness"]
+    if pts:
+        _measured(ax_k, ax_p, pts, "gain", f"nonlinear, force amplitude {pts[0]['amplitude']:g} N",
+                  True)
+    ax_k.set(ylabel="|-F_ex / x| (N/m)", title="Dynamic stiffness, setpoint held")
+    ax_p.set(xlabel="frequency (Hz)", ylabel="phase (deg)")
+    for ax in (ax_k, ax_p):
+        ax.grid(True, which="both", lw=0.3)
+    ax_k.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _mm(x: float) -> str:
+    return f"{x * 1e3:.4g} mm"
+
+
+def _hz(x: float) -> str:
+    return f"{x:.3g} Hz" if math.isfinite(x) else "not in the range"
+
+
+def _finite(value):
+    """JSON without NaN: a value not measured in the range is null."""
+    if isinstance(value, dict):
+        return {str(k): _finite(v) for k, v in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def markdown(act: Actuator, spec: Spec, result: dict) -> str:
+    s, lin = result["summary"], result["linear"]
+    cfg = act.controller
+    lines = [
+        "# EHA datasheet", "",
+        f"Closed loop: the nonlinear plant of `{result['params_file']}` with the {cfg.mode} PID "
+        f"(kp {cfg.kp:g} V/m, ki {cfg.ki:g} V/(m s), kd {cfg.kd:g} V s/m"
+        + (f", K_1 {cfg.gain_k1:g}, T {cfg.gain_t:g} s/m" if cfg.mode == "gain_variable" else "")
+        + f") at {1 / act.dt:g} Hz. Measured by `eha datasheet` in {result['wall_s']:.1f} s.", "",
+        "## Frequency response, setpoint to position", "", "![Bode](bode.png)", "",
+        "| amplitude | -3 dB bandwidth | -90 deg frequency | peak gain |", "|---|---|---|---|"]
+    for amp, v in s["position"].items():
+        lines.append(f"| {_mm(float(amp))} ({100 * float(amp) / act.params.stroke:g} % of stroke) | "
+                     f"{_hz(v['bandwidth_3db_hz'])} | {_hz(v['phase_90_hz'])} | "
+                     f"{v['peak_db']:+.2f} dB at {v['peak_hz']:.3g} Hz |")
+    lines.append(f"| linear model (analytic) | {_hz(lin['bandwidth_3db_hz'])} | "
+                 f"{_hz(lin['phase_90_hz'])} | {lin['peak_db']:+.2f} dB at {lin['peak_hz']:.3g} Hz |")
+    st = s["stiffness"]
+    lines += ["", "## Dynamic stiffness", "", "![Stiffness](stiffness.png)", "",
+              f"Force amplitude {st['amplitude_n']:g} N. |-F_ex / x| = {st['at_lowest_npm']:.3g} N/m "
+              f"at {st['lowest_hz']:.3g} Hz (rising as the frequency falls: the integral action); "
+              f"minimum {st['minimum_npm']:.3g} N/m at {st['minimum_hz']:.3g} Hz (linear model: "
+              f"{lin['stiffness_minimum_npm']:.3g} N/m at {lin['stiffness_minimum_hz']:.3g} Hz).",
+              "", "## Limits", "", "| quantity | value | how |", "|---|---|---|"]
+    rate, stall, acc = s["rate_limit"], s["stall_force"], s["accuracy"]
+    lines += [
+        f"| no-load rate limit | {rate['rate_limit_mps'] * 1e3:.1f} mm/s | peak velocity of a "
+        f"{_mm(spec.rate_step)} step out (extend {rate['extend_mps'] * 1e3:.1f}) and back "
+        f"(retract {rate['retract_mps'] * 1e3:.1f}) |",
+        f"| stall force | {stall['stall_force_n'] / 1e3:.2f} kN | setpoint held, the opposing "
+        f"force ramped at {spec.stall_force_rate:g} N/s until the piston yields "
+        f"{_mm(spec.stall_yield)}; current limit and relief valves allow "
+        f"{stall['expected_n'] / 1e3:.2f} kN |",
+        f"| threshold, fixed PID | {s['threshold_fixed_m'] * 1e6:.3g} um | smallest step the "
+        f"piston follows half-way within {spec.threshold_window:g} s, and every larger one |",
+        f"| threshold, gain-variable PID | {s['threshold_gain_variable_m'] * 1e6:.3g} um | same, "
+        f"K_v of eq. (11) on the same base gains |",
+        f"| positioning error under {acc['load_n'] / 1e3:g} kN | {acc['mean_error_m'] * 1e6:.3g} um "
+        f"(largest {acc['max_error_m'] * 1e6:.3g} um) | setpoint held, the load from 0.1 s, the "
+        f"last second of {spec.accuracy_time:g} s |", ""]
+    return "\n".join(lines)
+
+
+def run_datasheet(out: Path | str, params_file=None, mode: str | None = None,
+                  spec_file=None, overrides: dict | None = None, workers: int | None = None,
+                  echo=print) -> dict:
+    """Measure and write the datasheet into `out`; returns what datasheet.json holds."""
+    spec = Spec.load(spec_file, **(overrides or {}))
+    act = Actuator.of(params_file, mode, spec.control_period)
+    spec.check(act.params)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    rows = measure(act, spec, workers, echo)
+    wall = time.perf_counter() - t0
+    curves = linear_curves(act, spec)
+    sines = _with_linear(act, rows)
+    result = {"params_file": str(params_file or "config/eha.yaml"), "wall_s": wall,
+              "controller": asdict(act.controller), "spec": asdict(spec),
+              "summary": summary(rows), "linear": linear_summary(curves)}
+    with (out / "response.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(sines)
+    (out / "datasheet.json").write_text(json.dumps(_finite(result), indent=2) + "\n")
+    bode_figure(out / "bode.png", sines, curves, act.params.stroke)
+    stiffness_figure(out / "stiffness.png", sines, curves)
+    (out / "datasheet.md").write_text(markdown(act, spec, result))
+    return result
