@@ -16,8 +16,11 @@ measure_time: 0.5               # s, at least
 measure_periods: 3              # periods, at least
 # Limits
 rate_step: 0.04                 # m: the no-load rate limit is the peak velocity of a step this large
-stall_force_rate: 5000.0        # N/s: the opposing force ramp of the stall test
-stall_yield: 1.0e-3             # m: the force is no longer held once the piston yields this much
+# stall force: the largest opposing force held, by bisection; each level ramped up, then held
+stall_ramp_time: 1.0            # s
+stall_hold_time: 1.0            # s
+stall_yield: 1.0e-3             # m: a force is not held once the piston yields this much
+stall_resolution: 50.0          # N
 threshold_window: 0.1           # s: a step moves the piston when it travels half of it in this time
 threshold_min: 1.0e-7           # m: the steps tried, log-spaced from here ...
 threshold_max: 1.0e-3           # m: ... to here

@@ -44,7 +44,9 @@ SPEC_RULES = {
     "measure_time": (number(lambda x: x >= 0), ">= 0 s"),
     "measure_periods": (integer(1), "a whole number >= 1"),
     "rate_step": (number(lambda x: x > 0), "> 0 m"),
-    "stall_force_rate": (number(lambda x: x > 0), "> 0 N/s"),
+    "stall_ramp_time": (number(lambda x: x > 0), "> 0 s"),
+    "stall_hold_time": (number(lambda x: x > 0), "> 0 s"),
+    "stall_resolution": (number(lambda x: x > 0), "> 0 N"),
     "stall_yield": (number(lambda x: x > 0), "> 0 m"),
     "threshold_window": (number(lambda x: x > 0), "> 0 s"),
     "threshold_min": (number(lambda x: x > 0), "> 0 m"),
@@ -71,7 +73,9 @@ class Spec:
     measure_time: float
     measure_periods: int
     rate_step: float
-    stall_force_rate: float
+    stall_ramp_time: float
+    stall_hold_time: float
+    stall_resolution: float
     stall_yield: float
     threshold_window: float
     threshold_min: float
@@ -182,18 +186,28 @@ def rate_limit(act: Actuator, spec: Spec) -> dict:
             "rate_limit_mps": float(min(tr["velocity"].max(), -back["velocity"].min()))}
 
 
+def holds(act: Actuator, spec: Spec, force: float) -> bool:
+    """Whether the actuator holds `force` (N, opposing +x) with its setpoint at mid-stroke:
+    ramped up over stall_ramp_time, then held for stall_hold_time, the piston never yielding
+    stall_yield."""
+    ramp = Profile(kind="ramp", slope=force / spec.stall_ramp_time, value=force)
+    tr = act.run(Profile(), ramp, spec.stall_ramp_time + spec.stall_hold_time)
+    return bool(tr["position"].min() > -spec.stall_yield)
+
+
 def stall_force(act: Actuator, spec: Spec) -> dict:
-    """Stall force: setpoint held at mid-stroke, the opposing external force ramped at
-    stall_force_rate; the largest force held is the force when the piston has yielded
-    stall_yield (the relief valve opens or the motor runs out of torque)."""
-    ceiling = 2.0 * expected_stall_force(act.params)
-    ramp = Profile(kind="ramp", slope=spec.stall_force_rate, value=ceiling)
-    tr = act.run(Profile(), ramp, ceiling / spec.stall_force_rate)
-    yielded = np.nonzero(tr["position"] < -spec.stall_yield)[0]
-    force = float(tr["force"][yielded[0]]) if len(yielded) else math.nan
-    return {"test": "stall_force", "stall_force_n": force,
-            "expected_n": expected_stall_force(act.params),
-            "held_to_ceiling": not len(yielded)}
+    """Stall force: the largest force held, by bisection to stall_resolution between 0 and
+    twice what the current limit and the relief valves allow. Each level is ramped up and then
+    held, not ramped through: beyond the motor's torque the load back-drives the pump and its
+    rotor (some 30 t of inertia seen at the piston), so a ramp would be read late."""
+    expected = expected_stall_force(act.params)
+    lo, hi = 0.0, 2.0 * expected
+    if holds(act, spec, hi):
+        return {"test": "stall_force", "stall_force_n": math.inf, "expected_n": expected}
+    while hi - lo > spec.stall_resolution:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if holds(act, spec, mid) else (lo, mid)
+    return {"test": "stall_force", "stall_force_n": lo, "expected_n": expected}
 
 
 def expected_stall_force(params: EhaParams) -> float:

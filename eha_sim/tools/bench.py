@@ -2,7 +2,8 @@
 
 Prints, as name=value: the real-time factor of the closed loop (simulated s per wall s, best
 of three after warm-up), its maximum position error against the tight-tolerance Radau
-reference, and the speed-up numba gives over the same code run as plain Python.
+reference, the speed-up numba gives over the same code run as plain Python, and the wall time
+of the default datasheet (`eha datasheet`) on every core and on one.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -62,8 +64,25 @@ def run_bench(reference: bool = True) -> dict[str, float]:
     out["core_rtf_first_span"] = round(PYTHON_SPAN_S / short_wall, 1)
     out["python_rtf_first_span"] = round(py, 2)
     out["numba_speedup"] = round(PYTHON_SPAN_S / short_wall / py, 1)
+    out.update(datasheet_walls())
     if reference:
         ref, ref_wall, _ = _timed(s, ReferencePlant)
         out["core_max_err_m"] = float(f"{np.abs(tr['position'] - ref['position']).max():.3g}")
         out["reference_rtf"] = round(s.duration / ref_wall, 2)
+    return out
+
+
+def datasheet_walls() -> dict[str, float]:
+    """Wall time of the whole default datasheet (measurements, figures, files), with one
+    worker process per core and with a single worker, and the ratio."""
+    from eha_sim.tools.datasheet import run_datasheet
+
+    out = {}
+    for name, workers in (("datasheet_wall_s", os.cpu_count() or 1), ("datasheet_one_worker_wall_s", 1)):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            run_datasheet(tmp, workers=workers, echo=lambda *a, **k: None)
+            out[name] = round(time.perf_counter() - t0, 1)
+    out["datasheet_workers"] = os.cpu_count() or 1
+    out["datasheet_parallel_speedup"] = round(out["datasheet_one_worker_wall_s"] / out["datasheet_wall_s"], 2)
     return out

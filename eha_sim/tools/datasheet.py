@@ -38,14 +38,22 @@ def _run(task: Task, act: Actuator, spec: Spec) -> dict:
 
 
 def _label(row: dict) -> str:
-    if row["test"] in ("position", "stiffness"):
-        at = f"{row['frequency_hz']:.3g} Hz: "
-        gain = f"{row['gain_db']:.2f} dB" if row["test"] == "position" else f"{row['gain']:.3g} N/m"
-        head = (f"position {row['amplitude'] * 1e3:g} mm " if row["test"] == "position" else
+    """One progress line per finished measurement."""
+    test = row["test"]
+    if test in ("position", "stiffness"):
+        head = (f"position {row['amplitude'] * 1e3:g} mm " if test == "position" else
                 f"stiffness {row['amplitude']:g} N ")
-        return head + at + gain + (f", {row['phase_deg']:.1f} deg" if row["moved"] else ", no motion")
-    return ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
-                     for k, v in row.items())
+        gain = f"{row['gain_db']:.2f} dB" if test == "position" else f"{row['gain']:.3g} N/m"
+        return (head + f"{row['frequency_hz']:.3g} Hz: " + gain
+                + (f", {row['phase_deg']:.1f} deg" if row["moved"] else ", no motion"))
+    if test == "threshold":
+        return f"threshold, {row['mode']} PID: {row['threshold_m'] * 1e6:.3g} um"
+    if test == "rate_limit":
+        return f"no-load rate limit: {row['rate_limit_mps'] * 1e3:.1f} mm/s"
+    if test == "stall_force":
+        return (f"stall force: {row['stall_force_n'] / 1e3:.2f} kN (the limits allow "
+                f"{row['expected_n'] / 1e3:.2f} kN)")
+    return f"error under {row['load_n'] / 1e3:g} kN: {row['mean_error_m'] * 1e6:.3g} um"
 
 
 def measure(act: Actuator, spec: Spec, workers: int | None = None, echo=print) -> list[dict]:
@@ -201,10 +209,10 @@ def markdown(act: Actuator, spec: Spec, result: dict) -> str:
         f"| no-load rate limit | {rate['rate_limit_mps'] * 1e3:.1f} mm/s | peak velocity of a "
         f"{_mm(spec.rate_step)} step out (extend {rate['extend_mps'] * 1e3:.1f}) and back "
         f"(retract {rate['retract_mps'] * 1e3:.1f}) |",
-        f"| stall force | {stall['stall_force_n'] / 1e3:.2f} kN | setpoint held, the opposing "
-        f"force ramped at {spec.stall_force_rate:g} N/s until the piston yields "
-        f"{_mm(spec.stall_yield)}; current limit and relief valves allow "
-        f"{stall['expected_n'] / 1e3:.2f} kN |",
+        f"| stall force | {stall['stall_force_n'] / 1e3:.2f} kN | the largest opposing force "
+        f"held (ramped up in {spec.stall_ramp_time:g} s, held {spec.stall_hold_time:g} s, the "
+        f"piston yielding less than {_mm(spec.stall_yield)}); the current limit and the relief "
+        f"valves allow {stall['expected_n'] / 1e3:.2f} kN |",
         f"| threshold, fixed PID | {s['threshold_fixed_m'] * 1e6:.3g} um | smallest step the "
         f"piston follows half-way within {spec.threshold_window:g} s, and every larger one |",
         f"| threshold, gain-variable PID | {s['threshold_gain_variable_m'] * 1e6:.3g} um | same, "

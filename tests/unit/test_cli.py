@@ -40,3 +40,32 @@ def test_bad_params_file_is_a_clear_error(tmp_path):
     assert r.returncode == 2
     assert "bulk_modulus=-700000000.0: must be > 0" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_datasheet_writes_its_table_figures_and_summary(tmp_path):
+    out = tmp_path / "ds"
+    r = run("datasheet", "--out", str(out), "--workers", "2", "--set", "frequencies=3",
+            "--set", "amplitudes=[1.0e-3, 1.0e-2]", "--set", "frequency_min=1",
+            "--set", "frequency_max=20", "--set", "stiffness_frequency_min=1")
+    assert r.returncode == 0, r.stderr
+    assert "[14/14]" in r.stdout  # progress: 2 thresholds, stall, accuracy, rate, 3 + 2 x 3 sines
+    assert "stall force: " in r.stdout and "threshold, gain_variable PID: " in r.stdout
+    rows = (out / "response.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3 + 2 * 3 and rows[0].startswith("test,amplitude,frequency_hz,gain")
+    doc = json.loads((out / "datasheet.json").read_text())
+    assert set(doc["summary"]["position"]) == {"0.001", "0.01"}
+    assert doc["summary"]["threshold_gain_variable_m"] < doc["summary"]["threshold_fixed_m"]
+    md = (out / "datasheet.md").read_text()
+    for name in ("bode.png", "stiffness.png"):
+        assert (out / name).stat().st_size > 10_000 and f"({name})" in md
+    assert "stall force" in md and "no-load rate limit" in md
+
+
+def test_a_bad_datasheet_request_exits_2_naming_it(tmp_path):
+    for args, words in ((["--set", "frequency_min=-1"], "frequency_min=-1: must be > 0 Hz"),
+                        (["--set", "amplitudes=[0.2]"], "beyond the stroke"),
+                        (["--set", "bandwidth=3"], "unknown datasheet key(s) ['bandwidth']"),
+                        (["--set", "frequencies"], "must be KEY=VALUE")):
+        r = run("datasheet", "--out", str(tmp_path / "x"), *args)
+        assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "x").exists()  # refused before anything was written
