@@ -121,6 +121,16 @@ def _measured(ax_gain, ax_phase, pts: list[dict], key: str, label: str, loglog: 
     ax_phase.semilogx(f[moved], ph[moved], "o-", ms=3, color=line.get_color(), label=label)
 
 
+def _save(fig, path: Path, legend: str) -> None:
+    """Grids on both axes, the legend on the upper one, the PNG written."""
+    for ax in fig.axes:
+        ax.grid(True, which="both", lw=0.3)
+    fig.axes[0].legend(loc=legend, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def bode_figure(path: Path, sines: list[dict], curves, stroke: float) -> None:
     fig, (ax_g, ax_p) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     f, h = curves["position"]
@@ -136,12 +146,7 @@ def bode_figure(path: Path, sines: list[dict], curves, stroke: float) -> None:
              title="Frequency response, setpoint to position (hollow: no motion)",
              ylim=(max(-80, ax_g.get_ylim()[0]), 6))
     ax_p.set(xlabel="frequency (Hz)", ylabel="phase (deg)", ylim=(-540, 45))
-    for ax in (ax_g, ax_p):
-        ax.grid(True, which="both", lw=0.3)
-    ax_g.legend(loc="lower left", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, legend="lower left")
 
 
 def stiffness_figure(path: Path, sines: list[dict], curves) -> None:
@@ -155,12 +160,7 @@ def stiffness_figure(path: Path, sines: list[dict], curves) -> None:
                   True)
     ax_k.set(ylabel="|-F_ex / x| (N/m)", title="Dynamic stiffness, setpoint held")
     ax_p.set(xlabel="frequency (Hz)", ylabel="phase (deg)")
-    for ax in (ax_k, ax_p):
-        ax.grid(True, which="both", lw=0.3)
-    ax_k.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path, legend="best")
 
 
 def _mm(x: float) -> str:
