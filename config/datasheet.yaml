@@ -1,9 +1,9 @@
 # eha datasheet: what is measured and how. SI units. `eha datasheet --set KEY=VALUE` overrides
-# a key; docs/datasheet.md says what each measured number means.
-control_period: 1.0e-3          # s, the loop's tick (the plant's and controller's rate: 1 kHz)
+# a key; docs/datasheet.md says what each measured number means. The control period is the
+# plant's tick of the params file (eha_plant rate).
 # Frequency response setpoint -> position, by stepped sines (one frequency at a time)
 frequency_min: 0.5              # Hz
-frequency_max: 200.0            # Hz, below half the control rate
+frequency_max: 200.0            # Hz, below half the control rate (500 Hz at 1 kHz)
 frequencies: 20                 # log-spaced, each snapped to a whole number of ticks per period
 amplitudes: [1.0e-4, 1.0e-3, 1.0e-2, 4.0e-2]   # m: 0.1 %, 1 %, 10 % and 40 % of the stroke
 # Dynamic stiffness -F_ex / x, setpoint held

@@ -26,12 +26,11 @@ from eha_sim.experiments import sinestream
 from eha_sim.experiments.closed_loop import Trajectory, run_closed_loop
 from eha_sim.experiments.profiles import Profile
 from eha_sim.experiments.scenarios import controller_config
-from eha_sim.model.params import EhaParams, config_dir, load_params
+from eha_sim.model.params import PLANT_NODE_RULES, EhaParams, config_dir, load_params, read_section
 from eha_sim.model.rules import check_keys, check_rules, integer, number
 from eha_sim.solvers import make_plant
 
 SPEC_RULES = {
-    "control_period": (number(lambda x: 0 < x <= 0.1), "> 0 and <= 0.1 s"),
     "frequency_min": (number(lambda x: x > 0), "> 0 Hz"),
     "frequency_max": (number(lambda x: x > 0), "> 0 Hz"),
     "frequencies": (integer(2), "a whole number >= 2"),
@@ -61,7 +60,6 @@ SPEC_RULES = {
 class Spec:
     """What the datasheet measures and how (config/datasheet.yaml says what each key means)."""
 
-    control_period: float
     frequency_min: float
     frequency_max: float
     frequencies: int
@@ -96,11 +94,11 @@ class Spec:
         check_rules(values, SPEC_RULES)
         return cls(**values)
 
-    def check(self, params: EhaParams) -> None:
+    def check(self, act: Actuator) -> None:
         """What depends on the actuator: the amplitudes within the stroke, the frequencies
         below half the control rate."""
-        half = params.stroke / 2
-        nyquist = 0.5 / self.control_period
+        half = act.params.stroke / 2
+        nyquist = 0.5 / act.dt
         for key in ("frequency_min", "stiffness_frequency_min"):
             if getattr(self, key) >= self.frequency_max:
                 raise ValueError(f"{key}={getattr(self, key)!r}: must be below frequency_max")
@@ -114,15 +112,16 @@ class Spec:
         if self.threshold_min >= self.threshold_max:
             raise ValueError("threshold_min must be below threshold_max")
 
-    def grid(self, low: float) -> list[float]:
-        """Log-spaced frequencies from `low` to frequency_max, snapped to whole ticks."""
+    def grid(self, low: float, dt: float) -> list[float]:
+        """Log-spaced frequencies from `low` to frequency_max, snapped to whole ticks of dt."""
         raw = np.geomspace(low, self.frequency_max, self.frequencies)
-        return sorted({sinestream.snap(f, self.control_period) for f in raw})
+        return sorted({sinestream.snap(f, dt) for f in raw})
 
 
 @dataclass(frozen=True)
 class Actuator:
-    """The closed loop measured: plant parameters and controller, at a control period."""
+    """The closed loop measured: plant parameters and controller, at the control period dt
+    (the plant's tick, 1 / its `rate`)."""
 
     params: EhaParams
     controller: PidConfig
@@ -130,9 +129,12 @@ class Actuator:
     model: str = "nonlinear"  # or "linear": the conventional model through the same tests
 
     @classmethod
-    def of(cls, params_file=None, mode: str | None = None, dt: float = 1e-3) -> Actuator:
+    def of(cls, params_file=None, mode: str | None = None) -> Actuator:
+        """The plant, the controller and the rate of a params file (default: config/eha.yaml)."""
         cfg = controller_config({"mode": mode} if mode else {}, params_file)
-        return cls(load_params(params_file), cfg, dt)
+        rate = {"rate": read_section(params_file, "eha_plant")["rate"]}
+        check_rules(rate, {"rate": PLANT_NODE_RULES["rate"]})
+        return cls(load_params(params_file), cfg, 1.0 / rate["rate"])
 
     def run(self, setpoint: Profile, load: Profile, duration: float,
             mode: str | None = None) -> Trajectory:
@@ -271,14 +273,14 @@ class Task:
         return MEASURES[self.name](act, spec, *self.args)
 
 
-def tasks(spec: Spec) -> list[Task]:
+def tasks(spec: Spec, dt: float) -> list[Task]:
     """Every measurement of the datasheet, the longest first (they finish together)."""
     out = [Task("threshold", (m,)) for m in ("fixed", "gain_variable")]
     out += [Task("stall_force"), Task("accuracy"), Task("rate_limit")]
     sines = [Task("sine", ("stiffness", spec.force_amplitude, f))
-             for f in spec.grid(spec.stiffness_frequency_min)]
+             for f in spec.grid(spec.stiffness_frequency_min, dt)]
     sines += [Task("sine", ("position", a, f)) for a in spec.amplitudes
-              for f in spec.grid(spec.frequency_min)]
+              for f in spec.grid(spec.frequency_min, dt)]
     return out + sorted(sines, key=lambda t: t.args[2])
 
 

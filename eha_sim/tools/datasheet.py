@@ -58,7 +58,7 @@ def _label(row: dict) -> str:
 
 def measure(act: Actuator, spec: Spec, workers: int | None = None, echo=print) -> list[dict]:
     """Every task's row, in parallel over `workers` processes (default: one per core)."""
-    todo = tasks(spec)
+    todo = tasks(spec, act.dt)
     workers = workers or os.cpu_count() or 1
     rows = []
     if workers == 1:
@@ -228,8 +228,8 @@ def run_datasheet(out: Path | str, params_file=None, mode: str | None = None,
                   echo=print) -> dict:
     """Measure and write the datasheet into `out`; returns what datasheet.json holds."""
     spec = Spec.load(spec_file, **(overrides or {}))
-    act = Actuator.of(params_file, mode, spec.control_period)
-    spec.check(act.params)
+    act = Actuator.of(params_file, mode)
+    spec.check(act)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

@@ -24,7 +24,7 @@ def spec():
 
 
 def at(spec, f):
-    return sinestream.snap(f, spec.control_period)
+    return sinestream.snap(f, 1e-3)  # the params file's 1 kHz
 
 
 def test_the_fit_recovers_fundamental_harmonics_and_ignores_a_trend():
@@ -125,5 +125,5 @@ def test_steady_load_error_is_small_with_integral_action(act, spec):
 ])
 def test_a_bad_spec_is_refused_naming_it(act, overrides, words):
     with pytest.raises(ValueError) as err:
-        ds.Spec.load(**overrides).check(act.params)
+        ds.Spec.load(**overrides).check(act)
     assert words in str(err.value)
