@@ -21,6 +21,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosbags (bag files without rosbag2) is on PyPI only: pip install rosbags -->
   <!-- python-control (the linear model's Bode data of eha datasheet) too: pip install control -->
+  <!-- eha study: pip install dask distributed pyarrow tqdm (rosdep: python3-dask python3-distributed python3-pyarrow python3-tqdm) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

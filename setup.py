@@ -19,7 +19,8 @@ setup(
     python_requires=">=3.10",
     # rclpy and the message packages come from ROS 2 Jazzy (the system's, or the PyPI wheels
     # in requirements-ros.txt): they are not install requirements of the package.
-    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib", "control"],
+    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "numba", "rosbags", "matplotlib",
+                      "control", "dask", "distributed", "pyarrow", "tqdm"],
     zip_safe=True,
     maintainer="EHA virtual actuator developers",
     maintainer_email="eha-dev@example.com",

@@ -7,6 +7,7 @@
     eha soak [--seconds S]         random inputs and a killed controller, real time, across processes
     eha bench                      speed and accuracy of the headless core (name=value lines)
     eha datasheet                  frequency response, dynamic stiffness and limits of the actuator
+    eha study FILE                 a parameter sweep or Monte Carlo study on Dask
 """
 
 from __future__ import annotations
@@ -173,6 +174,16 @@ def cmd_datasheet(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_study(args: argparse.Namespace) -> int:
+    from eha_sim.tools.study import run_study
+
+    out = Path(args.out or Path("studies") / Path(args.file).stem)
+    r = run_study(args.file, out, args.scheduler, args.workers, args.params, args.scenarios)
+    print(f"study {r['study']}: {r['runs']} runs ({r['ran']} run now, {r['stored_before']} "
+          f"stored before, {r['failed']} failed); yield {r['yield']:.1%}; {out / 'summary.md'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="eha", description="EHA virtual actuator")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -218,6 +229,15 @@ def main(argv: list[str] | None = None) -> int:
     ds.add_argument("--out", default="datasheet", help="output folder (default: ./datasheet)")
     ds.add_argument("--workers", type=int, help="processes (default: one per core)")
     ds.set_defaults(func=cmd_datasheet)
+    st = sub.add_parser("study", help="a parameter sweep or Monte Carlo study, on Dask")
+    st.add_argument("file", help="the study file (example: config/studies/tolerance.yaml)")
+    st.add_argument("--scheduler", help="an existing Dask scheduler, tcp://host:8786 (default: "
+                    "a local cluster, one worker process per core)")
+    st.add_argument("--workers", type=int, help="worker processes of the local cluster")
+    st.add_argument("--out", help="output folder (default: ./studies/<study name>)")
+    st.add_argument("--params", help="ROS params file (default: config/eha.yaml)")
+    st.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
+    st.set_defaults(func=cmd_study)
     args = ap.parse_args(argv)
     try:
         return args.func(args)

@@ -1,0 +1,173 @@
+"""`eha study`: every run of a study on Dask distributed, the rows stored as they finish.
+
+By default a LocalCluster on this machine (one single-threaded worker process per core, on
+127.0.0.1, nothing to start); with `scheduler` an existing cluster (`tcp://host:8786`) whose
+workers have this package installed. The rows go into `OUT/runs/part-NNNNN.parquet` as they
+finish (each part written whole, then renamed into place), so an interrupted study loses at
+most the rows of the last second, and a rerun skips the runs already stored (keyed by their
+inputs). After the runs: `summary.md`, `summary.json` and a histogram per metric.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import matplotlib
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from eha_sim.experiments.study import (  # noqa: E402
+    Study,
+    passes,
+    run_id,
+    run_one,
+    sensitivity,
+    study_yield,
+)
+
+FLUSH_S = 1.0  # rows are written at least this often while runs finish
+RUNS = "runs"
+
+
+def stored_rows(out: Path) -> list[dict]:
+    """The rows of the parts already written (none: [])."""
+    parts = sorted((out / RUNS).glob("part-*.parquet"))
+    rows = []
+    for part in parts:
+        rows += pq.read_table(part).to_pylist()
+    return rows
+
+
+def _write_part(out: Path, rows: list[dict]) -> None:
+    folder = out / RUNS
+    folder.mkdir(parents=True, exist_ok=True)
+    n = len(list(folder.glob("part-*.parquet")))
+    tmp = folder / f".part-{n:05d}.tmp"
+    pq.write_table(pa.Table.from_pylist(rows), tmp)
+    os.replace(tmp, folder / f"part-{n:05d}.parquet")
+
+
+def client_for(scheduler: str | None, workers: int | None):
+    """A Dask client: on `scheduler`, or on a LocalCluster of `workers` processes."""
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler, timeout="30s")
+    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                           processes=True, host="127.0.0.1", dashboard_address=None)
+    return Client(cluster)
+
+
+def run_rows(study: Study, out: Path, scheduler: str | None = None, workers: int | None = None,
+             echo=print) -> tuple[int, int]:
+    """Run the study's runs not stored yet; (runs done before, runs done now)."""
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    inputs = study.inputs()
+    done = {r["run_id"] for r in stored_rows(out)}
+    todo = [(i, x) for i, x in enumerate(inputs) if run_id(study, x) not in done]
+    before = len(inputs) - len(todo)
+    echo(f"study {study.name}: {len(inputs)} runs of {study.scenario.name}/{study.run.name}, "
+         f"{before} stored, {len(todo)} to run", flush=True)
+    if not todo:
+        return before, 0
+    client = client_for(scheduler, workers)
+    try:
+        futures = [client.submit(run_one, study, i, x, pure=False) for i, x in todo]
+        buffer, flushed = [], time.monotonic()
+        with tqdm(total=len(inputs), initial=before, unit="run", desc=study.name) as bar:
+            for fut in as_completed(futures):
+                buffer.append(fut.result())
+                fut.release()
+                bar.update()
+                if time.monotonic() - flushed >= FLUSH_S:
+                    _write_part(out, buffer)
+                    buffer, flushed = [], time.monotonic()
+        if buffer:
+            _write_part(out, buffer)
+    finally:
+        cluster = getattr(client, "cluster", None)
+        client.close()
+        if cluster is not None and not scheduler:
+            cluster.close()
+    return before, len(todo)
+
+
+def histogram(path: Path, study: Study, metric: str, rows: list[dict]) -> None:
+    values = [r[metric] for r in rows if r["status"] == "ok" and math.isfinite(r[metric])]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.hist(values, bins=30, color="C0", alpha=0.8, label=f"{len(values)} runs")
+    ax.axvline(study.nominal[metric], color="k", ls="--", label="nominal")
+    for limit in study.specs.get(metric, ()):
+        if math.isfinite(limit):
+            ax.axvline(limit, color="C3", lw=2, label=f"spec limit {limit:g}")
+    ax.set(xlabel=metric, ylabel="runs", title=f"{study.name}: {metric}")
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def summarize(study: Study, out: Path, rows: list[dict]) -> dict:
+    """summary.json, summary.md and the histograms of the stored rows."""
+    ok = [r for r in rows if r["status"] == "ok"]
+    ranking = sensitivity(rows, list(study.vary), study.metrics)
+    stats = {}
+    for m in study.metrics:
+        v = [r[m] for r in ok if math.isfinite(r[m])]
+        stats[m] = {"nominal": study.nominal[m], "mean": sum(v) / len(v) if v else math.nan,
+                    "min": min(v, default=math.nan), "max": max(v, default=math.nan),
+                    "within_spec": (sum(passes(r, {m: study.specs[m]}) for r in rows) / len(rows)
+                                    if m in study.specs else None)}
+        histogram(out / f"hist_{m}.png", study, m, rows)
+    result = {"study": study.name, "runs": len(rows), "failed": len(rows) - len(ok),
+              "yield": study_yield(rows, study.specs), "specs": study.specs, "metrics": stats,
+              "sensitivity": {m: [[k, rho] for k, rho in r] for m, r in ranking.items()}}
+    (out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
+    (out / "summary.md").write_text(_markdown(study, result))
+    return result
+
+
+def _limit(metric: str, lo: float, hi: float) -> str:
+    if math.isinf(lo):
+        return f"{metric} <= {hi:g}"
+    return f"{metric} >= {lo:g}" if math.isinf(hi) else f"{lo:g} <= {metric} <= {hi:g}"
+
+
+def _markdown(study: Study, result: dict) -> str:
+    specs = ", ".join(_limit(m, lo, hi) for m, (lo, hi) in study.specs.items()) or "none"
+    lines = [f"# Study {study.name}", "",
+             f"{result['runs']} runs of {study.scenario.name}/{study.run.name} "
+             f"({result['failed']} failed); seed {study.seed}. Varied: "
+             + ", ".join(f"{k} ({v.kind})" for k, v in study.vary.items()) + ".", "",
+             f"Yield (every spec met): {result['yield']:.1%}. Specs: {specs}.", "",
+             "| metric | nominal | mean | min | max | within its spec | most sensitive to (Spearman rho) |",
+             "|---|---|---|---|---|---|---|"]
+    for m, s in result["metrics"].items():
+        top = ", ".join(f"{k} {rho:+.2f}" for k, rho in result["sensitivity"][m][:3])
+        within = "-" if s["within_spec"] is None else f"{s['within_spec']:.1%}"
+        lines.append(f"| {m} | {s['nominal']:.4g} | {s['mean']:.4g} | {s['min']:.4g} | "
+                     f"{s['max']:.4g} | {within} | {top} |")
+    lines += [""] + [f"![{m}](hist_{m}.png)" for m in result["metrics"]] + [""]
+    return "\n".join(lines)
+
+
+def run_study(study_file, out, scheduler=None, workers=None, params_file=None,
+              scenarios_file=None, echo=print) -> dict:
+    study = Study.load(study_file, params_file, scenarios_file)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    before, now = run_rows(study, out, scheduler, workers, echo)
+    wanted = {run_id(study, x) for x in study.inputs()}
+    rows = sorted((r for r in stored_rows(out) if r["run_id"] in wanted), key=lambda r: r["index"])
+    result = summarize(study, out, rows)
+    result.update(stored_before=before, ran=now)
+    return result
