@@ -3,7 +3,8 @@
 Prints, as name=value: the real-time factor of the closed loop (simulated s per wall s, best
 of three after warm-up), its maximum position error against the tight-tolerance Radau
 reference, the speed-up numba gives over the same code run as plain Python, and the wall time
-of the default datasheet (`eha datasheet`) on every core and on one.
+of the default datasheet (`eha datasheet`) on every core and on one, and the runs per second of
+a study (`eha study`) on a local Dask cluster of one worker and of one per core.
 """
 
 from __future__ import annotations
@@ -65,6 +66,7 @@ def run_bench(reference: bool = True) -> dict[str, float]:
     out["python_rtf_first_span"] = round(py, 2)
     out["numba_speedup"] = round(PYTHON_SPAN_S / short_wall / py, 1)
     out.update(datasheet_walls())
+    out.update(study_throughput())
     if reference:
         ref, ref_wall, _ = _timed(s, ReferencePlant)
         out["core_max_err_m"] = float(f"{np.abs(tr['position'] - ref['position']).max():.3g}")
@@ -85,4 +87,41 @@ def datasheet_walls() -> dict[str, float]:
             out[name] = round(time.perf_counter() - t0, 1)
     out["datasheet_workers"] = os.cpu_count() or 1
     out["datasheet_parallel_speedup"] = round(out["datasheet_one_worker_wall_s"] / out["datasheet_wall_s"], 2)
+    return out
+
+
+STUDY_RUNS = 60
+
+
+def study_throughput(rounds: int = 2) -> dict[str, float]:
+    """Runs per second of the example tolerance study (its first STUDY_RUNS runs) on a local
+    Dask cluster of 1 worker and of one per core, the cluster started and every worker's
+    compiled model loaded before the clock starts; the best of `rounds` interleaved rounds,
+    and the ratio."""
+    from distributed import wait
+
+    from eha_sim.experiments.study import Study, run_one
+    from eha_sim.model.params import config_dir
+    from eha_sim.tools.study import client_for
+
+    study = Study.load(config_dir() / "studies" / "tolerance.yaml")
+    inputs = study.inputs()[:STUDY_RUNS]
+    cores = os.cpu_count() or 1
+    names = {1: "study_runs_per_s_1_worker", cores: f"study_runs_per_s_{cores}_workers"}
+    out = dict.fromkeys(names.values(), 0.0)
+    for _ in range(rounds):
+        for workers, name in names.items():
+            client = client_for(None, workers)
+            try:
+                client.run(run_one, study, 0, inputs[0])  # every worker: its compiled model loaded
+                t0 = time.perf_counter()
+                futures = [client.submit(run_one, study, i, x, pure=False) for i, x in enumerate(inputs)]
+                wait(futures)
+                out[name] = max(out[name], round(len(inputs) / (time.perf_counter() - t0), 2))
+                del futures
+            finally:
+                cluster = client.cluster
+                client.close()
+                cluster.close()
+    out["study_parallel_ratio"] = round(out[names[cores]] / out[names[1]], 2)
     return out

@@ -1,0 +1,127 @@
+"""`eha study` on real Dask clusters, started as a user starts them: a scheduler and two workers
+(`dask scheduler`, `dask worker`, on 127.0.0.1 only) give the rows of the default LocalCluster
+bit for bit; a worker SIGKILLed mid-study costs no row and doubles none; an interrupted study
+resumed runs only what is missing."""
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from eha_sim.tools.study import stored_rows
+
+EHA = str(Path(sys.executable).with_name("eha"))
+DASK = str(Path(sys.executable).with_name("dask"))
+RUNS = 60
+
+
+@pytest.fixture
+def study_file(tmp_path):
+    path = tmp_path / "mc.yaml"
+    path.write_text(yaml.safe_dump({
+        "scenario": "step_load", "samples": RUNS, "seed": 7,
+        "vary": {"bulk_modulus": {"normal": {"std": 7e7}}, "coulomb_friction": {"uniform": {"pct": 30}}},
+        "metrics": ["rise_time_s", "overshoot_pct", "load_deviation_m"],
+        "specs": {"load_deviation_m": {"max": 3e-3}}}))
+    return path
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    """A scheduler and two single-threaded workers on 127.0.0.1; yields (address, workers)."""
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    logs = [open(tmp_path / f"{n}.log", "w") for n in ("scheduler", "w1", "w2")]  # noqa: SIM115
+    procs = [subprocess.Popen([DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], stdout=logs[0], stderr=subprocess.STDOUT)]
+    for log, name in zip(logs[1:], ("w1", "w2"), strict=True):
+        procs.append(subprocess.Popen(
+            [DASK, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
+             "--host", "127.0.0.1", "--name", name], stdout=log, stderr=subprocess.STDOUT))
+    from distributed import Client
+
+    try:
+        with Client(address, timeout="60s") as c:
+            c.wait_for_workers(2, timeout=60)
+        yield address, procs[1:]
+    finally:
+        for p in procs[::-1]:
+            p.kill()
+            p.wait()
+        for log in logs:
+            log.close()
+
+
+def eha_study(*args, **kw):
+    return subprocess.Popen([EHA, "study", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+
+
+def rows_of(out) -> list[dict]:
+    rows = sorted(stored_rows(Path(out)), key=lambda r: r["index"])
+    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+
+
+def wait_for_a_part(out, proc, timeout=120.0):
+    deadline = time.monotonic() + timeout
+    while not list((Path(out) / "runs").glob("part-*.parquet")):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+
+
+def test_an_external_cluster_gives_the_local_rows_bit_for_bit_and_survives_a_killed_worker(
+        tmp_path, study_file, cluster):
+    address, workers = cluster
+    local = eha_study(study_file, "--out", tmp_path / "local")
+    out, err = local.communicate(timeout=300)
+    assert local.returncode == 0, err
+    assert f"{RUNS} runs ({RUNS} run now" in out
+    remote = eha_study(study_file, "--out", tmp_path / "remote", "--scheduler", address)
+    wait_for_a_part(tmp_path / "remote", remote)
+    workers[0].send_signal(signal.SIGKILL)  # mid-study: its runs go to the other worker
+    out, err = remote.communicate(timeout=300)
+    assert remote.returncode == 0, err
+    assert len(list((tmp_path / "remote" / "runs").glob("part-*"))) > 1  # it was in the middle
+    rows = rows_of(tmp_path / "remote")
+    assert [r["index"] for r in rows] == list(range(RUNS))  # none lost, none doubled
+    assert rows == rows_of(tmp_path / "local")  # the same inputs, the same metrics, to the bit
+
+
+def test_an_interrupted_study_resumes_with_only_the_missing_runs(tmp_path, study_file):
+    out = tmp_path / "mc"
+    first = eha_study(study_file, "--out", out, "--workers", "2")
+    wait_for_a_part(out, first)
+    first.send_signal(signal.SIGINT)  # Ctrl-C
+    first.communicate(timeout=60)
+    stored = len(stored_rows(out))
+    assert 0 < stored < RUNS
+    again = eha_study(study_file, "--out", out, "--workers", "2")
+    text, err = again.communicate(timeout=300)
+    assert again.returncode == 0, err
+    assert f"{stored} stored, {RUNS - stored} to run" in text
+    assert f"({RUNS - stored} run now, {stored} stored before" in text
+    assert [r["index"] for r in rows_of(out)] == list(range(RUNS))
+
+
+def test_a_bad_study_file_exits_2_with_the_key_and_the_rule(tmp_path):
+    path = tmp_path / "bad.yaml"
+    for doc, words in (({"scenario": "step_load", "samples": 0, "vary": {"kp": {"grid": [1.0]}},
+                         "metrics": ["rise_time_s"]}, "samples=0: must be a whole number >= 1"),
+                       ({"scenario": "step_load", "samples": 2, "vary": {"kp": {"normal": {"std": -5}}},
+                         "metrics": ["rise_time_s"]}, "vary.kp.normal: must be {std: a number >= 0}")):
+        path.write_text(yaml.safe_dump(doc))
+        r = subprocess.run([EHA, "study", str(path), "--out", str(tmp_path / "o")],
+                           capture_output=True, text=True, timeout=120, env=os.environ)
+        assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
