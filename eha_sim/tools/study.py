@@ -5,7 +5,8 @@ By default a LocalCluster on this machine (one single-threaded worker process pe
 workers have this package installed. The rows go into `OUT/runs/part-NNNNN.parquet` as they
 finish (each part written whole, then renamed into place), so an interrupted study loses at
 most the rows of the last second, and a rerun skips the runs already stored (keyed by their
-inputs). After the runs: `summary.md`, `summary.json` and a histogram per metric.
+inputs); once every run is done the parts become one `OUT/runs/all.parquet`. After the runs:
+`summary.md`, `summary.json` and a histogram per metric.
 """
 
 from __future__ import annotations
@@ -37,21 +38,38 @@ RUNS = "runs"
 
 
 def stored_rows(out: Path) -> list[dict]:
-    """The rows of the parts already written (none: [])."""
-    parts = sorted((out / RUNS).glob("part-*.parquet"))
-    rows = []
-    for part in parts:
-        rows += pq.read_table(part).to_pylist()
+    """The rows written so far (none: []), each run once."""
+    rows, seen = [], set()
+    for part in sorted((out / RUNS).glob("*.parquet")):
+        for row in pq.read_table(part).to_pylist():
+            if row["run_id"] not in seen:
+                seen.add(row["run_id"])
+                rows.append(row)
     return rows
+
+
+def _write(path: Path, rows: list[dict]) -> None:
+    """A Parquet file written whole, then renamed into place."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    pq.write_table(pa.Table.from_pylist(rows), tmp)
+    os.replace(tmp, path)
 
 
 def _write_part(out: Path, rows: list[dict]) -> None:
     folder = out / RUNS
     folder.mkdir(parents=True, exist_ok=True)
-    n = len(list(folder.glob("part-*.parquet")))
-    tmp = folder / f".part-{n:05d}.tmp"
-    pq.write_table(pa.Table.from_pylist(rows), tmp)
-    os.replace(tmp, folder / f"part-{n:05d}.parquet")
+    numbers = [int(p.stem.split("-")[1]) for p in folder.glob("part-*.parquet")]
+    _write(folder / f"part-{max(numbers, default=-1) + 1:05d}.parquet", rows)
+
+
+def compact(out: Path) -> None:
+    """Every row into one file, runs/all.parquet, and the parts removed (a crash between the
+    two leaves rows twice on disk, which stored_rows reads once)."""
+    parts = list((out / RUNS).glob("part-*.parquet"))
+    if parts:
+        _write(out / RUNS / "all.parquet", stored_rows(out))
+        for part in parts:
+            part.unlink()
 
 
 def client_for(scheduler: str | None, workers: int | None):
@@ -166,6 +184,7 @@ def run_study(study_file, out, scheduler=None, workers=None, params_file=None,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     before, now = run_rows(study, out, scheduler, workers, echo)
+    compact(out)
     wanted = {run_id(study, x) for x in study.inputs()}
     rows = sorted((r for r in stored_rows(out) if r["run_id"] in wanted), key=lambda r: r["index"])
     result = summarize(study, out, rows)

@@ -91,9 +91,10 @@ def test_an_external_cluster_gives_the_local_rows_bit_for_bit_and_survives_a_kil
     remote = eha_study(study_file, "--out", tmp_path / "remote", "--scheduler", address)
     wait_for_a_part(tmp_path / "remote", remote)
     workers[0].send_signal(signal.SIGKILL)  # mid-study: its runs go to the other worker
+    assert len(stored_rows(tmp_path / "remote")) < RUNS
     out, err = remote.communicate(timeout=300)
     assert remote.returncode == 0, err
-    assert len(list((tmp_path / "remote" / "runs").glob("part-*"))) > 1  # it was in the middle
+    assert f"({RUNS} run now" in out
     rows = rows_of(tmp_path / "remote")
     assert [r["index"] for r in rows] == list(range(RUNS))  # none lost, none doubled
     assert rows == rows_of(tmp_path / "local")  # the same inputs, the same metrics, to the bit
@@ -113,6 +114,7 @@ def test_an_interrupted_study_resumes_with_only_the_missing_runs(tmp_path, study
     assert f"{stored} stored, {RUNS - stored} to run" in text
     assert f"({RUNS - stored} run now, {stored} stored before" in text
     assert [r["index"] for r in rows_of(out)] == list(range(RUNS))
+    assert [p.name for p in (out / "runs").iterdir()] == ["all.parquet"]  # compacted at the end
 
 
 def test_a_bad_study_file_exits_2_with_the_key_and_the_rule(tmp_path):
