@@ -36,6 +36,8 @@ def step_load_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
         "load_recovery_s": _last_exit(t[post], np.abs(err[post]) > band, t_load),
         "final_error_m": float(abs(err[-1])),
         "settle_band_m": band,
+        # integral of time x absolute error (m s^2), the classic tuning objective
+        "itae": float(np.sum(t[:-1] * np.abs(err[:-1]) * np.diff(t))),
     }
 
 

@@ -239,11 +239,16 @@ _RosYamlLoader.add_implicit_resolver(
 )
 
 
+def read_ros_file(path: Path | str) -> dict[str, Any]:
+    """A whole ROS 2 params file, its numbers read as rclpy reads them (1e6 is a float)."""
+    with Path(path).open() as fh:
+        return yaml.load(fh, Loader=_RosYamlLoader) or {}
+
+
 def read_ros_params(path: Path | str, node: str) -> dict[str, Any]:
     """The `ros__parameters` mapping of one node in a ROS 2 params file."""
     path = Path(path)
-    with path.open() as fh:
-        doc = yaml.load(fh, Loader=_RosYamlLoader) or {}
+    doc = read_ros_file(path)
     try:
         section = doc[node]["ros__parameters"]
     except (KeyError, TypeError):

@@ -8,6 +8,7 @@
     eha bench                      speed and accuracy of the headless core (name=value lines)
     eha datasheet                  frequency response, dynamic stiffness and limits of the actuator
     eha study FILE                 a parameter sweep or Monte Carlo study on Dask
+    eha tune FILE                  controller gains tuned for an objective, on Dask
 """
 
 from __future__ import annotations
@@ -184,6 +185,22 @@ def cmd_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    from eha_sim.tools.tune import run_tune
+
+    r = run_tune(args.file, args.out, args.scheduler, args.workers, args.params, args.scenarios)
+    print(f"objective {r['objective_before']:.4f} -> {r['objective_after']:.4f} in "
+          f"{r['evaluations']} evaluations; gains " + ", ".join(
+              f"{k} {r['start'][k]:.5g} -> {v:.5g}" for k, v in r["gains"].items()))
+    failed = 0
+    for name, checked in r["claims"].items():
+        for text, ok in checked:
+            failed += not ok
+            print(f"  {name}, paper: {text}: {'holds' if ok else 'DOES NOT HOLD'}")
+    print(f"params file: {args.out}")
+    return 1 if failed else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="eha", description="EHA virtual actuator")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -238,6 +255,15 @@ def main(argv: list[str] | None = None) -> int:
     st.add_argument("--params", help="ROS params file (default: config/eha.yaml)")
     st.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
     st.set_defaults(func=cmd_study)
+    tu = sub.add_parser("tune", help="controller gains tuned for an objective, on Dask")
+    tu.add_argument("file", help="the tune file (example: config/studies/tune_step_load.yaml)")
+    tu.add_argument("--out", default="tuned.yaml", help="the params file written (default: "
+                    "./tuned.yaml)")
+    tu.add_argument("--scheduler", help="an existing Dask scheduler (default: a local cluster)")
+    tu.add_argument("--workers", type=int, help="worker processes of the local cluster")
+    tu.add_argument("--params", help="the params file to start from (default: config/eha.yaml)")
+    tu.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
+    tu.set_defaults(func=cmd_tune)
     args = ap.parse_args(argv)
     try:
         return args.func(args)

@@ -1,0 +1,163 @@
+"""Gain tuning on the headless core: controller keys within bounds minimising a weighted
+objective over one or several scenarios, optionally over a Monte Carlo set of plants.
+
+The objective of gains g is sum over scenarios and metrics of w * m(g) / m(g0), averaged over
+the plants, g0 the params file's gains: 1 per weight at the start, whatever the metrics' units.
+A run that fails or never settles costs PENALTY. The optimiser is scipy's
+differential_evolution (global, bounded, derivative-free: the metrics of a nonlinear loop are
+not smooth in the gains), its population started at g0 and evaluated by a map the caller
+gives (Dask's in the tool).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from scipy.optimize import differential_evolution
+
+from eha_sim.experiments.closed_loop import run_closed_loop
+from eha_sim.experiments.metrics import MEASURES
+from eha_sim.experiments.scenarios import Scenario, build, load_scenarios
+from eha_sim.experiments.study import CONTROLLER_KEYS, PLANT_KEYS, Study, StudyError
+from eha_sim.model.rules import check_keys
+
+TUNE_KEYS = ("objective", "gains", "robust", "maxiter", "popsize", "seed")
+PENALTY = 1e3  # per weight: a failed or unsettled run
+
+
+@dataclass(frozen=True)
+class Tuning:
+    objective: dict[str, dict[str, float]]  # scenario -> metric -> weight
+    scenarios: dict[str, Scenario]
+    gains: dict[str, tuple[float, float]]  # controller key -> (low, high)
+    plants: tuple[dict[str, float], ...]  # plant overrides of each plant the objective averages
+    maxiter: int
+    popsize: int
+    seed: int
+    params_file: str | None = None
+
+    @classmethod
+    def load(cls, path: Path | str, params_file=None, scenarios_file=None) -> Tuning:
+        """A tune file, checked: StudyError naming the key and the rule."""
+        path = Path(path)
+        doc = yaml.safe_load(path.read_text())
+        if not isinstance(doc, dict):
+            raise StudyError(f"{path}: must be a mapping of {list(TUNE_KEYS)}")
+        check_keys(doc, TUNE_KEYS, "tune", StudyError, required=False)
+        for key in ("objective", "gains"):
+            if not isinstance(doc.get(key), dict) or not doc[key]:
+                raise StudyError(f"{key}: must be a non-empty mapping")
+        known = load_scenarios(scenarios_file)
+        for name, weights in doc["objective"].items():
+            if name not in known:
+                raise StudyError(f"objective.{name}: must be a scenario of {sorted(known)}")
+            if not (isinstance(weights, dict) and weights and all(
+                    isinstance(w, (int, float)) and w > 0 for w in weights.values())):
+                raise StudyError(f"objective.{name}: must map metrics to weights > 0")
+        check_keys(doc["gains"], CONTROLLER_KEYS, "gains (numeric controller)", StudyError,
+                   required=False)
+        gains = {}
+        for k, b in doc["gains"].items():
+            if not (isinstance(b, list) and len(b) == 2 and all(isinstance(v, (int, float)) for v in b)
+                    and 0 <= b[0] < b[1]):
+                raise StudyError(f"gains.{k}: must be [low, high] with 0 <= low < high")
+            gains[k] = (float(b[0]), float(b[1]))
+        plants: tuple[dict[str, float], ...] = ({},)
+        robust = doc.get("robust")
+        if robust is not None:
+            if not (isinstance(robust, dict) and set(robust) == {"study", "samples"}
+                    and type(robust["samples"]) is int and robust["samples"] >= 1):
+                raise StudyError("robust: must be {study: FILE, samples: N >= 1}")
+            study = Study.load(path.parent / robust["study"], params_file, scenarios_file)
+            plants = tuple({k: v for k, v in x.items() if k in PLANT_KEYS}
+                           for x in study.inputs()[: robust["samples"]])
+        ints = {k: doc.get(k, d) for k, d in (("maxiter", 10), ("popsize", 6), ("seed", 0))}
+        for k, v in ints.items():
+            if type(v) is not int or v < (0 if k == "seed" else 1):
+                raise StudyError(f"{k}={v!r}: must be a whole number >= {0 if k == 'seed' else 1}")
+        t = cls({n: dict(w) for n, w in doc["objective"].items()},
+                {n: known[n] for n in doc["objective"]}, gains, plants, **ints,
+                params_file=None if params_file is None else str(params_file))
+        t.check_metrics()
+        return t
+
+    def check_metrics(self) -> None:
+        names = {n: set(metrics_of(self, n, {}, {})) for n in self.objective}
+        for n, weights in self.objective.items():
+            unknown = sorted(set(weights) - names[n])
+            if unknown:
+                raise StudyError(f"objective.{n}: unknown metric(s) {unknown}; "
+                                 f"{n} measures {sorted(names[n])}")
+
+
+def metrics_of(t: Tuning, name: str, gains: dict[str, float], plant: dict[str, float]) -> dict:
+    """The metrics of a scenario's first run with the gains and plant overrides."""
+    s = t.scenarios[name]
+    run = s.runs[0]
+    run = replace(run, plant={**run.plant, **plant},
+                  controller={**s.controller, **run.controller, **gains})
+    p, c = build(s, run, t.params_file)
+    tr = run_closed_loop(p, c, s.setpoint, s.load, s.duration, s.control_period)
+    return MEASURES[s.kind](s, tr)
+
+
+def raw_costs(t: Tuning, gains: dict[str, float]) -> dict[tuple[str, str], float]:
+    """Each (scenario, metric) averaged over the plants; inf for a failed run."""
+    sums: dict[tuple[str, str], float] = {}
+    for plant in t.plants:
+        for name, weights in t.objective.items():
+            try:
+                m = metrics_of(t, name, gains, plant)
+            except (ValueError, RuntimeError):
+                m = dict.fromkeys(weights, math.inf)
+            for metric in weights:
+                sums[(name, metric)] = sums.get((name, metric), 0.0) + float(m[metric])
+    return {k: v / len(t.plants) for k, v in sums.items()}
+
+
+@dataclass(frozen=True)
+class Objective:
+    """J(x) for the optimiser: x the gains in the order of `t.gains` (picklable)."""
+
+    t: Tuning
+    reference: dict[tuple[str, str], float]  # the costs of the starting gains
+
+    def gains(self, x) -> dict[str, float]:
+        return dict(zip(self.t.gains, map(float, x), strict=True))
+
+    def __call__(self, x) -> float:
+        costs = raw_costs(self.t, self.gains(x))
+        total = 0.0
+        for (name, metric), value in costs.items():
+            w = self.t.objective[name][metric]
+            ref = self.reference[(name, metric)]
+            total += w * (value / ref if math.isfinite(value) and ref > 0 else PENALTY)
+        return total
+
+
+def tune(t: Tuning, start: dict[str, float], mapper=map, echo=None) -> dict[str, Any]:
+    """Differential evolution from `start` (the starting gains, inside the bounds); the best
+    gains, the objective before (= sum of the weights) and after, and the evaluations."""
+    reference = raw_costs(t, start)
+    bad = [f"{n}.{m}" for (n, m), v in reference.items() if not (math.isfinite(v) and v > 0)]
+    if bad:
+        raise StudyError(f"the starting gains give no finite positive {bad}: nothing to scale by")
+    f = Objective(t, reference)
+    x0 = np.array([min(max(start[k], lo), hi) for k, (lo, hi) in t.gains.items()])
+
+    def progress(intermediate_result):
+        if echo is not None:
+            echo(f"  generation: J = {intermediate_result.fun:.4f} at "
+                 + ", ".join(f"{k} {v:.4g}" for k, v in f.gains(intermediate_result.x).items()),
+                 flush=True)
+
+    result = differential_evolution(
+        f, list(t.gains.values()), x0=x0, maxiter=t.maxiter, popsize=t.popsize, seed=t.seed,
+        polish=False, updating="deferred", workers=mapper, callback=progress, tol=1e-3)
+    return {"gains": f.gains(result.x), "objective_before": f(x0), "objective_after": float(result.fun),
+            "evaluations": int(result.nfev), "start": {k: float(v) for k, v in zip(t.gains, x0, strict=True)}}

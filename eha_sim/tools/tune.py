@@ -1,0 +1,52 @@
+"""`eha tune`: controller gains tuned on Dask, written into a params file the nodes load.
+
+Each generation of the differential evolution is one Dask map over its candidates (a local
+cluster by default, `scheduler` for an existing one). The output is the params file given (or
+config/eha.yaml) with the tuned gains in its `eha_controller` section; the scenarios of the
+objective are then run from that file and their paper claims checked.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from eha_sim.experiments import claims, evaluate, run_scenario
+from eha_sim.experiments.scenarios import controller_config
+from eha_sim.experiments.tuning import Tuning, tune
+from eha_sim.model.params import config_dir, read_ros_file
+from eha_sim.tools.study import client_for
+
+
+def write_params(source, dest: Path, gains: dict[str, float]) -> None:
+    """A copy of the params file `source` with `gains` in its eha_controller section."""
+    doc = read_ros_file(source or config_dir() / "eha.yaml")
+    doc["eha_controller"]["ros__parameters"].update(gains)
+    header = "# Written by `eha tune`: the params file with the tuned eha_controller gains.\n"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.write_text(header + yaml.safe_dump(doc, sort_keys=False))
+
+
+def run_tune(tune_file, out, scheduler=None, workers=None, params_file=None,
+             scenarios_file=None, echo=print) -> dict:
+    t = Tuning.load(tune_file, params_file, scenarios_file)
+    cfg = controller_config({}, params_file)
+    start = {k: getattr(cfg, k) for k in t.gains}
+    echo(f"tuning {list(t.gains)} for {t.objective} over {len(t.plants)} plant(s), "
+         f"{t.maxiter} generations of {t.popsize * len(t.gains)}", flush=True)
+    client = client_for(scheduler, workers)
+    try:
+        result = tune(t, start, lambda f, xs: client.gather(client.map(f, list(xs), pure=False)),
+                      echo)
+    finally:
+        cluster = getattr(client, "cluster", None)
+        client.close()
+        if cluster is not None and not scheduler:
+            cluster.close()
+    out = Path(out)
+    write_params(params_file, out, result["gains"])
+    result["claims"] = {}
+    for name, s in t.scenarios.items():  # the written file, loaded as it is
+        result["claims"][name] = claims(s, evaluate(s, run_scenario(s, out)))
+    return result

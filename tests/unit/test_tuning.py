@@ -1,0 +1,55 @@
+"""Gain tuning: the objective is 1 per weight at the starting gains (alone or over a Monte Carlo
+set of plants), better gains score lower, and a bad tune file is refused naming the key."""
+
+import pytest
+import yaml
+
+from eha_sim.experiments.study import StudyError
+from eha_sim.experiments.tuning import Objective, Tuning, raw_costs
+from eha_sim.model.params import config_dir
+
+START = {"kp": 40000.0, "ki": 20000.0, "kd": 600.0}
+
+
+def x(t, **gains):
+    """The optimiser's vector of gains, in the order of the tune file."""
+    return [gains[k] for k in t.gains]
+
+
+def tuning(tmp_path, **doc):
+    body = {"objective": {"step_load": {"itae": 1.0, "load_deviation_m": 0.5}},
+            "gains": {"kp": [2e4, 1.2e5], "ki": [0.0, 2e5], "kd": [0.0, 2e3]}, **doc}
+    path = tmp_path / "tune.yaml"
+    path.write_text(yaml.safe_dump(body))
+    (tmp_path / "mc.yaml").write_text((config_dir() / "studies" / "tolerance.yaml").read_text())
+    return Tuning.load(path)
+
+
+def test_the_objective_is_one_per_weight_at_the_start_and_lower_for_stiffer_gains(tmp_path):
+    t = tuning(tmp_path)
+    f = Objective(t, raw_costs(t, START))
+    assert f(x(t, **START)) == pytest.approx(1.5, rel=1e-12)
+    # a stiffer PID sags less under the load and recovers sooner
+    assert f(x(t, kp=8e4, ki=4e4, kd=1200.0)) < 1.5 < f(x(t, kp=2e4, ki=1e4, kd=300.0))
+
+
+def test_robust_tuning_averages_over_the_study_s_plants(tmp_path):
+    t = tuning(tmp_path, robust={"study": "mc.yaml", "samples": 3})
+    assert len(t.plants) == 3 and len({p["bulk_modulus"] for p in t.plants}) == 3
+    f = Objective(t, raw_costs(t, START))
+    assert f(x(t, **START)) == pytest.approx(1.5, rel=1e-12)
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"gains": {"kp": [5e4, 1e4]}}, "gains.kp: must be [low, high] with 0 <= low < high"),
+    ({"gains": {"kq": [0, 1]}}, "unknown gains (numeric controller) key(s) ['kq']"),
+    ({"objective": {"step_load": {"ripple_pa": 1.0}}},
+     "objective.step_load: unknown metric(s) ['ripple_pa']"),
+    ({"objective": {"nope": {"itae": 1.0}}}, "objective.nope: must be a scenario of"),
+    ({"maxiter": 0}, "maxiter=0: must be a whole number >= 1"),
+    ({"speed": 2}, "unknown tune key(s) ['speed']"),
+])
+def test_a_bad_tune_file_names_the_key_and_the_rule(tmp_path, change, words):
+    with pytest.raises(StudyError) as err:
+        tuning(tmp_path, **change)
+    assert words in str(err.value)
