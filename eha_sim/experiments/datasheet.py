@@ -258,19 +258,19 @@ def accuracy(act: Actuator, spec: Spec) -> dict:
 
 # --- the whole datasheet as tasks ------------------------------------------------------
 
-MEASURES = {"sine": sine_point, "rate_limit": rate_limit, "stall_force": stall_force,
+MEASUREMENTS = {"sine": sine_point, "rate_limit": rate_limit, "stall_force": stall_force,
             "threshold": threshold, "accuracy": accuracy}
 
 
 @dataclass(frozen=True)
 class Task:
-    """One measurement: MEASURES[name](actuator, spec, *args)."""
+    """One measurement: MEASUREMENTS[name](actuator, spec, *args)."""
 
     name: str
     args: tuple = ()
 
     def __call__(self, act: Actuator, spec: Spec) -> dict:
-        return MEASURES[self.name](act, spec, *self.args)
+        return MEASUREMENTS[self.name](act, spec, *self.args)
 
 
 def tasks(spec: Spec, dt: float) -> list[Task]:

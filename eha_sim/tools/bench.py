@@ -102,7 +102,7 @@ def study_throughput(rounds: int = 2) -> dict[str, float]:
 
     from eha_sim.experiments.study import Study, run_one
     from eha_sim.model.params import config_dir
-    from eha_sim.tools.study import client_for
+    from eha_sim.tools.study import dask_client
 
     study = Study.load(config_dir() / "studies" / "tolerance.yaml")
     inputs = study.inputs()[:STUDY_RUNS]
@@ -111,17 +111,12 @@ def study_throughput(rounds: int = 2) -> dict[str, float]:
     out = dict.fromkeys(names.values(), 0.0)
     for _ in range(rounds):
         for workers, name in names.items():
-            client = client_for(None, workers)
-            try:
+            with dask_client(None, workers) as client:
                 client.run(run_one, study, 0, inputs[0])  # every worker: its compiled model loaded
                 t0 = time.perf_counter()
                 futures = [client.submit(run_one, study, i, x, pure=False) for i, x in enumerate(inputs)]
                 wait(futures)
                 out[name] = max(out[name], round(len(inputs) / (time.perf_counter() - t0), 2))
                 del futures
-            finally:
-                cluster = client.cluster
-                client.close()
-                cluster.close()
     out["study_parallel_ratio"] = round(out[names[cores]] / out[names[1]], 2)
     return out

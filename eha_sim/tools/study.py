@@ -11,6 +11,7 @@ inputs); once every run is done the parts become one `OUT/runs/all.parquet`. Aft
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -72,15 +73,20 @@ def compact(out: Path) -> None:
             part.unlink()
 
 
-def client_for(scheduler: str | None, workers: int | None):
-    """A Dask client: on `scheduler`, or on a LocalCluster of `workers` processes."""
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None):
+    """A Dask client on `scheduler`, or on a LocalCluster of `workers` single-threaded worker
+    processes (default: one per core) on 127.0.0.1, closed with the client."""
     from distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler, timeout="30s")
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                           processes=True, host="127.0.0.1", dashboard_address=None)
-    return Client(cluster)
+        with Client(scheduler, timeout="30s") as client:
+            yield client
+        return
+    with LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                      processes=True, host="127.0.0.1", dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        yield client
 
 
 def run_rows(study: Study, out: Path, scheduler: str | None = None, workers: int | None = None,
@@ -97,8 +103,7 @@ def run_rows(study: Study, out: Path, scheduler: str | None = None, workers: int
          f"{before} stored, {len(todo)} to run", flush=True)
     if not todo:
         return before, 0
-    client = client_for(scheduler, workers)
-    try:
+    with dask_client(scheduler, workers) as client:
         futures = [client.submit(run_one, study, i, x, pure=False) for i, x in todo]
         buffer, flushed = [], time.monotonic()
         with tqdm(total=len(inputs), initial=before, unit="run", desc=study.name) as bar:
@@ -111,11 +116,7 @@ def run_rows(study: Study, out: Path, scheduler: str | None = None, workers: int
                     buffer, flushed = [], time.monotonic()
         if buffer:
             _write_part(out, buffer)
-    finally:
-        cluster = getattr(client, "cluster", None)
-        client.close()
-        if cluster is not None and not scheduler:
-            cluster.close()
+        del futures
     return before, len(todo)
 
 

@@ -16,7 +16,7 @@ from eha_sim.experiments import claims, evaluate, run_scenario
 from eha_sim.experiments.scenarios import controller_config
 from eha_sim.experiments.tuning import Tuning, tune
 from eha_sim.model.params import config_dir, read_ros_file
-from eha_sim.tools.study import client_for
+from eha_sim.tools.study import dask_client
 
 
 def write_params(source, dest: Path, gains: dict[str, float]) -> None:
@@ -35,15 +35,9 @@ def run_tune(tune_file, out, scheduler=None, workers=None, params_file=None,
     start = {k: getattr(cfg, k) for k in t.gains}
     echo(f"tuning {list(t.gains)} for {t.objective} over {len(t.plants)} plant(s), "
          f"{t.maxiter} generations of {t.popsize * len(t.gains)}", flush=True)
-    client = client_for(scheduler, workers)
-    try:
+    with dask_client(scheduler, workers) as client:
         result = tune(t, start, lambda f, xs: client.gather(client.map(f, list(xs), pure=False)),
                       echo)
-    finally:
-        cluster = getattr(client, "cluster", None)
-        client.close()
-        if cluster is not None and not scheduler:
-            cluster.close()
     out = Path(out)
     write_params(params_file, out, result["gains"])
     result["claims"] = {}
