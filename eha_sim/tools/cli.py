@@ -201,6 +201,15 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _on_dask(parser: argparse.ArgumentParser) -> None:
+    """The options of the commands that run on Dask over the scenarios."""
+    parser.add_argument("--scheduler", help="an existing Dask scheduler, tcp://host:8786 "
+                        "(default: a local cluster, one worker process per core)")
+    parser.add_argument("--workers", type=int, help="worker processes of the local cluster")
+    parser.add_argument("--params", help="ROS params file (default: config/eha.yaml)")
+    parser.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="eha", description="EHA virtual actuator")
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -248,21 +257,14 @@ def main(argv: list[str] | None = None) -> int:
     ds.set_defaults(func=cmd_datasheet)
     st = sub.add_parser("study", help="a parameter sweep or Monte Carlo study, on Dask")
     st.add_argument("file", help="the study file (example: config/studies/tolerance.yaml)")
-    st.add_argument("--scheduler", help="an existing Dask scheduler, tcp://host:8786 (default: "
-                    "a local cluster, one worker process per core)")
-    st.add_argument("--workers", type=int, help="worker processes of the local cluster")
     st.add_argument("--out", help="output folder (default: ./studies/<study name>)")
-    st.add_argument("--params", help="ROS params file (default: config/eha.yaml)")
-    st.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
+    _on_dask(st)
     st.set_defaults(func=cmd_study)
     tu = sub.add_parser("tune", help="controller gains tuned for an objective, on Dask")
     tu.add_argument("file", help="the tune file (example: config/studies/tune_step_load.yaml)")
     tu.add_argument("--out", default="tuned.yaml", help="the params file written (default: "
                     "./tuned.yaml)")
-    tu.add_argument("--scheduler", help="an existing Dask scheduler (default: a local cluster)")
-    tu.add_argument("--workers", type=int, help="worker processes of the local cluster")
-    tu.add_argument("--params", help="the params file to start from (default: config/eha.yaml)")
-    tu.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
+    _on_dask(tu)
     tu.set_defaults(func=cmd_tune)
     args = ap.parse_args(argv)
     try:
