@@ -3,8 +3,8 @@
 RODAS4 of Hairer and Wanner (Solving ODEs II, 2nd ed., Sec. IV.7): a Rosenbrock method of
 order 4 with a stiffly accurate embedded order-3 solution, L-stable, one LU factorisation
 and six right-hand sides per step and no Newton iterations, so the stiff check valves and
-the tanh friction cannot make it diverge. The Jacobian is found by forward differences
-(compiled, so cheap). The inputs are held over a call (zero-order hold of one control tick),
+the tanh friction cannot make it diverge. The Jacobian is found by forward differences in
+groups of columns that share no row (six right-hand sides for the eight states). The inputs are held over a call (zero-order hold of one control tick),
 which keeps the right-hand side autonomous inside it.
 """
 
@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from eha_sim.model._jit import jit
-from eha_sim.model.assembled import rhs
+from eha_sim.model.assembled import N_STATES, S, rhs
 
 _GAMMA = 0.25
 # Stage coefficients a_ij (stage arguments) and C_ij (stage couplings), RODAS4.
@@ -82,16 +82,40 @@ def _lu_solve(lu, piv, b) -> None:
         b[r] = s / lu[r, r]
 
 
+# Forward differences in groups of states whose columns share no row of the model's Jacobian
+# (Curtis, Powell and Reid): one right-hand side per group. The current (rows di, domega) goes
+# with the position (rows dv, dP1, dP2); the motor angle enters no equation (its column is 0).
+# The entries are those of one column at a time, bit for bit: a row that does not read a
+# state computes the same floats whether that state moved or not.
+_GROUPS = ((S.CURRENT, S.POSITION), (S.SPEED,), (S.VELOCITY,), (S.P1,), (S.P2,), (S.ACC_OIL,))
+_ROWS = {S.CURRENT: (S.CURRENT, S.SPEED),
+         S.POSITION: (S.VELOCITY, S.P1, S.P2)}
+_GROUP_OF = np.full(N_STATES, -1, dtype=np.int64)  # state -> its group (-1: column 0)
+_OWNS = np.zeros((N_STATES, N_STATES), dtype=np.bool_)  # [state, row]: the row is its column's
+for _g, _members in enumerate(_GROUPS):
+    for _j in _members:
+        _GROUP_OF[_j] = _g
+        _OWNS[_j, list(_ROWS.get(_j, range(N_STATES)))] = True
+JACOBIAN_RHS = len(_GROUPS)  # right-hand sides per Jacobian
+
+
 @jit
 def _jacobian(y, u, p, table, f0, scale, jac, ytmp, ftmp) -> None:
     n = y.shape[0]
-    for j in range(n):
+    jac[:, :] = 0.0
+    dy = np.empty(n)
+    for g in range(JACOBIAN_RHS):
         ytmp[:] = y
-        dy = 1.5e-8 * max(abs(y[j]), scale[j])
-        ytmp[j] = y[j] + dy
+        for j in range(n):
+            if _GROUP_OF[j] == g:
+                dy[j] = 1.5e-8 * max(abs(y[j]), scale[j])
+                ytmp[j] = y[j] + dy[j]
         rhs(ytmp, u, p, table, ftmp)
-        for r in range(n):
-            jac[r, j] = (ftmp[r] - f0[r]) / dy
+        for j in range(n):
+            if _GROUP_OF[j] == g:
+                for r in range(n):
+                    if _OWNS[j, r]:
+                        jac[r, j] = (ftmp[r] - f0[r]) / dy[j]
 
 
 @jit
@@ -115,7 +139,7 @@ def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
     h_min = 1e-13 * max(t_span, 1e-3)
     rhs(y, u, p, table, f0)
     _jacobian(y, u, p, table, f0, atol, jac, ys, ftmp)
-    stats[RHS_CALLS] += 1 + n
+    stats[RHS_CALLS] += 1 + JACOBIAN_RHS
     steps = 0
     while True:
         h_free = h
@@ -166,7 +190,7 @@ def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
             h *= grow
             rhs(y, u, p, table, f0)
             _jacobian(y, u, p, table, f0, atol, jac, ys, ftmp)
-            stats[RHS_CALLS] += 1 + n
+            stats[RHS_CALLS] += 1 + JACOBIAN_RHS
         else:
             stats[REJECTED] += 1
             h *= max(0.1, 0.9 * err**-0.25) if math.isfinite(err) else 0.1
