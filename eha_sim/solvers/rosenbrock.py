@@ -4,8 +4,9 @@ RODAS4 of Hairer and Wanner (Solving ODEs II, 2nd ed., Sec. IV.7): a Rosenbrock 
 order 4 with a stiffly accurate embedded order-3 solution, L-stable, one LU factorisation
 and six right-hand sides per step and no Newton iterations, so the stiff check valves and
 the tanh friction cannot make it diverge. The Jacobian is found by forward differences in
-groups of columns that share no row (six right-hand sides for the eight states). The inputs are held over a call (zero-order hold of one control tick),
-which keeps the right-hand side autonomous inside it.
+groups of columns that share no row (six right-hand sides for the eight states). The inputs
+are held over a call (zero-order hold of one control tick), which keeps the right-hand side
+autonomous inside it.
 """
 
 import math
