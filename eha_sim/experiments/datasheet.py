@@ -19,14 +19,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from eha_controller import PidConfig, PositionController
 from eha_sim.experiments import sinestream
 from eha_sim.experiments.closed_loop import Trajectory, run_closed_loop
 from eha_sim.experiments.profiles import Profile
 from eha_sim.experiments.scenarios import controller_config
-from eha_sim.model.params import PLANT_NODE_RULES, EhaParams, config_dir, load_params, read_section
+from eha_sim.model.params import (
+    PLANT_NODE_RULES,
+    EhaParams,
+    config_dir,
+    load_params,
+    read_ros_file,
+    read_section,
+)
 from eha_sim.model.rules import check_keys, check_rules, integer, number
 from eha_sim.solvers import make_plant
 
@@ -87,7 +93,7 @@ class Spec:
         """The spec of a file (default: config/datasheet.yaml) with overrides; ValueError
         naming an unknown key or a value against its rule."""
         path = Path(path or config_dir() / "datasheet.yaml")
-        values = yaml.safe_load(path.read_text()) or {}
+        values = read_ros_file(path)
         check_keys(overrides, SPEC_RULES, "datasheet", required=False)
         values.update(overrides)
         check_keys(values, SPEC_RULES, f"datasheet ({path})")

@@ -27,7 +27,7 @@ from eha_controller import PidConfig
 from eha_sim.experiments.closed_loop import run_closed_loop
 from eha_sim.experiments.metrics import MEASURES
 from eha_sim.experiments.scenarios import Run, Scenario, build, load_scenarios
-from eha_sim.model.params import EhaParams
+from eha_sim.model.params import EhaParams, read_yaml
 from eha_sim.model.rules import check_keys
 
 STUDY_KEYS = ("scenario", "run", "samples", "seed", "vary", "metrics", "specs")
@@ -92,7 +92,7 @@ class Study:
         """A study file, checked: StudyError naming the key and the rule."""
         path = Path(path)
         try:
-            doc = yaml.safe_load(path.read_text())
+            doc = read_yaml(path.read_text())
         except yaml.YAMLError as exc:
             raise StudyError(f"{path}: not YAML: {exc}") from None
         if not isinstance(doc, dict):

@@ -24,6 +24,7 @@ from eha_sim.experiments.closed_loop import run_closed_loop
 from eha_sim.experiments.metrics import MEASURES
 from eha_sim.experiments.scenarios import Scenario, build, load_scenarios
 from eha_sim.experiments.study import CONTROLLER_KEYS, PLANT_KEYS, Study, StudyError
+from eha_sim.model.params import read_yaml
 from eha_sim.model.rules import check_keys
 
 TUNE_KEYS = ("objective", "gains", "robust", "maxiter", "popsize", "seed")
@@ -45,7 +46,10 @@ class Tuning:
     def load(cls, path: Path | str, params_file=None, scenarios_file=None) -> Tuning:
         """A tune file, checked: StudyError naming the key and the rule."""
         path = Path(path)
-        doc = yaml.safe_load(path.read_text())
+        try:
+            doc = read_yaml(path.read_text())
+        except yaml.YAMLError as exc:
+            raise StudyError(f"{path}: not YAML: {exc}") from None
         if not isinstance(doc, dict):
             raise StudyError(f"{path}: must be a mapping of {list(TUNE_KEYS)}")
         check_keys(doc, TUNE_KEYS, "tune", StudyError, required=False)

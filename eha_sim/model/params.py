@@ -239,10 +239,14 @@ _RosYamlLoader.add_implicit_resolver(
 )
 
 
+def read_yaml(text: str) -> Any:
+    """YAML with its numbers read as rclpy reads them (1e6 is a float, not a string)."""
+    return yaml.load(text, Loader=_RosYamlLoader)
+
+
 def read_ros_file(path: Path | str) -> dict[str, Any]:
-    """A whole ROS 2 params file, its numbers read as rclpy reads them (1e6 is a float)."""
-    with Path(path).open() as fh:
-        return yaml.load(fh, Loader=_RosYamlLoader) or {}
+    """A whole ROS 2 params file (or a study, tune or datasheet file), numbers as read_yaml."""
+    return read_yaml(Path(path).read_text()) or {}
 
 
 def read_ros_params(path: Path | str, node: str) -> dict[str, Any]:

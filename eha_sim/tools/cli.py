@@ -157,13 +157,16 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _setting(text: str) -> tuple[str, object]:
-    """KEY=VALUE of --set, the value read as YAML (a number, a list)."""
-    import yaml
+    """KEY=VALUE of --set, the value read as YAML (a number, a list; 1e-3 is a number)."""
+    from eha_sim.model.params import read_yaml
 
     key, sep, value = text.partition("=")
     if not sep or not key:
         raise argparse.ArgumentTypeError(f"{text!r}: must be KEY=VALUE")
-    return key, yaml.safe_load(value)
+    try:
+        return key, read_yaml(value)
+    except Exception:  # noqa: BLE001 - any YAML error: a clear refusal
+        raise argparse.ArgumentTypeError(f"{text!r}: the value is not YAML") from None
 
 
 def cmd_datasheet(args: argparse.Namespace) -> int:

@@ -45,7 +45,7 @@ def test_bad_params_file_is_a_clear_error(tmp_path):
 def test_datasheet_writes_its_table_figures_and_summary(tmp_path):
     out = tmp_path / "ds"
     r = run("datasheet", "--out", str(out), "--workers", "2", "--set", "frequencies=3",
-            "--set", "amplitudes=[1.0e-3, 1.0e-2]", "--set", "frequency_min=1",
+            "--set", "amplitudes=[1e-3, 1e-2]", "--set", "frequency_min=1",
             "--set", "frequency_max=20", "--set", "stiffness_frequency_min=1")
     assert r.returncode == 0, r.stderr
     assert "[14/14]" in r.stdout  # progress: 2 thresholds, stall, accuracy, rate, 3 + 2 x 3 sines

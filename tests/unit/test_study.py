@@ -93,3 +93,10 @@ def test_a_bad_study_file_names_the_key_and_the_rule(tmp_path, scenarios, change
     with pytest.raises(StudyError) as err:
         study(tmp_path, scenarios, **change)
     assert words in str(err.value)
+
+
+def test_numbers_are_read_as_ros_reads_them(tmp_path, scenarios):
+    path = tmp_path / "plain.yaml"  # 7e7 is a float to rclpy, a string to plain YAML 1.1
+    path.write_text("scenario: step_load\nsamples: 2\nvary: {bulk_modulus: {normal: {std: 7e7}}}\n"
+                    "metrics: [rise_time_s]\n")
+    assert Study.load(path, scenarios_file=scenarios).vary["bulk_modulus"].std == 7e7
