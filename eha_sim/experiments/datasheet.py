@@ -138,7 +138,7 @@ class Actuator:
     def of(cls, params_file=None, mode: str | None = None) -> Actuator:
         """The plant, the controller and the rate of a params file (default: config/eha.yaml)."""
         cfg = controller_config({"mode": mode} if mode else {}, params_file)
-        rate = {"rate": read_section(params_file, "eha_plant")["rate"]}
+        rate = {"rate": read_section(params_file, "eha_plant").get("rate")}
         check_rules(rate, {"rate": PLANT_NODE_RULES["rate"]})
         return cls(load_params(params_file), cfg, 1.0 / rate["rate"])
 
@@ -299,10 +299,12 @@ def summary(rows: list[dict]) -> dict:
                      key=lambda r: r["frequency_hz"])
         f = np.array([r["frequency_hz"] for r in pts])
         g = np.array([r["gain_db"] for r in pts])
-        ph = np.degrees(np.unwrap(np.radians([r["phase_deg"] for r in pts])))
+        moved = [r for r in pts if r["moved"]]  # the phase of a point without motion says nothing
+        fm = np.array([r["frequency_hz"] for r in moved])
+        ph = np.degrees(np.unwrap(np.radians([r["phase_deg"] for r in moved])))
         peak = int(np.argmax(g))
         out["position"][amp] = {"bandwidth_3db_hz": sinestream.crossing(f, g, -3.0),
-                                "phase_90_hz": sinestream.crossing(f, ph, -90.0),
+                                "phase_90_hz": sinestream.crossing(fm, ph, -90.0),
                                 "peak_db": float(g[peak]), "peak_hz": float(f[peak])}
     stiff = sorted((r for r in rows if r["test"] == "stiffness"), key=lambda r: r["frequency_hz"])
     if stiff:

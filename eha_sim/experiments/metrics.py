@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from eha_sim.experiments.closed_loop import Trajectory
-from eha_sim.experiments.scenarios import Scenario
+from eha_sim.experiments.closed_loop import Trajectory, run_closed_loop
+from eha_sim.experiments.scenarios import Run, Scenario, build
 
 
 def _last_exit(t: np.ndarray, outside: np.ndarray, t0: float) -> float:
@@ -75,6 +75,13 @@ def tracking_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
 
 MEASURES = {"step_load": step_load_metrics, "pressure": pressure_metrics,
             "low_velocity": low_velocity_metrics, "tracking": tracking_metrics}
+
+
+def run_metrics(s: Scenario, run: Run, params_file=None) -> dict[str, float]:
+    """The metrics of one run of a scenario, headless."""
+    plant, controller = build(s, run, params_file)
+    tr = run_closed_loop(plant, controller, s.setpoint, s.load, s.duration, s.control_period)
+    return {k: float(v) for k, v in MEASURES[s.kind](s, tr).items()}
 
 
 def evaluate(s: Scenario, trajectories: dict[str, Trajectory]) -> dict[str, dict[str, float]]:

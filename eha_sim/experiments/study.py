@@ -24,8 +24,7 @@ import yaml
 from scipy import stats
 
 from eha_controller import PidConfig
-from eha_sim.experiments.closed_loop import run_closed_loop
-from eha_sim.experiments.metrics import MEASURES
+from eha_sim.experiments.metrics import run_metrics
 from eha_sim.experiments.scenarios import Run, Scenario, build, load_scenarios
 from eha_sim.model.params import EhaParams, read_yaml
 from eha_sim.model.rules import check_keys
@@ -101,6 +100,9 @@ class Study:
         for key in ("scenario", "samples", "metrics"):
             if key not in doc:
                 raise StudyError(f"{path}: missing study key {key!r}")
+        for key in ("scenario", "run"):
+            if key in doc and not isinstance(doc[key], str):
+                raise StudyError(f"{key}={doc[key]!r}: must be a name")
         scenarios = load_scenarios(scenarios_file)
         if doc["scenario"] not in scenarios:
             raise StudyError(f"scenario={doc['scenario']!r}: must be one of {sorted(scenarios)}")
@@ -123,12 +125,15 @@ class Study:
         variations = {k: Variation.parse(k, v) for k, v in vary.items()}
         run = runs[run_name]
         base = base_values(scenario, run, params_file)
-        nominal = nominal_metrics(scenario, run, params_file)
+        nominal = run_metrics(scenario, run, params_file)  # nothing varied: names and values
         metrics = doc["metrics"]
-        if not (isinstance(metrics, list) and metrics and all(m in nominal for m in metrics)):
+        if not (isinstance(metrics, list) and metrics and all(
+                isinstance(m, str) and m in nominal for m in metrics)):
             raise StudyError(f"metrics={metrics!r}: must be a list of {scenario.kind} metrics: "
                              f"{sorted(nominal)}")
         specs = {}
+        if not isinstance(doc.get("specs") or {}, dict):
+            raise StudyError("specs: must map metrics to {min: N}, {max: N} or both")
         for m, limit in (doc.get("specs") or {}).items():
             if m not in metrics:
                 raise StudyError(f"specs.{m}: must be one of the study's metrics {metrics}")
@@ -166,24 +171,20 @@ def base_values(scenario: Scenario, run: Run, params_file=None) -> dict[str, flo
             **{k: getattr(controller.config, k) for k in CONTROLLER_KEYS}}
 
 
-def nominal_metrics(scenario: Scenario, run: Run, params_file=None) -> dict[str, float]:
-    """The metrics of the base run (nothing varied): their names, and the nominal values."""
-    plant, controller = build(scenario, run, params_file)
-    tr = run_closed_loop(plant, controller, scenario.setpoint, scenario.load, scenario.duration,
-                         scenario.control_period)
-    return {k: float(v) for k, v in MEASURES[scenario.kind](scenario, tr).items()}
-
-
-def run_id(study: Study, overrides: dict[str, float]) -> str:
-    """A run's key: its scenario, run and inputs (a rerun of the same inputs has the same)."""
-    blob = json.dumps([study.scenario.name, study.run.name, sorted(overrides.items())])
+def run_id(study: Study, index: int, overrides: dict[str, float]) -> str:
+    """A run's key: what decides its row (the scenario and run as defined, the params file's
+    text, the metrics, its index and inputs), so a rerun of the same study skips it and a
+    changed study or params file runs anew."""
+    params = Path(study.params_file).read_text() if study.params_file else ""
+    blob = json.dumps([repr(study.scenario), repr(study.run), params, study.metrics, index,
+                       sorted(overrides.items())])
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 def run_one(study: Study, index: int, overrides: dict[str, float]) -> dict[str, Any]:
     """One run's row: its key, index, inputs, metrics and status ("ok", or the error: a run
     whose parameters are refused or whose integration fails is a row too)."""
-    row: dict[str, Any] = {"run_id": run_id(study, overrides), "index": index, **overrides}
+    row: dict[str, Any] = {"run_id": run_id(study, index, overrides), "index": index, **overrides}
     row.update({m: math.nan for m in study.metrics})
     t0 = time.perf_counter()
     plant_over = {k: v for k, v in overrides.items() if k in PLANT_KEYS}
@@ -191,11 +192,8 @@ def run_one(study: Study, index: int, overrides: dict[str, float]) -> dict[str, 
     run = replace(study.run, plant={**study.run.plant, **plant_over},
                   controller={**study.run.controller, **ctrl_over})
     try:
-        plant, controller = build(study.scenario, run, study.params_file)
-        s = study.scenario
-        tr = run_closed_loop(plant, controller, s.setpoint, s.load, s.duration, s.control_period)
-        metrics = MEASURES[s.kind](s, tr)
-        row.update({m: float(metrics[m]) for m in study.metrics})
+        metrics = run_metrics(study.scenario, run, study.params_file)
+        row.update({m: metrics[m] for m in study.metrics})
         row["status"] = "ok"
     except (ValueError, RuntimeError) as exc:  # refused parameters, a failed integration
         row["status"] = f"error: {exc}"

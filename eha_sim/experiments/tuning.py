@@ -20,10 +20,9 @@ import numpy as np
 import yaml
 from scipy.optimize import differential_evolution
 
-from eha_sim.experiments.closed_loop import run_closed_loop
-from eha_sim.experiments.metrics import MEASURES
-from eha_sim.experiments.scenarios import Scenario, build, load_scenarios
-from eha_sim.experiments.study import CONTROLLER_KEYS, PLANT_KEYS, Study, StudyError
+from eha_sim.experiments.metrics import run_metrics
+from eha_sim.experiments.scenarios import Scenario, load_scenarios
+from eha_sim.experiments.study import CONTROLLER_KEYS, PLANT_KEYS, Study, StudyError, base_values
 from eha_sim.model.params import read_yaml
 from eha_sim.model.rules import check_keys
 
@@ -75,6 +74,7 @@ class Tuning:
         robust = doc.get("robust")
         if robust is not None:
             if not (isinstance(robust, dict) and set(robust) == {"study", "samples"}
+                    and isinstance(robust["study"], str)
                     and type(robust["samples"]) is int and robust["samples"] >= 1):
                 raise StudyError("robust: must be {study: FILE, samples: N >= 1}")
             study = Study.load(path.parent / robust["study"], params_file, scenarios_file)
@@ -101,13 +101,17 @@ class Tuning:
 
 def metrics_of(t: Tuning, name: str, gains: dict[str, float], plant: dict[str, float]) -> dict:
     """The metrics of a scenario's first run with the gains and plant overrides."""
-    s = t.scenarios[name]
-    run = s.runs[0]
-    run = replace(run, plant={**run.plant, **plant},
-                  controller={**s.controller, **run.controller, **gains})
-    p, c = build(s, run, t.params_file)
-    tr = run_closed_loop(p, c, s.setpoint, s.load, s.duration, s.control_period)
-    return MEASURES[s.kind](s, tr)
+    run = t.scenarios[name].runs[0]
+    run = replace(run, plant={**run.plant, **plant}, controller={**run.controller, **gains})
+    return run_metrics(t.scenarios[name], run, t.params_file)
+
+
+def start_gains(t: Tuning) -> dict[str, float]:
+    """The gains the first scenario of the objective runs with (its own values where it sets
+    them, else the params file's), inside the bounds."""
+    name = next(iter(t.objective))
+    base = base_values(t.scenarios[name], t.scenarios[name].runs[0], t.params_file)
+    return {k: min(max(base[k], lo), hi) for k, (lo, hi) in t.gains.items()}
 
 
 def raw_costs(t: Tuning, gains: dict[str, float]) -> dict[tuple[str, str], float]:
@@ -144,15 +148,16 @@ class Objective:
         return total
 
 
-def tune(t: Tuning, start: dict[str, float], mapper=map, echo=None) -> dict[str, Any]:
-    """Differential evolution from `start` (the starting gains, inside the bounds); the best
-    gains, the objective before (= sum of the weights) and after, and the evaluations."""
+def tune(t: Tuning, mapper=map, echo=None) -> dict[str, Any]:
+    """Differential evolution from `start_gains`; the best gains, the objective before (= the
+    sum of the weights) and after, and the evaluations."""
+    start = start_gains(t)
     reference = raw_costs(t, start)
     bad = [f"{n}.{m}" for (n, m), v in reference.items() if not (math.isfinite(v) and v > 0)]
     if bad:
         raise StudyError(f"the starting gains give no finite positive {bad}: nothing to scale by")
     f = Objective(t, reference)
-    x0 = np.array([min(max(start[k], lo), hi) for k, (lo, hi) in t.gains.items()])
+    x0 = np.array([start[k] for k in t.gains])
 
     def progress(intermediate_result):
         if echo is not None:
@@ -163,5 +168,6 @@ def tune(t: Tuning, start: dict[str, float], mapper=map, echo=None) -> dict[str,
     result = differential_evolution(
         f, list(t.gains.values()), x0=x0, maxiter=t.maxiter, popsize=t.popsize, seed=t.seed,
         polish=False, updating="deferred", workers=mapper, callback=progress, tol=1e-3)
-    return {"gains": f.gains(result.x), "objective_before": f(x0), "objective_after": float(result.fun),
-            "evaluations": int(result.nfev), "start": {k: float(v) for k, v in zip(t.gains, x0, strict=True)}}
+    return {"gains": f.gains(result.x), "objective_before": sum(
+                w for weights in t.objective.values() for w in weights.values()),
+            "objective_after": float(result.fun), "evaluations": int(result.nfev), "start": start}

@@ -245,8 +245,15 @@ def read_yaml(text: str) -> Any:
 
 
 def read_ros_file(path: Path | str) -> dict[str, Any]:
-    """A whole ROS 2 params file (or a study, tune or datasheet file), numbers as read_yaml."""
-    return read_yaml(Path(path).read_text()) or {}
+    """A whole ROS 2 params file (or a study, tune or datasheet file), numbers as read_yaml;
+    ParameterError if it is not YAML or not a mapping."""
+    try:
+        doc = read_yaml(Path(path).read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"{path}: not YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise ParameterError(f"{path}: must be a mapping of keys to values")
+    return doc
 
 
 def read_ros_params(path: Path | str, node: str) -> dict[str, Any]:

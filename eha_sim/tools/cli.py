@@ -204,11 +204,22 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _positive(text: str) -> int:
+    """A whole number >= 1 (of worker processes)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a whole number >= 1")
+    return value
+
+
 def _on_dask(parser: argparse.ArgumentParser) -> None:
     """The options of the commands that run on Dask over the scenarios."""
     parser.add_argument("--scheduler", help="an existing Dask scheduler, tcp://host:8786 "
                         "(default: a local cluster, one worker process per core)")
-    parser.add_argument("--workers", type=int, help="worker processes of the local cluster")
+    parser.add_argument("--workers", type=_positive, help="worker processes of the local cluster")
     parser.add_argument("--params", help="ROS params file (default: config/eha.yaml)")
     parser.add_argument("--scenarios", help="scenarios file (default: config/scenarios.yaml)")
 
@@ -256,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     ds.add_argument("--set", type=_setting, action="append", default=[], metavar="KEY=VALUE",
                     help="override a key of the spec (repeatable)")
     ds.add_argument("--out", default="datasheet", help="output folder (default: ./datasheet)")
-    ds.add_argument("--workers", type=int, help="processes (default: one per core)")
+    ds.add_argument("--workers", type=_positive, help="processes (default: one per core)")
     ds.set_defaults(func=cmd_datasheet)
     st = sub.add_parser("study", help="a parameter sweep or Monte Carlo study, on Dask")
     st.add_argument("file", help="the study file (example: config/studies/tolerance.yaml)")

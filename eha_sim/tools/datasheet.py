@@ -10,7 +10,6 @@ datasheet.md (the one-page summary with every figure and number).
 from __future__ import annotations
 
 import csv
-import json
 import math
 import multiprocessing
 import os
@@ -27,6 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from eha_sim.experiments import linear_loop, sinestream  # noqa: E402
 from eha_sim.experiments.datasheet import Actuator, Spec, Task, summary, tasks  # noqa: E402
+from eha_sim.tools.jsonfile import write_json  # noqa: E402
 
 CURVE_POINTS = 200  # of each analytic curve
 COLUMNS = ("test", "amplitude", "frequency_hz", "gain", "gain_db", "phase_deg", "distortion",
@@ -88,8 +88,10 @@ def linear_curves(act: Actuator, spec: Spec) -> dict[str, tuple[np.ndarray, np.n
 def _with_linear(act: Actuator, rows: list[dict]) -> list[dict]:
     """The rows of the sine points with the linear model's response at the same frequency."""
     sines = [r for r in rows if r["test"] in ("position", "stiffness")]
-    for r in sines:
-        h = linear_loop.responses(act.params, act.controller, act.dt, [r["frequency_hz"]])[r["test"]][0]
+    exact = linear_loop.responses(act.params, act.controller, act.dt,
+                                  [r["frequency_hz"] for r in sines])
+    for k, r in enumerate(sines):
+        h = exact[r["test"]][k]
         r.update(linear_gain=abs(h), linear_gain_db=float(sinestream.db(h)),
                  linear_phase_deg=math.degrees(math.atan2(h.imag, h.real)))
     return sorted(sines, key=lambda r: (r["test"], r["amplitude"], r["frequency_hz"]))
@@ -171,15 +173,6 @@ def _hz(x: float) -> str:
     return f"{x:.3g} Hz" if math.isfinite(x) else "not in the range"
 
 
-def _finite(value):
-    """JSON without NaN: a value not measured in the range is null."""
-    if isinstance(value, dict):
-        return {str(k): _finite(v) for k, v in value.items()}
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def markdown(act: Actuator, spec: Spec, result: dict) -> str:
     s, lin = result["summary"], result["linear"]
     cfg = act.controller
@@ -244,7 +237,7 @@ def run_datasheet(out: Path | str, params_file=None, mode: str | None = None,
         w = csv.DictWriter(fh, COLUMNS, extrasaction="ignore")
         w.writeheader()
         w.writerows(sines)
-    (out / "datasheet.json").write_text(json.dumps(_finite(result), indent=2) + "\n")
+    write_json(out / "datasheet.json", result)
     bode_figure(out / "bode.png", sines, curves, act.params.stroke)
     stiffness_figure(out / "stiffness.png", sines, curves)
     (out / "datasheet.md").write_text(markdown(act, spec, result))

@@ -12,7 +12,6 @@ inputs); once every run is done the parts become one `OUT/runs/all.parquet`. Aft
 from __future__ import annotations
 
 import contextlib
-import json
 import math
 import os
 import time
@@ -33,6 +32,7 @@ from eha_sim.experiments.study import (  # noqa: E402
     sensitivity,
     study_yield,
 )
+from eha_sim.tools.jsonfile import write_json  # noqa: E402
 
 FLUSH_S = 1.0  # rows are written at least this often while runs finish
 RUNS = "runs"
@@ -96,8 +96,10 @@ def run_rows(study: Study, out: Path, scheduler: str | None = None, workers: int
     from tqdm import tqdm
 
     inputs = study.inputs()
+    for tmp in (out / RUNS).glob(".*.tmp"):  # a part cut off by a crash: its runs run again
+        tmp.unlink()
     done = {r["run_id"] for r in stored_rows(out)}
-    todo = [(i, x) for i, x in enumerate(inputs) if run_id(study, x) not in done]
+    todo = [(i, x) for i, x in enumerate(inputs) if run_id(study, i, x) not in done]
     before = len(inputs) - len(todo)
     echo(f"study {study.name}: {len(inputs)} runs of {study.scenario.name}/{study.run.name}, "
          f"{before} stored, {len(todo)} to run", flush=True)
@@ -106,16 +108,18 @@ def run_rows(study: Study, out: Path, scheduler: str | None = None, workers: int
     with dask_client(scheduler, workers) as client:
         futures = [client.submit(run_one, study, i, x, pure=False) for i, x in todo]
         buffer, flushed = [], time.monotonic()
-        with tqdm(total=len(inputs), initial=before, unit="run", desc=study.name) as bar:
-            for fut in as_completed(futures):
-                buffer.append(fut.result())
-                fut.release()
-                bar.update()
-                if time.monotonic() - flushed >= FLUSH_S:
-                    _write_part(out, buffer)
-                    buffer, flushed = [], time.monotonic()
-        if buffer:
-            _write_part(out, buffer)
+        try:
+            with tqdm(total=len(inputs), initial=before, unit="run", desc=study.name) as bar:
+                for fut in as_completed(futures):
+                    buffer.append(fut.result())
+                    fut.release()
+                    bar.update()
+                    if time.monotonic() - flushed >= FLUSH_S:
+                        _write_part(out, buffer)
+                        buffer, flushed = [], time.monotonic()
+        finally:  # also on Ctrl-C or a lost cluster: what finished is kept
+            if buffer:
+                _write_part(out, buffer)
         del futures
     return before, len(todo)
 
@@ -150,7 +154,7 @@ def summarize(study: Study, out: Path, rows: list[dict]) -> dict:
     result = {"study": study.name, "runs": len(rows), "failed": len(rows) - len(ok),
               "yield": study_yield(rows, study.specs), "specs": study.specs, "metrics": stats,
               "sensitivity": {m: [[k, rho] for k, rho in r] for m, r in ranking.items()}}
-    (out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
+    write_json(out / "summary.json", result)
     (out / "summary.md").write_text(_markdown(study, result))
     return result
 
@@ -186,7 +190,7 @@ def run_study(study_file, out, scheduler=None, workers=None, params_file=None,
     out.mkdir(parents=True, exist_ok=True)
     before, now = run_rows(study, out, scheduler, workers, echo)
     compact(out)
-    wanted = {run_id(study, x) for x in study.inputs()}
+    wanted = {run_id(study, i, x) for i, x in enumerate(study.inputs())}
     rows = sorted((r for r in stored_rows(out) if r["run_id"] in wanted), key=lambda r: r["index"])
     result = summarize(study, out, rows)
     result.update(stored_before=before, ran=now)

@@ -8,12 +8,12 @@ objective are then run from that file and their paper claims checked.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import yaml
 
 from eha_sim.experiments import claims, evaluate, run_scenario
-from eha_sim.experiments.scenarios import controller_config
 from eha_sim.experiments.tuning import Tuning, tune
 from eha_sim.model.params import config_dir, read_ros_file
 from eha_sim.tools.study import dask_client
@@ -31,16 +31,15 @@ def write_params(source, dest: Path, gains: dict[str, float]) -> None:
 def run_tune(tune_file, out, scheduler=None, workers=None, params_file=None,
              scenarios_file=None, echo=print) -> dict:
     t = Tuning.load(tune_file, params_file, scenarios_file)
-    cfg = controller_config({}, params_file)
-    start = {k: getattr(cfg, k) for k in t.gains}
     echo(f"tuning {list(t.gains)} for {t.objective} over {len(t.plants)} plant(s), "
          f"{t.maxiter} generations of {t.popsize * len(t.gains)}", flush=True)
     with dask_client(scheduler, workers) as client:
-        result = tune(t, start, lambda f, xs: client.gather(client.map(f, list(xs), pure=False)),
-                      echo)
+        result = tune(t, lambda f, xs: client.gather(client.map(f, list(xs), pure=False)), echo)
     out = Path(out)
     write_params(params_file, out, result["gains"])
     result["claims"] = {}
-    for name, s in t.scenarios.items():  # the written file, loaded as it is
+    for name, s in t.scenarios.items():  # from the written file, as it is, with the tuned gains
+        # over what the scenario itself sets
+        s = replace(s, controller={**s.controller, **result["gains"]})
         result["claims"][name] = claims(s, evaluate(s, run_scenario(s, out)))
     return result

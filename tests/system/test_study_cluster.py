@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import pyarrow.parquet as pq
 import pytest
 import yaml
 
@@ -96,7 +97,8 @@ def test_an_external_cluster_gives_the_local_rows_bit_for_bit_and_survives_a_kil
     assert remote.returncode == 0, err
     assert f"({RUNS} run now" in out
     rows = rows_of(tmp_path / "remote")
-    assert [r["index"] for r in rows] == list(range(RUNS))  # none lost, none doubled
+    assert [r["index"] for r in rows] == list(range(RUNS))  # none lost
+    assert pq.read_table(tmp_path / "remote" / "runs" / "all.parquet").num_rows == RUNS  # none twice
     assert rows == rows_of(tmp_path / "local")  # the same inputs, the same metrics, to the bit
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
-from eha_sim.experiments.study import Study, StudyError, run_one, sensitivity, study_yield
+from eha_sim.experiments.study import Study, StudyError, run_id, run_one, sensitivity, study_yield
 from eha_sim.model.params import config_dir
 
 
@@ -50,6 +50,9 @@ def test_grids_multiply_and_each_point_gets_its_samples(tmp_path, scenarios):
         "coulomb_friction": {"uniform": {"pct": 10}}})
     inputs = s.inputs()
     assert len(inputs) == 2 * 3 * 3
+    grid_only = study(tmp_path, scenarios, samples=3, vary={"kp": {"grid": [3e4, 4e4]}})
+    keys = {run_id(grid_only, i, x) for i, x in enumerate(grid_only.inputs())}
+    assert len(keys) == 6  # equal inputs, distinct runs: none collapses into another
     assert sorted({(x["kp"], x["ki"]) for x in inputs}) == [
         (kp, ki) for kp in (3e4, 4e4) for ki in (1e4, 2e4, 3e4)]
 

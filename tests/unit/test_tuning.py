@@ -5,7 +5,7 @@ import pytest
 import yaml
 
 from eha_sim.experiments.study import StudyError
-from eha_sim.experiments.tuning import Objective, Tuning, raw_costs
+from eha_sim.experiments.tuning import Objective, Tuning, raw_costs, start_gains
 from eha_sim.model.params import config_dir
 
 START = {"kp": 40000.0, "ki": 20000.0, "kd": 600.0}
@@ -36,8 +36,19 @@ def test_the_objective_is_one_per_weight_at_the_start_and_lower_for_stiffer_gain
 def test_robust_tuning_averages_over_the_study_s_plants(tmp_path):
     t = tuning(tmp_path, robust={"study": "mc.yaml", "samples": 3})
     assert len(t.plants) == 3 and len({p["bulk_modulus"] for p in t.plants}) == 3
-    f = Objective(t, raw_costs(t, START))
-    assert f(x(t, **START)) == pytest.approx(1.5, rel=1e-12)
+    nominal = raw_costs(tuning(tmp_path), START)
+    robust = raw_costs(t, START)
+    assert robust.keys() == nominal.keys() and robust != nominal  # the mean over other plants
+
+
+def test_the_start_is_the_scenario_s_own_gains_inside_the_bounds(tmp_path):
+    t = tuning(tmp_path, gains={"kp": [5e4, 1.2e5], "ki": [0.0, 2e5]})
+    assert start_gains(t) == {"kp": 5e4, "ki": 2e4}  # kp 40 000 clipped to its bound
+    f = Objective(t, raw_costs(t, start_gains(t)))
+    assert f(x(t, **start_gains(t))) == pytest.approx(1.5, rel=1e-12)
+    pinned = tuning(tmp_path, objective={"low_velocity": {"velocity_std_mps": 1.0}},
+                    gains={"kp": [0.0, 1e5], "ki": [0.0, 1e5], "kd": [0.0, 2e3]})
+    assert start_gains(pinned) == {"kp": 3000.0, "ki": 3000.0, "kd": 0.0}  # what it sets
 
 
 @pytest.mark.parametrize("change, words", [
