@@ -68,6 +68,18 @@ class Variation:
         return cls(kind, **{field: float(body[field])})
 
 
+def read_mapping(path: Path, keys, what: str) -> dict[str, Any]:
+    """A study or tune file: YAML (numbers as rclpy reads them), a mapping of known keys."""
+    try:
+        doc = read_yaml(path.read_text())
+    except yaml.YAMLError as exc:
+        raise StudyError(f"{path}: not YAML: {exc}") from None
+    if not isinstance(doc, dict):
+        raise StudyError(f"{path}: must be a mapping of {list(keys)}")
+    check_keys(doc, keys, what, StudyError, required=False)
+    return doc
+
+
 def _finite(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
@@ -90,13 +102,7 @@ class Study:
     def load(cls, path: Path | str, params_file=None, scenarios_file=None) -> Study:
         """A study file, checked: StudyError naming the key and the rule."""
         path = Path(path)
-        try:
-            doc = read_yaml(path.read_text())
-        except yaml.YAMLError as exc:
-            raise StudyError(f"{path}: not YAML: {exc}") from None
-        if not isinstance(doc, dict):
-            raise StudyError(f"{path}: must be a mapping of {list(STUDY_KEYS)}")
-        check_keys(doc, STUDY_KEYS, "study", StudyError, required=False)
+        doc = read_mapping(path, STUDY_KEYS, "study")
         for key in ("scenario", "samples", "metrics"):
             if key not in doc:
                 raise StudyError(f"{path}: missing study key {key!r}")

@@ -17,13 +17,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from scipy.optimize import differential_evolution
 
 from eha_sim.experiments.metrics import run_metrics
 from eha_sim.experiments.scenarios import Scenario, load_scenarios
-from eha_sim.experiments.study import CONTROLLER_KEYS, PLANT_KEYS, Study, StudyError, base_values
-from eha_sim.model.params import read_yaml
+from eha_sim.experiments.study import (
+    CONTROLLER_KEYS,
+    PLANT_KEYS,
+    Study,
+    StudyError,
+    base_values,
+    read_mapping,
+)
 from eha_sim.model.rules import check_keys
 
 TUNE_KEYS = ("objective", "gains", "robust", "maxiter", "popsize", "seed")
@@ -45,13 +50,7 @@ class Tuning:
     def load(cls, path: Path | str, params_file=None, scenarios_file=None) -> Tuning:
         """A tune file, checked: StudyError naming the key and the rule."""
         path = Path(path)
-        try:
-            doc = read_yaml(path.read_text())
-        except yaml.YAMLError as exc:
-            raise StudyError(f"{path}: not YAML: {exc}") from None
-        if not isinstance(doc, dict):
-            raise StudyError(f"{path}: must be a mapping of {list(TUNE_KEYS)}")
-        check_keys(doc, TUNE_KEYS, "tune", StudyError, required=False)
+        doc = read_mapping(path, TUNE_KEYS, "tune")
         for key in ("objective", "gains"):
             if not isinstance(doc.get(key), dict) or not doc[key]:
                 raise StudyError(f"{key}: must be a non-empty mapping")
