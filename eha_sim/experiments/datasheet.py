@@ -301,7 +301,7 @@ def summary(rows: list[dict]) -> dict:
         g = np.array([r["gain_db"] for r in pts])
         moved = [r for r in pts if r["moved"]]  # the phase of a point without motion says nothing
         fm = np.array([r["frequency_hz"] for r in moved])
-        ph = np.degrees(np.unwrap(np.radians([r["phase_deg"] for r in moved])))
+        ph = sinestream.unwrapped_deg([r["phase_deg"] for r in moved])
         peak = int(np.argmax(g))
         out["position"][amp] = {"bandwidth_3db_hz": sinestream.crossing(f, g, -3.0),
                                 "phase_90_hz": sinestream.crossing(fm, ph, -90.0),

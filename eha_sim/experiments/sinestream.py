@@ -60,6 +60,16 @@ def db(h) -> np.ndarray:
     return 20 * np.log10(np.abs(h))
 
 
+def unwrapped_deg(phase_deg) -> np.ndarray:
+    """Phases (deg) along a frequency axis, unwrapped: no jump of 360 between neighbours."""
+    return np.degrees(np.unwrap(np.radians(np.asarray(phase_deg, dtype=float))))
+
+
+def phase_deg(h) -> np.ndarray:
+    """The unwrapped phase (deg) of complex responses along a frequency axis."""
+    return unwrapped_deg(np.degrees(np.angle(h)))
+
+
 def crossing(f: np.ndarray, y: np.ndarray, level: float) -> float:
     """The first frequency where y falls through `level`, interpolated in log f (nan: none)."""
     below = np.nonzero(y < level)[0]

@@ -25,16 +25,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from eha_sim.experiments import linear_loop, sinestream  # noqa: E402
-from eha_sim.experiments.datasheet import Actuator, Spec, Task, summary, tasks  # noqa: E402
+from eha_sim.experiments.datasheet import Actuator, Spec, summary, tasks  # noqa: E402
 from eha_sim.tools.jsonfile import write_json  # noqa: E402
 
 CURVE_POINTS = 200  # of each analytic curve
 COLUMNS = ("test", "amplitude", "frequency_hz", "gain", "gain_db", "phase_deg", "distortion",
            "peak_velocity_mps", "moved", "linear_gain", "linear_gain_db", "linear_phase_deg")
-
-
-def _run(task: Task, act: Actuator, spec: Spec) -> dict:
-    return task(act, spec)
 
 
 def _label(row: dict) -> str:
@@ -62,14 +58,14 @@ def measure(act: Actuator, spec: Spec, workers: int | None = None, echo=print) -
     workers = workers or os.cpu_count() or 1
     rows = []
     if workers == 1:
-        done = (_run(t, act, spec) for t in todo)
+        done = (t(act, spec) for t in todo)
         for k, row in enumerate(done, 1):
             rows.append(row)
             echo(f"[{k}/{len(todo)}] {_label(row)}", flush=True)
         return rows
     ctx = multiprocessing.get_context("spawn")  # no fork of a caller's threads
     with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-        futures = [pool.submit(_run, t, act, spec) for t in todo]
+        futures = [pool.submit(t, act, spec) for t in todo]
         for k, fut in enumerate(as_completed(futures), 1):
             rows.append(fut.result())
             echo(f"[{k}/{len(todo)}] {_label(rows[-1])}", flush=True)
@@ -99,16 +95,12 @@ def _with_linear(act: Actuator, rows: list[dict]) -> list[dict]:
 
 def linear_summary(curves) -> dict:
     f, h = curves["position"]
-    g, ph = sinestream.db(h), np.degrees(np.unwrap(np.angle(h)))
+    g, ph = sinestream.db(h), sinestream.phase_deg(h)
     fs, k = curves["stiffness"]
     return {"bandwidth_3db_hz": sinestream.crossing(f, g, -3.0),
             "phase_90_hz": sinestream.crossing(f, ph, -90.0), "peak_db": float(g.max()),
             "peak_hz": float(f[np.argmax(g)]), "stiffness_minimum_npm": float(np.abs(k).min()),
             "stiffness_minimum_hz": float(fs[np.argmin(np.abs(k))])}
-
-
-def _phase(h) -> np.ndarray:
-    return np.degrees(np.unwrap(np.angle(h)))
 
 
 def _measured(ax_gain, ax_phase, pts: list[dict], key: str, label: str, loglog: bool) -> None:
@@ -119,8 +111,8 @@ def _measured(ax_gain, ax_phase, pts: list[dict], key: str, label: str, loglog: 
     plot = ax_gain.loglog if loglog else ax_gain.semilogx
     line, = plot(f, g, "o-", ms=3, label=label)
     plot(f[~moved], g[~moved], "o", ms=5, mfc="white", color=line.get_color())
-    ph = np.degrees(np.unwrap(np.radians([r["phase_deg"] for r in pts])))
-    ax_phase.semilogx(f[moved], ph[moved], "o-", ms=3, color=line.get_color(), label=label)
+    ph = sinestream.unwrapped_deg([r["phase_deg"] for r in pts if r["moved"]])  # as summary()
+    ax_phase.semilogx(f[moved], ph, "o-", ms=3, color=line.get_color(), label=label)
 
 
 def _save(fig, path: Path, legend: str) -> None:
@@ -137,7 +129,7 @@ def bode_figure(path: Path, sines: list[dict], curves, stroke: float) -> None:
     fig, (ax_g, ax_p) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     f, h = curves["position"]
     ax_g.semilogx(f, sinestream.db(h), "k--", label="linear model (analytic)")
-    ax_p.semilogx(f, _phase(h), "k--", label="linear model (analytic)")
+    ax_p.semilogx(f, sinestream.phase_deg(h), "k--", label="linear model (analytic)")
     for amp in sorted({r["amplitude"] for r in sines if r["test"] == "position"}):
         pts = [r for r in sines if r["test"] == "position" and r["amplitude"] == amp]
         _measured(ax_g, ax_p, pts, "gain_db",
@@ -155,7 +147,7 @@ def stiffness_figure(path: Path, sines: list[dict], curves) -> None:
     fig, (ax_k, ax_p) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     f, k = curves["stiffness"]
     ax_k.loglog(f, np.abs(k), "k--", label="linear model (analytic)")
-    ax_p.semilogx(f, _phase(k), "k--", label="linear model (analytic)")
+    ax_p.semilogx(f, sinestream.phase_deg(k), "k--", label="linear model (analytic)")
     pts = [r for r in sines if r["test"] == "stiffness"]
     if pts:
         _measured(ax_k, ax_p, pts, "gain", f"nonlinear, force amplitude {pts[0]['amplitude']:g} N",

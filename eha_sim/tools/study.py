@@ -63,14 +63,16 @@ def _write_part(out: Path, rows: list[dict]) -> None:
     _write(folder / f"part-{max(numbers, default=-1) + 1:05d}.parquet", rows)
 
 
-def compact(out: Path) -> None:
+def compact(out: Path) -> list[dict]:
     """Every row into one file, runs/all.parquet, and the parts removed (a crash between the
-    two leaves rows twice on disk, which stored_rows reads once)."""
+    two leaves rows twice on disk, which stored_rows reads once); returns the rows."""
+    rows = stored_rows(out)
     parts = list((out / RUNS).glob("part-*.parquet"))
     if parts:
-        _write(out / RUNS / "all.parquet", stored_rows(out))
+        _write(out / RUNS / "all.parquet", rows)
         for part in parts:
             part.unlink()
+    return rows
 
 
 @contextlib.contextmanager
@@ -189,9 +191,8 @@ def run_study(study_file, out, scheduler=None, workers=None, params_file=None,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     before, now = run_rows(study, out, scheduler, workers, echo)
-    compact(out)
     wanted = {run_id(study, i, x) for i, x in enumerate(study.inputs())}
-    rows = sorted((r for r in stored_rows(out) if r["run_id"] in wanted), key=lambda r: r["index"])
+    rows = sorted((r for r in compact(out) if r["run_id"] in wanted), key=lambda r: r["index"])
     result = summarize(study, out, rows)
     result.update(stored_before=before, ran=now)
     return result
