@@ -47,17 +47,19 @@ def run_closed_loop(plant: EhaPlant, controller: PositionController, setpoint: P
     # tick times as the nodes see them: integer nanoseconds of the stamps, times 1e-9
     t = plant.time + np.arange(n + 1) * round(dt * 1e9) * 1e-9
     ys = np.empty((n + 1, len(StateIndex)))
-    inputs = np.empty((n + 1, 4))  # setpoint, voltage, force, kv
+    rows = []  # setpoint, voltage, force, kv
     y = plant.y_view
-    for k in range(n):
+    position, velocity = int(StateIndex.POSITION), int(StateIndex.VELOCITY)
+    for k, tk in enumerate(t[:n].tolist()):  # Python floats and ints: the loop is hot
         ys[k] = y
-        sp = setpoint(t[k])
-        voltage = controller.update(sp, y[StateIndex.POSITION], y[StateIndex.VELOCITY], dt)
-        force = load(t[k])
-        inputs[k] = (sp, voltage, force, controller.kv)
+        sp = setpoint(tk)
+        voltage = controller.update(sp, y[position], y[velocity], dt)
+        force = load(tk)
+        rows.append((sp, voltage, force, controller.kv))
         plant.step(dt, voltage, force)
     ys[n] = y
-    inputs[n] = inputs[n - 1] if n else (setpoint(t[0]), 0.0, load(t[0]), 1.0)
+    rows.append(rows[-1] if n else (setpoint(t[0]), 0.0, load(t[0]), 1.0))
+    inputs = np.array(rows, dtype=float).reshape(n + 1, 4)
     inputs[n, 0] = setpoint(t[n])
     data = {"t": t, "setpoint": inputs[:, 0], "voltage": inputs[:, 1], "force": inputs[:, 2],
             "kv": inputs[:, 3]}

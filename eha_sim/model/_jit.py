@@ -16,7 +16,8 @@ from pathlib import Path
 # the files the compiled integrator inlines (by path: a hash, not an import)
 _ROOT = Path(__file__).resolve().parents[1]  # eha_sim/
 _SOURCES = tuple(f"model/{name}.py" for name in (
-    "_jit", "params", "motor", "pump", "refeeding", "jack", "friction", "assembled")) + (
+    "_jit", "params", "motor", "pump", "refeeding", "jack", "friction", "assembled",
+    "jacobian")) + (
     "solvers/rosenbrock.py",)
 
 

@@ -31,3 +31,21 @@ def friction_force(v: float, applied: float, p) -> float:
     if abs(v) >= p[P.V_STICK]:
         return stribeck_magnitude(v, p) * (1.0 if v > 0 else -1.0)
     return min(max(applied, -p[P.FS]), p[P.FS])
+
+
+@jit
+def friction_slopes(v: float, applied: float, p):
+    """(d/dv, d/d applied) of friction_force."""
+    model = int(p[P.FRIC_MODEL])
+    if model == VISCOUS:
+        return p[P.KVIS], 0.0
+    av = abs(v)
+    # d stribeck_magnitude / d|v|
+    d_mag = p[P.KVIS] - (p[P.FS] - p[P.FC]) / p[P.ALPHA] * math.exp(-av / p[P.ALPHA])
+    if model == STRIBECK_TANH:
+        th = math.tanh(v / p[P.BETA])
+        sign = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+        return sign * d_mag * th + stribeck_magnitude(v, p) * (1.0 - th * th) / p[P.BETA], 0.0
+    if av >= p[P.V_STICK]:
+        return d_mag, 0.0
+    return 0.0, (1.0 if abs(applied) < p[P.FS] else 0.0)

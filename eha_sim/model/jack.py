@@ -28,6 +28,15 @@ def effective_bulk_modulus(pressure: float, p) -> float:
 
 
 @jit
+def bulk_modulus_slope(pressure: float, p) -> float:
+    """d effective_bulk_modulus / d pressure."""
+    p_vap, p_cav = p[P.P_VAP], p[P.P_CAV]
+    if pressure >= p_cav or (pressure - p_vap) / (p_cav - p_vap) <= 1e-9:
+        return 0.0
+    return p[P.B] / (p_cav - p_vap)
+
+
+@jit
 def pressure_rates(q1f: float, q2f: float, x: float, v: float, p1: float, p2: float, p):
     """(dP_1/dt, dP_2/dt) from eqs. (6) and (7); Q_2f is the flow out of chamber 2."""
     v1, v2 = chamber_volumes(x, p)
@@ -47,6 +56,17 @@ def end_stop_force(x: float, v: float, p) -> float:
     if x < -x_max:
         return max(0.0, -p[P.K_STOP] * (x + x_max) - p[P.C_STOP] * v)
     return 0.0
+
+
+@jit
+def end_stop_slopes(x: float, v: float, p):
+    """(d/dx, d/dv) of end_stop_force."""
+    x_max = p[P.X_MAX]
+    if x > x_max and -p[P.K_STOP] * (x - x_max) - p[P.C_STOP] * v < 0.0:
+        return -p[P.K_STOP], -p[P.C_STOP]
+    if x < -x_max and -p[P.K_STOP] * (x + x_max) - p[P.C_STOP] * v > 0.0:
+        return -p[P.K_STOP], -p[P.C_STOP]
+    return 0.0, 0.0
 
 
 @jit

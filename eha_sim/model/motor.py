@@ -20,6 +20,20 @@ def protected_voltage(u_cmd: float, omega: float, p) -> float:
 
 
 @jit
+def protected_voltage_slope(u_cmd: float, omega: float, p) -> float:
+    """d protected_voltage / d omega: K_c while the protection holds the voltage at
+    E +/- R I_max inside the supply limit, else 0."""
+    u_max = p[P.U_MAX]
+    u = min(max(u_cmd, -u_max), u_max)
+    e = p[P.KC] * omega
+    band = p[P.R] * p[P.I_MAX]
+    if e - band < u < e + band:
+        return 0.0
+    held = e - band if u <= e - band else e + band
+    return p[P.KC] if -u_max < held < u_max else 0.0
+
+
+@jit
 def current_rate(u: float, i: float, omega: float, p) -> float:
     """di/dt from U = E + L di/dt + R i, E = K_c omega (eq. 1)."""
     return (u - p[P.KC] * omega - p[P.R] * i) / p[P.L]

@@ -1,7 +1,5 @@
 """Refeeding circuit: accumulator and two check valves (Sec. III-C, eqs. 4-5, Figs. 5-7)."""
 
-import numpy as np
-
 from eha_sim.model._jit import jit
 from eha_sim.model.params import P
 
@@ -23,12 +21,36 @@ def low_pressure_side(v_oil: float, p) -> float:
 
 
 @jit
-def check_valve_flow(dp: float, table) -> float:
-    """Look-up table of Figs. 6: flow from the accumulator into a line for dp = P_ac - P_line;
-    closed (0) for dp at or below the first breakpoint."""
-    if dp <= table[0, 0]:
+def low_pressure_slope(v_oil: float, p) -> float:
+    """d low_pressure_side / d v_oil: k P_ac / V_gas from eq. (5), 0 without the circuit."""
+    v_gas = p[P.VGASI] - v_oil
+    if p[P.REFEED] == 0.0 or v_gas <= 1e-3 * p[P.VGASI]:
         return 0.0
-    return np.interp(dp, table[0], table[1])
+    return p[P.KPOLY] * accumulator_pressure(v_oil, p) / v_gas
+
+
+@jit
+def check_valve(dp: float, table):
+    """(flow, d flow / d dp) of the look-up table of Figs. 6: the flow from the accumulator into
+    a line for dp = P_ac - P_line, closed (0) at or below the first breakpoint, linear between
+    breakpoints (the floats of np.interp) and held beyond the last."""
+    xp, fp = table[0], table[1]
+    last = xp.shape[0] - 1
+    if dp <= xp[0]:
+        return 0.0, 0.0
+    if dp >= xp[last]:
+        return fp[last], 0.0
+    j = 0
+    while dp >= xp[j + 1]:
+        j += 1
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    return slope * (dp - xp[j]) + fp[j], slope
+
+
+@jit
+def check_valve_flow(dp: float, table) -> float:
+    """The flow of `check_valve` alone."""
+    return check_valve(dp, table)[0]
 
 
 @jit
@@ -36,6 +58,12 @@ def relief_flow(pressure: float, p) -> float:
     """Flow of a line's relief valve to the accumulator (or case): K (P - P_relief) above it.
     Not in the paper; it bounds the pressure a stalled pump can build."""
     return p[P.K_RELIEF] * max(pressure - p[P.P_RELIEF], 0.0)
+
+
+@jit
+def relief_slope(pressure: float, p) -> float:
+    """d relief_flow / d pressure."""
+    return p[P.K_RELIEF] if pressure > p[P.P_RELIEF] else 0.0
 
 
 @jit

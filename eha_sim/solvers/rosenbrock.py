@@ -3,8 +3,8 @@
 RODAS4 of Hairer and Wanner (Solving ODEs II, 2nd ed., Sec. IV.7): a Rosenbrock method of
 order 4 with a stiffly accurate embedded order-3 solution, L-stable, one LU factorisation
 and six right-hand sides per step and no Newton iterations, so the stiff check valves and
-the tanh friction cannot make it diverge. The Jacobian is found by forward differences in
-groups of columns that share no row (six right-hand sides for the eight states). The inputs
+the tanh friction cannot make it diverge. The Jacobian is the model's own, by hand
+(`model.jacobian`). The inputs
 are held over a call (zero-order hold of one control tick), which keeps the right-hand side
 autonomous inside it.
 """
@@ -14,7 +14,8 @@ import math
 import numpy as np
 
 from eha_sim.model._jit import jit
-from eha_sim.model.assembled import N_STATES, S, rhs
+from eha_sim.model.assembled import N_STATES, rhs
+from eha_sim.model.jacobian import jacobian
 
 _GAMMA = 0.25
 # Stage coefficients a_ij (stage arguments) and C_ij (stage couplings), RODAS4.
@@ -41,36 +42,38 @@ STEPS, REJECTED, RHS_CALLS = 0, 1, 2
 
 @jit
 def _lu_factor(a, piv) -> bool:
-    """In-place LU with partial pivoting; False if singular."""
-    n = a.shape[0]
+    """In-place LU with partial pivoting; False if singular. Zero multipliers are skipped:
+    the model's Jacobian is sparse."""
+    n = N_STATES  # a constant: the compiler unrolls the loops
     for k in range(n):
-        m = k
+        m, big = k, abs(a[k, k])
         for r in range(k + 1, n):
-            if abs(a[r, k]) > abs(a[m, k]):
-                m = r
+            if abs(a[r, k]) > big:
+                m, big = r, abs(a[r, k])
         piv[k] = m
-        if a[m, k] == 0.0:
+        if big == 0.0:
             return False
         if m != k:
             for c in range(n):
                 a[k, c], a[m, c] = a[m, c], a[k, c]
         inv = 1.0 / a[k, k]
         for r in range(k + 1, n):
-            a[r, k] *= inv
             f = a[r, k]
-            for c in range(k + 1, n):
-                a[r, c] -= f * a[k, c]
+            if f != 0.0:
+                f *= inv
+                a[r, k] = f
+                for c in range(k + 1, n):
+                    a[r, c] -= f * a[k, c]
     return True
 
 
 @jit
 def _lu_solve(lu, piv, b) -> None:
     """Solve in place with the factors of `_lu_factor`."""
-    n = lu.shape[0]
+    n = N_STATES
     for k in range(n):
         m = piv[k]
-        if m != k:
-            b[k], b[m] = b[m], b[k]
+        b[k], b[m] = b[m], b[k]  # unconditionally: a branch costs more than a swap
     for r in range(n):
         s = b[r]
         for c in range(r):
@@ -83,42 +86,6 @@ def _lu_solve(lu, piv, b) -> None:
         b[r] = s / lu[r, r]
 
 
-# Forward differences in groups of states whose columns share no row of the model's Jacobian
-# (Curtis, Powell and Reid): one right-hand side per group. The current (rows di, domega) goes
-# with the position (rows dv, dP1, dP2); the motor angle enters no equation (its column is 0).
-# The entries are those of one column at a time, bit for bit: a row that does not read a
-# state computes the same floats whether that state moved or not.
-_GROUPS = ((S.CURRENT, S.POSITION), (S.SPEED,), (S.VELOCITY,), (S.P1,), (S.P2,), (S.ACC_OIL,))
-_ROWS = {S.CURRENT: (S.CURRENT, S.SPEED),
-         S.POSITION: (S.VELOCITY, S.P1, S.P2)}
-_GROUP_OF = np.full(N_STATES, -1, dtype=np.int64)  # state -> its group (-1: column 0)
-_OWNS = np.zeros((N_STATES, N_STATES), dtype=np.bool_)  # [state, row]: the row is its column's
-for _g, _members in enumerate(_GROUPS):
-    for _j in _members:
-        _GROUP_OF[_j] = _g
-        _OWNS[_j, list(_ROWS.get(_j, range(N_STATES)))] = True
-JACOBIAN_RHS = len(_GROUPS)  # right-hand sides per Jacobian
-
-
-@jit
-def _jacobian(y, u, p, table, f0, scale, jac, ytmp, ftmp) -> None:
-    n = y.shape[0]
-    jac[:, :] = 0.0
-    dy = np.empty(n)
-    for g in range(JACOBIAN_RHS):
-        ytmp[:] = y
-        for j in range(n):
-            if _GROUP_OF[j] == g:
-                dy[j] = 1.5e-8 * max(abs(y[j]), scale[j])
-                ytmp[j] = y[j] + dy[j]
-        rhs(ytmp, u, p, table, ftmp)
-        for j in range(n):
-            if _GROUP_OF[j] == g:
-                for r in range(n):
-                    if _OWNS[j, r]:
-                        jac[r, j] = (ftmp[r] - f0[r]) / dy[j]
-
-
 @jit
 def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
     """Advance y of `model.rhs` (in place) by t_span with inputs u held; return the next
@@ -128,7 +95,7 @@ def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
     negative number (y unchanged) if the step size collapses, a non-finite value appears or
     max_steps is exceeded. stats[STEPS, REJECTED, RHS_CALLS] are incremented.
     """
-    n = y.shape[0]
+    n = N_STATES
     y0 = y.copy()
     f0 = np.empty(n)
     k = np.empty((6, n))
@@ -139,8 +106,8 @@ def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
     h = min(max(h, 1e-12), t_span)
     h_min = 1e-13 * max(t_span, 1e-3)
     rhs(y, u, p, table, f0)
-    _jacobian(y, u, p, table, f0, atol, jac, ys, ftmp)
-    stats[RHS_CALLS] += 1 + JACOBIAN_RHS
+    jacobian(y, u, p, table, jac)
+    stats[RHS_CALLS] += 1
     steps = 0
     while True:
         h_free = h
@@ -190,8 +157,8 @@ def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
             t += h
             h *= grow
             rhs(y, u, p, table, f0)
-            _jacobian(y, u, p, table, f0, atol, jac, ys, ftmp)
-            stats[RHS_CALLS] += 1 + JACOBIAN_RHS
+            jacobian(y, u, p, table, jac)
+            stats[RHS_CALLS] += 1
         else:
             stats[REJECTED] += 1
             h *= max(0.1, 0.9 * err**-0.25) if math.isfinite(err) else 0.1

@@ -36,36 +36,59 @@ def test_low_velocity_stick_slip_agrees_with_reference():
     assert np.abs(fast["velocity"]).max() > 1e-3  # a slip happened in the window
 
 
-@pytest.mark.parametrize("state", ["rest", "moving", "end_stop", "relief_open", "cavitating"])
-def test_the_grouped_jacobian_is_the_column_by_column_one_bit_for_bit(params, state):
-    """The columns perturbed together share no row of the model's Jacobian, in every regime
-    (a coupling added to the model later would make this fail, not a silently zero entry)."""
+# States whose regimes cover every branch of the model, each away from its kinks.
+_REGIMES = ["rest", "moving", "current_limited", "end_stop", "relief_open", "cavitating",
+            "check_valve_open", "no_refeeding", "viscous", "sign_sliding", "sign_stuck"]
+
+
+@pytest.mark.parametrize("regime", _REGIMES)
+def test_the_jacobian_is_the_models_slope(params, regime):
+    """The hand-written Jacobian equals central differences of the right-hand side, entry by
+    entry, in every regime (a term of the model left out of it would fail here)."""
     from eha_sim.model import assembled as model
     from eha_sim.model.assembled import N_STATES, S
+    from eha_sim.model.jacobian import jacobian
     from eha_sim.model.params import pack
-    from eha_sim.solvers.plant import ATOL
-    from eha_sim.solvers.rosenbrock import _jacobian
 
-    p, table = pack(params)
+    changes = {"no_refeeding": {"refeeding": False}, "viscous": {"friction_model": "viscous"},
+               "sign_sliding": {"friction_model": "stribeck_sign"},
+               "sign_stuck": {"friction_model": "stribeck_sign", "stick_velocity": 1e-5}}
+    p, table = pack(params.with_(**changes.get(regime, {})))
     y = model.initial_state(p)
     u = np.array([5.0, 2000.0])
-    if state != "rest":
+    if regime != "rest":
         y[[S.CURRENT, S.SPEED, S.VELOCITY, S.ACC_OIL]] = [12.0, 300.0, 0.05, 1e-6]
-    if state == "end_stop":
+        y[[S.POSITION, S.P1, S.P2]] = [0.01, 3e6, 1.2e6]
+    if regime == "current_limited":
+        u[0] = 250.0
+    if regime == "end_stop":
         y[S.POSITION] = params.stroke / 2 + 1e-4
-    if state == "relief_open":
+    if regime == "relief_open":
         y[S.P1] = params.relief_pressure + 2e5
-    if state == "cavitating":
+    if regime == "cavitating":
         y[S.P2] = 0.5 * params.cavitation_pressure
-    f0, ftmp, ytmp = np.empty(N_STATES), np.empty(N_STATES), np.empty(N_STATES)
-    model.rhs(y, u, p, table, f0)
-    grouped = np.empty((N_STATES, N_STATES))
-    _jacobian(y, u, p, table, f0, ATOL, grouped, ytmp, ftmp)
-    dense = np.empty((N_STATES, N_STATES))
+    if regime == "check_valve_open":
+        # both lines under the accumulator, P_ac - P_line between two breakpoints
+        y[[S.P1, S.P2]] = model.initial_state(p)[S.P1] - [3e5, 2e5]
+    if regime == "sign_stuck":
+        y[S.VELOCITY] = 2e-6
+    typical = np.array([1.0, 10.0, 1.0, 1e-3, 1e-3, 1e5, 1e5, 1e-4])
+    central = np.empty((N_STATES, N_STATES))
+    up, down = np.empty(N_STATES), np.empty(N_STATES)
     for j in range(N_STATES):
+        dy = 1e-6 * max(abs(y[j]), typical[j])
+        if regime == "sign_stuck" and j == S.VELOCITY:
+            dy = 1e-9  # inside the stick band
         yj = y.copy()
-        dy = 1.5e-8 * max(abs(y[j]), ATOL[j])
         yj[j] = y[j] + dy
-        model.rhs(yj, u, p, table, ftmp)
-        dense[:, j] = (ftmp - f0) / dy
-    assert np.array_equal(grouped, dense)
+        model.rhs(yj, u, p, table, up)
+        yj[j] = y[j] - dy
+        model.rhs(yj, u, p, table, down)
+        central[:, j] = (up - down) / (2 * dy)
+    analytic = np.empty((N_STATES, N_STATES))
+    jacobian(y, u, p, table, analytic)
+    # each entry against its row's largest, all as rate changes for typical state changes
+    change = np.abs(central) * typical
+    bad = np.abs(analytic - central) * typical > 1e-6 * change.max(axis=1, keepdims=True) + 1e-5 * change
+    assert not bad.any(), [(r, c, analytic[r, c], central[r, c]) for r, c in np.argwhere(bad)]
+    assert np.count_nonzero(analytic) >= 15  # the couplings are there, not a zero matrix
