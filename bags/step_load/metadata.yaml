@@ -1,7 +1,12 @@
 rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
-  custom_data: null
+  custom_data:
+    eha.joined_after: '{}'
+    eha.loss_not_counted_on: '[]'
+    eha.lost_messages: '{}'
+    eha.lost_spans: '[]'
+    eha.repeats_skipped: '0'
   duration:
     nanoseconds: 5050000000
   files:

@@ -10,6 +10,7 @@ from scipy.integrate import solve_ivp
 
 import eha_sim.model.assembled as model
 from eha_sim.model.assembled import N_STATES
+from eha_sim.model.jacobian import jacobian
 from eha_sim.solvers.plant import ATOL, EhaPlant, IntegrationError
 
 
@@ -29,8 +30,13 @@ class ReferencePlant(EhaPlant):
             model.rhs(y, u, p, table, out)
             return out
 
+        def jac(_t: float, y: np.ndarray) -> np.ndarray:
+            out = np.empty((N_STATES, N_STATES))
+            jacobian(y, u, p, table, out)
+            return out
+
         sol = solve_ivp(f, (0.0, dt), self._y, method="Radau", rtol=self._ref_rtol,
-                        atol=self._ref_atol, first_step=min(self._h, dt))
+                        atol=self._ref_atol, first_step=min(self._h, dt), jac=jac)
         if not sol.success:
             raise IntegrationError(f"reference integration failed at t={self._t} s: {sol.message}")
         self._y[:] = sol.y[:, -1]

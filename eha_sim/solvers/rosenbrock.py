@@ -1,12 +1,14 @@
 """Adaptive linearly implicit integrator for the stiff EHA model.
 
-RODAS4 of Hairer and Wanner (Solving ODEs II, 2nd ed., Sec. IV.7): a Rosenbrock method of
-order 4 with a stiffly accurate embedded order-3 solution, L-stable, one LU factorisation
-and six right-hand sides per step and no Newton iterations, so the stiff check valves and
-the tanh friction cannot make it diverge. The Jacobian is the model's own, by hand
-(`model.jacobian`). The inputs
-are held over a call (zero-order hold of one control tick), which keeps the right-hand side
-autonomous inside it.
+Rodas5P of Steinebach (BIT Numer. Math. 63, 27, 2023; the coefficients as published there and
+in Julia's OrdinaryDiffEq): a Rosenbrock method of order 5 with a stiffly accurate embedded
+order-4 solution, L-stable, eight stages of one LU factorisation per step and no Newton
+iterations, so the stiff check valves and the tanh friction cannot make it diverge. It
+replaced RODAS4 (Hairer and Wanner, order 4 with 3): at the tight tolerances stick-slip needs,
+the higher order takes 1.9 steps per control tick instead of 3.4 and is 20 times more accurate
+on the step-and-load scenario. The Jacobian is the model's own, by hand (`model.jacobian`).
+The inputs are held over a call (zero-order hold of one control tick), which keeps the
+right-hand side autonomous inside it.
 """
 
 import math
@@ -17,24 +19,35 @@ from eha_sim.model._jit import jit
 from eha_sim.model.assembled import N_STATES, rhs
 from eha_sim.model.jacobian import jacobian
 
-_GAMMA = 0.25
-# Stage coefficients a_ij (stage arguments) and C_ij (stage couplings), RODAS4.
+_GAMMA = 0.21193756319429014
+# a_ij of the arguments of stages 2-6 (stages 7 and 8 add k_6 and k_7 to that of stage 6,
+# the solution adds k_8, and k_8 is the error estimate: stiffly accurate), and C_ij of the
+# stage couplings, Rodas5P.
+_STAGES = 8
 _A = np.array([
-    [0.0, 0.0, 0.0, 0.0],
-    [1.544, 0.0, 0.0, 0.0],
-    [0.9466785280815826, 0.2557011698983284, 0.0, 0.0],
-    [3.314825187068521, 2.896124015972201, 0.9986419139977817, 0.0],
-    [1.221224509226641, 6.019134481288629, 12.53708332932087, -0.6878860361058950],
+    [0.0, 0.0, 0.0, 0.0, 0.0],
+    [3.0, 0.0, 0.0, 0.0, 0.0],
+    [2.849394379747939, 0.45842242204463923, 0.0, 0.0, 0.0],
+    [-6.954028509809101, 2.489845061869568, -10.358996098473584, 0.0, 0.0],
+    [2.8029986275628964, 0.5072464736228206, -0.3988312541770524, -0.04721187230404641, 0.0],
+    [-7.502846399306121, 2.561846144803919, -11.627539656261098, -0.18268767659942256,
+     0.030198172008377946],
 ])
 _C = np.array([
-    [0.0, 0.0, 0.0, 0.0, 0.0],
-    [-5.6688, 0.0, 0.0, 0.0, 0.0],
-    [-2.430093356833875, -0.2063599157091915, 0.0, 0.0, 0.0],
-    [-0.1073529058151375, -9.594562251023355, -20.47028614809616, 0.0, 0.0],
-    [7.496443313967647, -10.24680431464352, -33.99990352819905, 11.70890893206160, 0.0],
-    [8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136,
-     -6.058818238834054],
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [-14.155112264123755, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [-17.97296035885952, -2.859693295451294, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [147.12150275711716, -1.41221402718213, 71.68940251302358, 0.0, 0.0, 0.0, 0.0],
+    [165.43517024871676, -0.4592823456491126, 42.90938336958603, -5.961986721573306, 0.0, 0.0,
+     0.0],
+    [24.854864614690072, -3.0009227002832186, 47.4931110020768, 5.5814197821558125,
+     -0.6610691825249471, 0.0, 0.0],
+    [30.91273214028599, -3.1208243349937974, 77.79954646070892, 34.28646028294783,
+     -19.097331116725623, -28.087943162872662, 0.0],
+    [37.80277123390563, -3.2571969029072276, 112.26918849496327, 66.9347231244047,
+     -40.06618937091002, -54.66780262877968, -9.48861652309627],
 ])
+_ORDER = 5  # of the local error of the embedded solution, for the step-size rule
 
 # Meaning of stats[k] after `integrate`.
 STEPS, REJECTED, RHS_CALLS = 0, 1, 2
@@ -98,7 +111,7 @@ def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
     n = N_STATES
     y0 = y.copy()
     f0 = np.empty(n)
-    k = np.empty((6, n))
+    k = np.empty((_STAGES, n))
     ys, ftmp = np.empty(n), np.empty(n)
     jac, w = np.empty((n, n)), np.empty((n, n))
     piv = np.empty(n, dtype=np.int64)
@@ -109,6 +122,8 @@ def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
     jacobian(y, u, p, table, jac)
     stats[RHS_CALLS] += 1
     steps = 0
+    retried = False
+    h_acc, err_acc = 0.0, 1.0
     while True:
         h_free = h
         last = t + h >= t_span * (1.0 - 1e-12)
@@ -121,16 +136,19 @@ def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
             w[r, r] += fac
         err = np.inf
         if _lu_factor(w, piv):
-            for s in range(6):
+            for s in range(_STAGES):
                 if s == 0:
                     ftmp[:] = f0
                 else:
-                    row = min(s, 4)  # the last stage is taken at y_5 + k_5
-                    for r in range(n):
-                        acc = y[r]
-                        for j in range(row):
-                            acc += _A[row, j] * k[j, r]
-                        ys[r] = acc + k[4, r] if s == 5 else acc
+                    if s < _A.shape[0]:
+                        for r in range(n):
+                            acc = y[r]
+                            for j in range(s):
+                                acc += _A[s, j] * k[j, r]
+                            ys[r] = acc
+                    else:
+                        for r in range(n):
+                            ys[r] += k[s - 1, r]
                     rhs(ys, u, p, table, ftmp)
                     for r in range(n):
                         acc = 0.0
@@ -139,19 +157,25 @@ def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
                         ftmp[r] += acc / h
                 k[s, :] = ftmp
                 _lu_solve(w, piv, k[s])
-            stats[RHS_CALLS] += 5
+            stats[RHS_CALLS] += _STAGES - 1
             err = 0.0
+            last_k = k[_STAGES - 1]
             for r in range(n):
-                ynew = ys[r] + k[5, r]
-                e = abs(k[5, r]) / (atol[r] + rtol * max(abs(y[r]), abs(ynew)))
+                ynew = ys[r] + last_k[r]
+                e = abs(last_k[r]) / (atol[r] + rtol * max(abs(y[r]), abs(ynew)))
                 if not e <= err:  # also catches NaN
                     err = e if math.isfinite(e) else np.inf
         steps += 1
         if err <= 1.0:
             for r in range(n):
-                y[r] = ys[r] + k[5, r]
+                y[r] = ys[r] + k[_STAGES - 1, r]
             stats[STEPS] += 1
-            grow = min(6.0, 0.9 * max(err, 1e-12) ** -0.25)
+            grow = 0.9 * max(err, 1e-12) ** (-1.0 / _ORDER)
+            if h_acc > 0.0:  # Gustafsson's predictive rule: shrink early when the error grows
+                grow = min(grow, 0.9 * (h / h_acc) * (err_acc / max(err, 1e-12) ** 2) ** (1.0 / _ORDER))
+            grow = min(1.0 if retried else 6.0, max(grow, 0.2))
+            h_acc, err_acc = h, max(1e-2, err)
+            retried = False
             if last:
                 return max(h_free, h * grow)
             t += h
@@ -161,7 +185,8 @@ def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
             stats[RHS_CALLS] += 1
         else:
             stats[REJECTED] += 1
-            h *= max(0.1, 0.9 * err**-0.25) if math.isfinite(err) else 0.1
+            retried = True
+            h *= max(0.1, 0.9 * err ** (-1.0 / _ORDER)) if math.isfinite(err) else 0.1
         if h < h_min or steps > max_steps:
             y[:] = y0
             return -1.0

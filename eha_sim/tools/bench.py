@@ -1,7 +1,7 @@
 """Benchmark of the headless core on the step-and-load scenario (Fig. 14).
 
 Prints, as name=value: the real-time factor of the closed loop (simulated s per wall s, best
-of three after warm-up), its maximum position error against the tight-tolerance Radau
+of CORE_REPEATS after warm-up), its maximum position error against the tight-tolerance Radau
 reference, the speed-up numba gives over the same code run as plain Python, and the wall time
 of the default datasheet (`eha datasheet`) on every core and on one, and the runs per second of
 a study (`eha study`) on a local Dask cluster of one worker and of one per core.
@@ -22,6 +22,9 @@ from eha_sim.experiments.scenarios import build, load_scenarios
 from eha_sim.solvers.radau import ReferencePlant
 
 PYTHON_SPAN_S = 0.3  # simulated span timed without numba (plain Python is slow)
+# Runs of the core loop timed, the best counted: one is ~50 ms, and this shared 2-vCPU machine
+# slows a whole run by up to 1.5x now and then.
+CORE_REPEATS = 10
 
 
 def _timed(scenario, plant_cls=None, duration=None):
@@ -51,12 +54,13 @@ def run_bench(reference: bool = True) -> dict[str, float]:
     s = load_scenarios()["step_load"]
     _timed(s, duration=0.01)  # load the compiled model
     walls, tr, plant = [], None, None
-    for _ in range(3):
+    for _ in range(CORE_REPEATS):
         tr, wall, plant = _timed(s)
         walls.append(wall)
     ticks = round(s.duration / s.control_period)
     out = {
         "core_rtf": round(s.duration / min(walls), 1),
+        "core_rtf_median": round(s.duration / float(np.median(walls)), 1),
         "core_us_per_tick": round(min(walls) / ticks * 1e6, 1),
         "core_steps_per_tick": round(plant.step_stats["steps"] / ticks, 2),
     }
