@@ -5,10 +5,11 @@ in Julia's OrdinaryDiffEq): a Rosenbrock method of order 5 with a stiffly accura
 order-4 solution, L-stable, eight stages of one LU factorisation per step and no Newton
 iterations, so the stiff check valves and the tanh friction cannot make it diverge. It
 replaced RODAS4 (Hairer and Wanner, order 4 with 3): at the tight tolerances stick-slip needs,
-the higher order takes 1.9 steps per control tick instead of 3.4 and is 20 times more accurate
-on the step-and-load scenario. The Jacobian is the model's own, by hand (`model.jacobian`).
-The inputs are held over a call (zero-order hold of one control tick), which keeps the
-right-hand side autonomous inside it.
+the higher order takes about 2 steps per control tick instead of 3.45 on the step-and-load
+scenario, and lands 40 times closer to the Radau reference. Gustafsson's predictive step rule
+(Hairer and Wanner, Sec. IV.8) halves the rejected steps. The Jacobian is the model's own, by
+hand (`model.jacobian`). The inputs are held over a call (zero-order hold of one control
+tick), which keeps the right-hand side autonomous inside it.
 """
 
 import math

@@ -90,6 +90,12 @@ def test_one_plant_hosts_two_actuators_in_lockstep_each_equal_to_its_headless_ru
     assert abs(probes["right"].trajectory()["position"][600] + 0.005) < 2e-4
 
 
+def _moving_for(x: list[float]) -> int:
+    """States since the piston first moved (a loaded machine can start a controller late)."""
+    moved = np.flatnonzero(np.abs(np.asarray(x)) > 1e-5)
+    return len(x) - moved[0] if moved.size else 0
+
+
 def test_two_realtime_plants_under_two_namespaces_each_follow_their_setpoint():
     nodes = []
     for name in SIDES:
@@ -109,8 +115,8 @@ def test_two_realtime_plants_under_two_namespaces_each_follow_their_setpoint():
                     contract.QOS, raw=True)
             ex.add_node(probe)
             deadline = time.monotonic() + 30
-            while time.monotonic() < deadline and not all(
-                    len(v) > 3000 for v in x.values()):  # 3 s of states each after discovery
+            while time.monotonic() < deadline and not all(  # 3 s of states each since the
+                    _moving_for(v) > 3000 for v in x.values()):  # controller first answered
                 spin_for(ex, 0.2)
             spin_for(ex, 1.5)
             statuses = dict(probe.status)
