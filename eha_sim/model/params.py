@@ -256,6 +256,18 @@ def read_ros_file(path: Path | str) -> dict[str, Any]:
     return doc
 
 
+def write_ros_file(source: Path | str | None, dest: Path | str, node: str,
+                   values: dict[str, Any], header: str) -> None:
+    """A copy of the params file `source` (default: config/eha.yaml) with `values` in the
+    `ros__parameters` of `node`, under a `header` comment: a file the nodes load as it is."""
+    doc = read_ros_file(source or config_dir() / "eha.yaml")
+    doc.setdefault(node, {}).setdefault("ros__parameters", {}).update(values)
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.write_text("".join(f"# {line}\n" for line in header.splitlines())
+                    + yaml.safe_dump(doc, sort_keys=False))
+
+
 def read_ros_params(path: Path | str, node: str) -> dict[str, Any]:
     """The `ros__parameters` mapping of one node in a ROS 2 params file."""
     path = Path(path)

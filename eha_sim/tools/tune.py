@@ -11,21 +11,10 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-import yaml
-
 from eha_sim.experiments import claims, evaluate, run_scenario
 from eha_sim.experiments.tuning import Tuning, tune
-from eha_sim.model.params import config_dir, read_ros_file
+from eha_sim.model.params import write_ros_file
 from eha_sim.tools.study import dask_client
-
-
-def write_params(source, dest: Path, gains: dict[str, float]) -> None:
-    """A copy of the params file `source` with `gains` in its eha_controller section."""
-    doc = read_ros_file(source or config_dir() / "eha.yaml")
-    doc["eha_controller"]["ros__parameters"].update(gains)
-    header = "# Written by `eha tune`: the params file with the tuned eha_controller gains.\n"
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    dest.write_text(header + yaml.safe_dump(doc, sort_keys=False))
 
 
 def run_tune(tune_file, out, scheduler=None, workers=None, params_file=None,
@@ -36,7 +25,8 @@ def run_tune(tune_file, out, scheduler=None, workers=None, params_file=None,
     with dask_client(scheduler, workers) as client:
         result = tune(t, lambda f, xs: client.gather(client.map(f, list(xs), pure=False)), echo)
     out = Path(out)
-    write_params(params_file, out, result["gains"])
+    write_ros_file(params_file, out, "eha_controller", result["gains"],
+                   "Written by `eha tune`: the params file with the tuned eha_controller gains.")
     result["claims"] = {}
     for name, s in t.scenarios.items():  # from the written file, as it is, with the tuned gains
         # over what the scenario itself sets
