@@ -92,3 +92,15 @@ def check_metadata(bag: Path, storage: str) -> None:
         assert meta["type_description_hash"] == jazzy_type_hash(meta["type"]), meta["type"]
         qos = meta["offered_qos_profiles"]  # version 9: a list of profiles, not a string
         assert isinstance(qos, list) and qos and all(map(valid_qos, qos)), (meta["name"], qos)
+
+
+def copy_bag(src: Path, dest: Path, keep) -> Path:
+    """A copy of the bag `src` with the messages for which keep(topic, t_ns) is true."""
+    w = BagWriter(dest)
+    for topic, msgtype, t_ns, data in read_raw(src):
+        if topic not in w.counts:
+            w.add_topic(topic, msgtype)
+        if keep(topic, t_ns):
+            w.write(topic, t_ns, data)
+    w.close()
+    return dest

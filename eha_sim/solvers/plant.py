@@ -10,7 +10,7 @@ import eha_sim.model.assembled as model
 from eha_sim.model.assembled import N_STATES, StateIndex
 from eha_sim.model.params import EhaParams, pack
 from eha_sim.model.refeeding import low_pressure_side
-from eha_sim.solvers.rosenbrock import REJECTED, RHS_CALLS, STEPS, integrate
+from eha_sim.solvers.rosenbrock import REJECTED, RHS_CALLS, STEPS, integrate, integrate_ticks
 
 # Error control of the integrator: relative tolerance and per-state absolute tolerance
 # (A, rad/s, rad, m, m/s, Pa, Pa, m^3). Stick-slip makes the trajectory sensitive: the
@@ -91,6 +91,28 @@ class EhaPlant:
         self._u[1] = external_force
         self._advance(dt)
         self._t += dt
+
+    def replay(self, dt: float, voltages: np.ndarray, forces: np.ndarray) -> np.ndarray:
+        """Advance tick after tick with each voltage and force held over one tick of dt, in
+        compiled code (an open-loop replay of recorded inputs); return the states after each
+        tick (rows in the order of `model.S`). IntegrationError if a tick fails: the plant is
+        left at that tick's start."""
+        inputs = np.column_stack([voltages, forces]).astype(float)
+        out = np.empty((len(inputs), N_STATES))
+        if type(self)._advance is not EhaPlant._advance:  # another integrator: tick by tick
+            for k, (voltage, force) in enumerate(inputs):
+                self.step(dt, voltage, force)
+                out[k] = self._y
+            return out
+        h = integrate_ticks(self._y, inputs, self._p, self._table, dt, self._h, self._rtol,
+                            self._atol, MAX_STEPS_PER_CALL, self.stats, out)
+        done = len(inputs) if h > 0 else int(-h) - 1
+        self._t += done * dt
+        if done < len(inputs):
+            raise IntegrationError(f"integration failed over dt={dt} s at t={self._t} s")
+        self._h = h
+        self._u[:] = inputs[-1] if len(inputs) else self._u
+        return out
 
     def _advance(self, dt: float) -> None:
         h = integrate(self._y, self._u, self._p, self._table, dt, self._h,

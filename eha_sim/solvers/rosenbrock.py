@@ -191,3 +191,18 @@ def integrate(y, u, p, table, t_span, h, rtol, atol, max_steps, stats) -> float:
         if h < h_min or steps > max_steps:
             y[:] = y0
             return -1.0
+
+
+@jit
+def integrate_ticks(y, inputs, p, table, dt, h, rtol, atol, max_steps, stats, out) -> float:
+    """Advance y (in place) over the ticks of `inputs` (rows (U_c, F_ex), each held over one
+    tick of dt) and write the state after tick k into out[k]; return the next step size, or
+    -(k + 1) if tick k failed (y left at its start, the rows of out from k on unwritten)."""
+    u = np.empty(2)
+    for k in range(inputs.shape[0]):
+        u[0], u[1] = inputs[k, 0], inputs[k, 1]
+        h = integrate(y, u, p, table, dt, h, rtol, atol, max_steps, stats)
+        if not h > 0:
+            return -(k + 1.0)
+        out[k, :] = y
+    return h

@@ -204,6 +204,25 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def cmd_fit(args: argparse.Namespace) -> int:
+    from eha_sim.tools.fit import run_fit
+
+    free = [k.strip() for k in args.free.split(",") if k.strip()]
+    r = run_fit(args.bag, free, args.params, args.out, args.figure, args.actuator,
+                args.segment, args.settle)
+    print(f"{'parameter':<26} {'start':>11} {'fitted':>11}   95 % interval")
+    for e in r.estimates:
+        print(f"{e.key:<26} {e.start:>11.5g} {e.value:>11.5g}   [{e.low:.5g}, {e.high:.5g}]"
+              + (f"   {e.note}" if e.note else ""))
+    print("residual RMS, start -> fitted: " + ", ".join(
+        f"{k} {r.rms_before[k]:.3g} -> {r.rms_after[k]:.3g}" for k in r.rms_after))
+    for w in r.warnings:
+        print(f"warning: {w}")
+    print(f"{r.evaluations} replays; params file: {args.out}"
+          + (f"; figure: {args.figure}" if args.figure else ""))
+    return 0
+
+
 def _positive(text: str) -> int:
     """A whole number >= 1 (of worker processes)."""
     try:
@@ -280,6 +299,20 @@ def main(argv: list[str] | None = None) -> int:
                     "./tuned.yaml)")
     _on_dask(tu)
     tu.set_defaults(func=cmd_tune)
+    ft = sub.add_parser("fit", help="plant parameters estimated from a recorded bag")
+    ft.add_argument("bag", help="a bag of the contract's topics (a real or a virtual actuator)")
+    ft.add_argument("--free", required=True, help="the eha_plant keys to fit, comma-separated "
+                    "(e.g. viscous_friction,bulk_modulus)")
+    ft.add_argument("--params", help="the params file to start from (default: config/eha.yaml)")
+    ft.add_argument("--out", default="fitted.yaml", help="the params file written (default: "
+                    "./fitted.yaml)")
+    ft.add_argument("--figure", help="a PNG of the measured and the fitted signals")
+    ft.add_argument("--actuator", help="the actuator's namespace in a bag of several")
+    ft.add_argument("--segment", type=float, default=0.2,
+                    help="seconds replayed from each measured state (default: 0.2)")
+    ft.add_argument("--settle", type=float, default=0.01,
+                    help="seconds of each segment not compared (default: 0.01)")
+    ft.set_defaults(func=cmd_fit)
     args = ap.parse_args(argv)
     try:
         return args.func(args)

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 EHA = [str(Path(sys.executable).with_name("eha"))]
+BAGS = Path(__file__).parents[2] / "bags"
 
 
 def run(*args):
@@ -69,3 +70,34 @@ def test_a_bad_datasheet_request_exits_2_naming_it(tmp_path):
         r = run("datasheet", "--out", str(tmp_path / "x"), *args)
         assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "x").exists()  # refused before anything was written
+
+
+def test_fit_on_a_bag_writes_a_params_file_the_plant_loads_and_a_figure(tmp_path):
+    from eha_sim import load_params
+
+    out, figure = tmp_path / "fitted.yaml", tmp_path / "fit.png"
+    r = run("fit", str(BAGS / "step_load"), "--free", "viscous_friction,bulk_modulus",
+            "--out", str(out), "--figure", str(figure))
+    assert r.returncode == 0, r.stderr
+    assert "viscous_friction" in r.stdout and "95 % interval" in r.stdout
+    fitted, default = load_params(out), load_params()
+    # the reference bag is of the default plant: the fit lands on it
+    assert abs(fitted.viscous_friction / default.viscous_friction - 1) < 0.01
+    assert abs(fitted.bulk_modulus / default.bulk_modulus - 1) < 0.01
+    assert fitted.coulomb_friction == default.coulomb_friction  # not freed, not changed
+    assert figure.stat().st_size > 10_000
+
+
+def test_fit_refuses_a_bag_without_what_it_needs_with_exit_2(tmp_path):
+    from bag_helpers import copy_bag
+
+    no_voltage = copy_bag(BAGS / "step_load", tmp_path / "nv",
+                          lambda topic, t: topic != "/eha/voltage_command")
+    r = run("fit", str(no_voltage), "--free", "viscous_friction")
+    assert r.returncode == 2 and "no voltage commands" in r.stderr, r.stderr
+    gap = copy_bag(BAGS / "step_load", tmp_path / "gap",
+                   lambda topic, t: not (topic == "/eha/joint_states" and 1.0e9 < t < 1.1e9))
+    r = run("fit", str(gap), "--free", "viscous_friction")
+    assert r.returncode == 2 and "gap" in r.stderr and "/eha/joint_states" in r.stderr, r.stderr
+    r = run("fit", str(BAGS / "step_load"), "--free", "no_such_key")
+    assert r.returncode == 2 and "not a plant parameter" in r.stderr, r.stderr

@@ -92,3 +92,17 @@ def test_the_jacobian_is_the_models_slope(params, regime):
     bad = np.abs(analytic - central) * typical > 1e-6 * change.max(axis=1, keepdims=True) + 1e-5 * change
     assert not bad.any(), [(r, c, analytic[r, c], central[r, c]) for r, c in np.argwhere(bad)]
     assert np.count_nonzero(analytic) >= 15  # the couplings are there, not a zero matrix
+
+
+def test_a_compiled_replay_is_the_tick_by_tick_one_bit_for_bit(params):
+    from eha_sim.solvers.plant import EhaPlant
+
+    rng = np.random.default_rng(3)
+    volts, forces = rng.uniform(-60, 60, 300), np.repeat([0.0, 8e3, -4e3], 100)
+    one, many = EhaPlant(params), EhaPlant(params)
+    states = []
+    for v, f in zip(volts, forces, strict=True):
+        one.step(1e-3, v, f)
+        states.append(one.y)
+    assert np.array_equal(many.replay(1e-3, volts, forces), np.array(states))
+    assert many.time == pytest.approx(one.time) and np.array_equal(many.stats, one.stats)

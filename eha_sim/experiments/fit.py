@@ -1,0 +1,472 @@
+"""Parameter estimation from a recorded run: plant parameters by weighted least squares.
+
+The recorded inputs (the voltage command and the external force of each tick) are replayed
+through the plant and the recorded measurements (position; pressures, velocity and motor speed
+where recorded) are compared with the plant's. An EHA integrates its flow, so one open-loop
+replay of a whole run drifts away from the record whatever the parameters; the replay is cut
+into segments, each started from the measured state at its first tick (multiple shooting with
+the measured states as the shooting nodes), and its first `settle` seconds, where the
+unmeasured motor current and the measurement noise of that start die out, are not compared.
+The free parameters are scaled by their start values and bounded by their own rules;
+scipy.optimize.least_squares (trust region reflective) minimises the residuals, each signal's
+divided by its noise scale. The 95 % intervals come from the Jacobian at the optimum, the
+residual variance and Student's t; a parameter whose interval is wider than its value, or that
+the data cannot tell from another (|correlation| > 0.95), is flagged, not reported as known.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.signal import savgol_filter
+from scipy.sparse import lil_matrix
+from scipy.stats import t as student_t
+
+from eha_sim.model.assembled import N_STATES, S
+from eha_sim.model.motor import protected_voltage
+from eha_sim.model.params import EhaParams, ParameterError, pack
+from eha_sim.solvers.plant import EhaPlant, IntegrationError
+
+# The signals a fit can compare, with their default noise scales (a typical sensor's noise:
+# the weights of the residuals; the intervals use the residuals' own variance).
+SIGMA = {"position": 5e-6, "velocity": 1e-3, "p1": 2e4, "p2": 2e4, "motor_speed": 1.0}
+NEEDED = ("t", "voltage", "position")  # a record without these cannot be fitted
+SMOOTH_S = 0.011  # s, the window the segments' starting states are smoothed over
+OBSERVER_S = 0.03  # s of recorded voltage and speed each segment's start current comes from
+CORRELATED = 0.95  # |correlation| above which two estimates are flagged as not separable
+ROBUST_SCALE = 3.0  # residuals (in noise scales) beyond which the scout counts them less
+SCOUT_S = 0.03  # s, the segments of the scout pass
+SCOUT_SETTLE_S = 0.01  # s not compared of each (no more: a third of its segment)
+OUTLIER = 4.0  # a segment's misfit this many times the median's (and noise scales) is left out
+MAX_EXCLUDED = 0.25  # of the segments, at most
+_RULE_BOUNDS = {"positive": (0.0, math.inf), "nonnegative": (0.0, math.inf)}
+
+
+class FitError(ValueError):
+    """A record or a request the fit cannot use (the message names what is wrong)."""
+
+
+@dataclass(frozen=True)
+class Record:
+    """A recorded run on a uniform tick grid: inputs held over each tick, measured signals."""
+
+    t: np.ndarray  # s, tick times
+    voltage: np.ndarray  # V, the command held over each tick
+    force: np.ndarray  # N, the external force held over each tick
+    measured: dict[str, np.ndarray]  # signal -> samples at the ticks (SIGMA's keys)
+    p_acc: np.ndarray | None = None  # Pa, to start each segment's accumulator
+    current: np.ndarray | None = None  # A, to start each segment's motor current
+
+    @classmethod
+    def from_columns(cls, data: dict[str, np.ndarray]) -> Record:
+        """From the columns of a Trajectory or of a bag (`bags.reference.trajectories`)."""
+        missing = [k for k in NEEDED if k not in data]
+        if missing:
+            raise FitError(f"the record has no {', '.join(missing)}: a fit needs the tick times, "
+                           "the voltage commands and the measured position")
+        t = np.asarray(data["t"], dtype=float)
+        if len(t) < 3:
+            raise FitError(f"the record has {len(t)} ticks: too short to fit")
+        dt = np.diff(t)
+        if not np.allclose(dt, dt[0], rtol=1e-6, atol=1e-9) or not dt[0] > 0:
+            gap = int(np.argmax(np.abs(dt - np.median(dt))))
+            raise FitError(f"the record's ticks are not evenly spaced: {dt[gap]:.6g} s after "
+                           f"t={t[gap]:.6g} s (a gap); a fit needs every tick")
+        force = np.asarray(data.get("force", np.zeros_like(t)), dtype=float)
+        measured = {k: np.asarray(data[k], dtype=float) for k in SIGMA if k in data}
+        return cls(t, np.asarray(data["voltage"], dtype=float), force, measured,
+                   data.get("p_acc"), data.get("current"))
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+
+@dataclass(frozen=True)
+class Estimate:
+    key: str
+    start: float
+    value: float
+    low: float  # 95 % interval
+    high: float
+    identifiable: bool
+    note: str = ""
+
+
+@dataclass
+class FitResult:
+    estimates: list[Estimate]
+    correlation: np.ndarray
+    rms_before: dict[str, float]  # signal -> residual RMS with the start values
+    rms_after: dict[str, float]
+    params: EhaParams  # the start parameters with the estimates
+    warnings: list[str] = field(default_factory=list)
+    evaluations: int = 0
+
+
+def free_bounds(start: EhaParams, free: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the free keys from their rules, as ratios to their start values."""
+    rules = {f.name: f.metadata["rule"] for f in fields(EhaParams)}
+    low, high = [], []
+    for key in free:
+        rule = rules.get(key)
+        if rule is None:
+            raise FitError(f"--free {key}: not a plant parameter; allowed: "
+                           f"{sorted(k for k, r in rules.items() if _numeric(r))}")
+        if not _numeric(rule):
+            raise FitError(f"--free {key}: its rule is {rule!r}, not a number to fit")
+        value = getattr(start, key)
+        if not value > 0:
+            raise FitError(f"--free {key}: its start value is {value!r}; a fit scales each "
+                           "parameter by its start, so give a positive one (--params)")
+        if rule.startswith("range:"):
+            lo, hi = (float(x) for x in rule.split(":")[1:])
+        else:
+            lo, hi = _RULE_BOUNDS[rule]
+        # inside the rule: a positive value stays off 0
+        low.append(max(lo / value, 1e-6))
+        high.append(hi / value)
+    return np.array(low), np.array(high)
+
+
+def _numeric(rule: str) -> bool:
+    return rule in _RULE_BOUNDS or rule.startswith("range:")
+
+
+# The states each segment starts from that the fit estimates with the parameters (nuisance
+# unknowns of multiple shooting): the slow states whose error a segment would carry to its
+# end. Each is an offset from its smoothed measurement (the current: from eq. 1) in units of
+# how far that start can be off, and that is also its prior: a residual of its own, so an
+# offset cannot wander off to make up for a wrong parameter.
+SHOOTING = ((S.POSITION, 1e-6), (S.SPEED, 0.3), (S.CURRENT, 1.0))  # (state, unit: m, rad/s, A)
+_SHOOTING_STEP = 0.01  # forward-difference step of the offsets, in their units
+
+
+class Replay:
+    """The record's inputs replayed through the plant in segments started from its states.
+
+    The unknowns z are the free parameters as ratios to their start values, then per segment
+    the offsets of its SHOOTING states from the measured start."""
+
+    def __init__(self, record: Record, start: EhaParams, free: list[str], segment: float,
+                 settle: float, sigma: dict[str, float] | None = None) -> None:
+        self.record, self.start, self.free = record, start, free
+        n = len(record.t) - 1  # ticks to step
+        length = max(1, round(segment / record.dt))
+        self.segments = [(k, min(k + length, n)) for k in range(0, n, length)]
+        self.skip = max(1, round(settle / record.dt))  # ticks of each segment not compared
+        if all(b - a <= self.skip for a, b in self.segments):
+            raise FitError(f"segments of {segment} s leave nothing to compare after {settle} s "
+                           "of settling each")
+        self.smooth = _smoothed(record)
+        scales = {**SIGMA, **(sigma or {})}
+        self.signals = {k: scales[k] for k in record.measured}
+        self.excluded: list[int] = []  # segments no longer compared (see `exclude`)
+        self.compared = np.zeros(len(record.t), dtype=bool)  # after each segment's settling
+        self.segment_of = np.full(len(record.t), -1)  # the segment that writes each tick
+        for i, (a, b) in enumerate(self.segments):
+            self.compared[a + self.skip:b + 1] = True
+            self.segment_of[a + 1:b + 1] = i
+        self.evaluations = 0
+
+    @property
+    def n_unknowns(self) -> int:
+        return len(self.free) + len(SHOOTING) * len(self.segments)
+
+    def params(self, z: np.ndarray) -> EhaParams:
+        return self.start.with_(**{k: float(getattr(self.start, k) * r)
+                                   for k, r in zip(self.free, z[:len(self.free)], strict=True)})
+
+    def simulate(self, params: EhaParams, z: np.ndarray | None = None,
+                 only: int | None = None, shift: np.ndarray | None = None
+                 ) -> dict[str, np.ndarray]:
+        """The plant's signals at the compared ticks of every segment (of segment `only`), NaN
+        where it failed; `shift` is added to every segment's start state."""
+        rec = self.record
+        offsets = self.offsets(z)
+        out = {k: np.full(len(rec.t), np.nan) for k in self.signals}
+        for i, ((a, b), offset) in enumerate(zip(self.segments, offsets, strict=True)):
+            if only is not None and i != only:
+                continue
+            y0 = self.initial_state(params, a) + (0.0 if shift is None else shift)
+            for (state, unit), d in zip(SHOOTING, offset, strict=True):
+                y0[state] += d * unit
+            try:
+                states = EhaPlant(params, y0).replay(rec.dt, rec.voltage[a:b], rec.force[a:b])
+            except (IntegrationError, ValueError):
+                continue  # this segment stays NaN: a large residual
+            for name in self.signals:
+                out[name][a + self.skip:b + 1] = states[self.skip - 1:, _STATE[name]]
+        self.evaluations += 1
+        return out
+
+    def offsets(self, z: np.ndarray | None) -> np.ndarray:
+        """The segments' offsets (rows) in z."""
+        if z is None:
+            return np.zeros((len(self.segments), len(SHOOTING)))
+        return z[len(self.free):].reshape(len(self.segments), len(SHOOTING))
+
+    def initial_state(self, params: EhaParams, k: int) -> np.ndarray:
+        """The measured state at tick k; what is not measured from the plant's own balance."""
+        rec, m, smooth = self.record, self.record.measured, self.smooth
+        y = np.zeros(N_STATES)
+        y[S.POSITION] = smooth["position"][k]
+        y[S.VELOCITY] = m["velocity"][k] if "velocity" in m else smooth["position_rate"][k]
+        rest = params.accumulator_initial_pressure
+        y[S.P1] = m["p1"][k] if "p1" in m else rest
+        y[S.P2] = m["p2"][k] if "p2" in m else rest
+        y[S.SPEED] = smooth["motor_speed"][k] if "motor_speed" in m else 0.0
+        if rec.p_acc is not None and params.refeeding:
+            ratio = params.accumulator_initial_pressure / max(rec.p_acc[k], 1.0)
+            y[S.ACC_OIL] = params.accumulator_initial_gas_volume * (
+                1.0 - ratio ** (1.0 / params.polytropic_exponent))
+        if rec.current is not None:
+            y[S.CURRENT] = rec.current[k]
+        elif "motor_speed" in m:
+            y[S.CURRENT] = self.observed_current(params, k)
+        return y
+
+    def observed_current(self, params: EhaParams, k: int) -> float:
+        """The winding current at tick k from the electrical half of eq. (1), L di/dt =
+        U - K_c omega - R i, driven by the recorded voltage (through the current protection)
+        and the measured speed over the OBSERVER_S before it: a first-order lag of L/R that
+        forgets where it started (from the torque balance)."""
+        rec, speed = self.record, self.smooth["motor_speed"]
+        p = pack(params)[0]
+        first = max(0, k - round(OBSERVER_S / rec.dt))
+        i = (params.motor_viscous_friction * speed[first] + params.pump_displacement * (
+            rec.measured.get("p1", [0.0] * (k + 1))[first]
+            - rec.measured.get("p2", [0.0] * (k + 1))[first])) / params.torque_constant
+        decay = math.exp(-rec.dt * params.winding_resistance / params.winding_inductance)
+        for j in range(first, k):
+            omega = 0.5 * (speed[j] + speed[j + 1])
+            u = protected_voltage(rec.voltage[j], omega, p)
+            steady = (u - params.back_emf_constant * omega) / params.winding_resistance
+            i = steady + (i - steady) * decay
+        return i
+
+    def residuals(self, z: np.ndarray, only: int | None = None,
+                  shift: np.ndarray | None = None) -> np.ndarray:
+        """Weighted residuals of all compared ticks (of segment `only`), then the priors."""
+        try:
+            sim = self.simulate(self.params(z), z, only, shift)
+        except ParameterError:
+            sim = {k: np.full(len(self.record.t), np.nan) for k in self.signals}
+        mask = self.compared if only is None else self.compared & (self.segment_of == only)
+        r = np.concatenate([((sim[k] - self.record.measured[k]) / sigma)[mask]
+                            for k, sigma in self.signals.items()])
+        prior = self.offsets(z) if only is None else self.offsets(z)[only]
+        return np.concatenate([np.where(np.isfinite(r), r, 1e6), prior.ravel()])
+
+    def exclude(self, segments: list[int]) -> None:
+        """Compare no tick of these segments any more."""
+        for i in segments:
+            a, b = self.segments[i]
+            self.compared[a + 1:b + 1] = False
+            self.excluded.append(i)
+
+    def misfits(self, z: np.ndarray) -> np.ndarray:
+        """The RMS of each segment's weighted residuals (in noise scales; NaN if excluded)."""
+        out = np.full(len(self.segments), np.nan)
+        for i in range(len(self.segments)):
+            if i not in self.excluded:
+                r = self.residuals(z, only=i)[:-len(SHOOTING)]
+                out[i] = float(np.sqrt(np.mean(r ** 2))) if len(r) else np.nan
+        return out
+
+    def measured_start_residuals(self, ratios: np.ndarray) -> np.ndarray:
+        """The residuals of the record for parameter ratios alone, every segment started at
+        its measured state (no offsets, no priors)."""
+        shooting = self.n_unknowns - len(self.free)
+        return self.residuals(np.concatenate([ratios, np.zeros(shooting)]))[:-shooting]
+
+    def fit_offsets(self, z: np.ndarray) -> np.ndarray:
+        """z with each segment's offsets fitted alone, the parameters held (small problems)."""
+        z = z.copy()
+        width = len(SHOOTING)
+        for i in range(len(self.segments)):
+            at = len(self.free) + i * width
+
+            def one(d, i=i, at=at):
+                z[at:at + width] = d
+                return self.residuals(z, only=i)
+
+            z[at:at + width] = least_squares(one, z[at:at + width], diff_step=_SHOOTING_STEP,
+                                             x_scale=1.0, xtol=1e-8, ftol=1e-8).x
+        return z
+
+    def sparsity(self):
+        """Which unknowns each residual depends on: every parameter, and its own segment's
+        offsets (so the forward differences perturb all segments' offsets at once)."""
+        rows = np.tile(self.segment_of[self.compared], len(self.signals))
+        shooting = self.n_unknowns - len(self.free)
+        pattern = lil_matrix((len(rows) + shooting, self.n_unknowns), dtype=np.int8)
+        pattern[:len(rows), :len(self.free)] = 1
+        for j in range(len(SHOOTING)):
+            pattern[np.arange(len(rows)), len(self.free) + rows * len(SHOOTING) + j] = 1
+        pattern[len(rows) + np.arange(shooting), len(self.free) + np.arange(shooting)] = 1
+        return pattern
+
+    def start_noise(self, z: np.ndarray) -> list[np.ndarray]:
+        """For each start state taken as measured (not an offset), the change of the residuals
+        when every segment starts one noise scale off in it, per segment (rows: residuals,
+        columns: segments): how the measurement noise of the starts moves the estimate."""
+        base = self.residuals(z)
+        seg = self.clusters()
+        out = []
+        for state, signal in _MEASURED_STARTS:
+            if signal not in self.signals:
+                continue
+            shift = np.zeros(N_STATES)
+            shift[state] = 0.1 * self.signals[signal]
+            change = (self.residuals(z, shift=shift) - base) / 0.1
+            cols = np.zeros((len(base), len(self.segments)))
+            cols[np.arange(len(base)), seg] = change
+            out.append(cols)
+        return out
+
+    def clusters(self) -> np.ndarray:
+        """Per residual row: the segment it belongs to (a prior row: its offset's segment)."""
+        seg = self.segment_of[self.compared]
+        shooting = np.repeat(np.arange(len(self.segments)), len(SHOOTING))
+        return np.concatenate([np.tile(seg, len(self.signals)), shooting])
+
+    def rms(self, params: EhaParams, z: np.ndarray | None = None) -> dict[str, float]:
+        sim = self.simulate(params, z)
+        return {k: float(np.sqrt(np.nanmean((sim[k] - self.record.measured[k])[self.compared] ** 2)))
+                for k in self.signals}
+
+
+def _smoothed(record: Record) -> dict[str, np.ndarray]:
+    """The slow signals the segments start from, smoothed (a local quadratic over SMOOTH_S,
+    Savitzky-Golay), and the rates they give: the noise of a start is carried through the whole
+    segment (0.5 rad/s of motor speed is 0.1 mm/s of piston speed), the pressures' is not."""
+    window = max(5, 2 * round(SMOOTH_S / record.dt / 2) + 1)
+    m, out = record.measured, {}
+    if len(record.t) <= window:
+        return {"position": m["position"], "position_rate": np.gradient(m["position"], record.dt),
+                **({"motor_speed": m["motor_speed"], "motor_accel": np.gradient(
+                    m["motor_speed"], record.dt)} if "motor_speed" in m else {})}
+    for name, rate in (("position", "position_rate"), ("motor_speed", "motor_accel")):
+        if name in m:
+            out[name] = savgol_filter(m[name], window, 2)
+            out[rate] = savgol_filter(m[name], window, 2, deriv=1, delta=record.dt)
+    return out
+
+
+# The start states taken from the measurement as they are (their noise is propagated into the
+# intervals, `Replay.start_noise`), with the signal that measures each.
+_MEASURED_STARTS = ((S.VELOCITY, "velocity"), (S.P1, "p1"), (S.P2, "p2"))
+_STATE = {"position": S.POSITION, "velocity": S.VELOCITY, "p1": S.P1, "p2": S.P2,
+          "motor_speed": S.SPEED}
+
+
+def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,
+        settle: float = 0.01, sigma: dict[str, float] | None = None) -> FitResult:
+    """Estimate the `free` plant parameters from `record`, starting from `start`.
+
+    Two passes. A scout: the parameters alone on segments of SCOUT_S from the measured states,
+    with a robust loss: short segments barely drift, so the misfit is smooth in the parameters
+    far from the optimum (long segments with their own start states, from far, end in
+    basins of their own: a slip too early or too late). Then the estimate: segments of
+    `segment` s whose start offsets are fitted, each segment's alone first, then everything
+    by plain least squares, from which the intervals come."""
+    if not free:
+        raise FitError("--free: name at least one plant parameter to fit")
+    if len(set(free)) != len(free):
+        raise FitError(f"--free {','.join(free)}: a key is named twice")
+    low, high = free_bounds(start, free)
+    x0 = np.clip(np.ones(len(free)), low * (1 + 1e-9), high * (1 - 1e-9))
+    scout = Replay(record, start, free, min(SCOUT_S, segment), min(settle, SCOUT_SETTLE_S), sigma)
+    rough = least_squares(scout.measured_start_residuals, x0, bounds=(low, high),
+                          diff_step=1e-3, x_scale=1.0, loss="soft_l1", f_scale=ROBUST_SCALE,
+                          xtol=1e-6, ftol=1e-6)
+    replay = Replay(record, start, free, segment, settle, sigma)
+    shooting = replay.n_unknowns - len(free)
+    bounds = (np.concatenate([low, np.full(shooting, -np.inf)]),
+              np.concatenate([high, np.full(shooting, np.inf)]))
+    steps = np.concatenate([np.full(len(free), 1e-3), np.full(shooting, _SHOOTING_STEP)])
+    z = replay.fit_offsets(np.concatenate([rough.x, np.zeros(shooting)]))
+    warnings = []
+    for _ in range(2):
+        # A segment through a stick-slip event the model reproduces only at the exact values
+        # (the piston sticks or slips on a hair's breadth) is a cliff in the misfit: it would
+        # stop the solver, so it is left out, and said.
+        misfit = replay.misfits(z)
+        outliers = [i for i, m in enumerate(misfit)
+                    if m > max(OUTLIER * np.nanmedian(misfit), OUTLIER)]
+        if outliers and len(replay.excluded) + len(outliers) <= MAX_EXCLUDED * len(replay.segments):
+            replay.exclude(outliers)
+            warnings += [f"segment {replay.record.t[replay.segments[i][0]]:.3f}-"
+                         f"{replay.record.t[replay.segments[i][1]]:.3f} s left out: its "
+                         f"misfit is {misfit[i]:.1f} noise scales (a stick-slip event?)"
+                         for i in outliers]
+        sol = least_squares(replay.residuals, z, bounds=bounds, jac_sparsity=replay.sparsity(),
+                            diff_step=steps, x_scale=1.0, xtol=1e-8, ftol=1e-8)
+        z = sol.x
+        if not outliers:
+            break
+    fitted = replay.params(sol.x)
+    estimates, corr, noted = _intervals(sol, start, free, replay.clusters(),
+                                        replay.start_noise(sol.x))
+    warnings += noted
+    return FitResult(estimates, corr, replay.rms(start), replay.rms(fitted, sol.x), fitted,
+                     warnings, scout.evaluations + replay.evaluations)
+
+
+def _intervals(sol, start: EhaParams, free: list[str], clusters: np.ndarray,
+               start_noise: list[np.ndarray]):
+    """95 % intervals, correlations and warnings of the parameters at the optimum.
+
+    The covariance is the cluster-robust sandwich H^-1 Omega H^-1 of all unknowns (Liang and
+    Zeger, Biometrika 73, 1986), H = J'J, Omega the sum over segments of the outer products of
+    their summed scores J'r: the residuals of one segment share its start (the start's noise
+    rings through the chambers, a wrong start speed drifts the whole segment), and counting
+    them as independent made the intervals several times too narrow. The segments' offsets are
+    unknowns too, so they widen the parameters' intervals as they should; Student's t with
+    one degree of freedom fewer than the segments."""
+    jac = sol.jac.toarray() if hasattr(sol.jac, "toarray") else np.asarray(sol.jac)
+    m, n_all = jac.shape
+    n = len(free)
+    _, sv, vt = np.linalg.svd(jac, full_matrices=False)
+    tiny = sv <= sv.max() * 1e-9 if sv.max() > 0 else np.ones(len(sv), dtype=bool)
+    h_inv = (vt.T * np.where(tiny, 0.0, 1.0 / np.where(tiny, 1.0, sv) ** 2)) @ vt
+    ids, which = np.unique(clusters, return_inverse=True)
+    summed = np.zeros((len(ids), n_all))
+    np.add.at(summed, which, jac * sol.fun[:, None])
+    c = len(ids)
+    correction = c / max(c - 1, 1) * (m - 1) / max(m - n_all, 1)
+    omega = summed.T @ summed * correction
+    for change in start_noise:  # the starts' own noise, one noise scale each, segment by segment
+        moved = jac.T @ change
+        omega += moved @ moved.T
+    cov = (h_inv @ omega @ h_inv)[:n, :n]
+    dof = max(c - 1, 1)
+    unseen = np.abs(vt[tiny][:, :n]).max(axis=0) > 1e-3 if tiny.any() else np.zeros(n, bool)
+    sd = np.where(unseen, np.inf, np.sqrt(np.maximum(np.diag(cov), 0.0)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    corr = np.where(np.isfinite(corr), corr, np.nan)
+    np.fill_diagonal(corr, 1.0)
+    q = float(student_t.ppf(0.975, dof))
+    estimates, warnings = [], []
+    for j, key in enumerate(free):
+        scale = getattr(start, key)
+        value = float(sol.x[j] * scale)
+        half = float(q * sd[j] * scale)
+        note = ""
+        if not math.isfinite(half):
+            note = "not identifiable: the record does not depend on it"
+        elif half > abs(value):
+            note = f"not identifiable: its 95 % interval (+/-{half:.3g}) is wider than its value"
+        others = [free[i] for i in range(len(free)) if i != j and abs(corr[j, i]) > CORRELATED]
+        if others and not note:
+            note = f"not separable from {', '.join(others)} (|correlation| > {CORRELATED})"
+        if note:
+            warnings.append(f"{key}: {note}")
+        estimates.append(Estimate(key, float(scale), value, value - half, value + half,
+                                  not note, note))
+    return estimates, corr, warnings
