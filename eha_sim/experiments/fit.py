@@ -2,16 +2,20 @@
 
 The recorded inputs (the voltage command and the external force of each tick) are replayed
 through the plant and the recorded measurements (position; pressures, velocity and motor speed
-where recorded) are compared with the plant's. An EHA integrates its flow, so one open-loop
-replay of a whole run drifts away from the record whatever the parameters; the replay is cut
-into segments, each started from the measured state at its first tick (multiple shooting with
-the measured states as the shooting nodes), and its first `settle` seconds, where the
-unmeasured motor current and the measurement noise of that start die out, are not compared.
-The free parameters are scaled by their start values and bounded by their own rules;
-scipy.optimize.least_squares (trust region reflective) minimises the residuals, each signal's
-divided by its noise scale. The 95 % intervals come from the Jacobian at the optimum, the
-residual variance and Student's t; a parameter whose interval is wider than its value, or that
-the data cannot tell from another (|correlation| > 0.95), is flagged, not reported as known.
+where recorded) are compared with the plant's, each signal's residual divided by its noise
+scale. An EHA integrates its flow, so one open-loop replay of a whole run drifts away from the
+record whatever the parameters: the replay is cut into segments, each started from the
+measured state at its first tick (multiple shooting), and the start position, motor speed and
+winding current of each segment are unknowns of the fit too, as offsets with priors of the
+size their measurement can be off (`SHOOTING`). The current, rarely measured, comes from the
+winding equation driven by the recorded voltage (`Replay.observed_current`). The first
+`settle` seconds of each segment are not compared. The free parameters are ratios to their
+start values, bounded by their own rules; scipy.optimize.least_squares (trust region
+reflective, the offsets' Jacobian columns grouped by their sparsity) solves it (see `fit` for
+the two passes). The 95 % intervals come from a cluster-robust sandwich at the optimum with
+the starts' measurement noise propagated (`_intervals`); a parameter whose interval is wider
+than its value, that the record does not depend on, or that the data cannot tell from another
+(|correlation| > 0.95) is flagged, not reported as known.
 """
 
 from __future__ import annotations
@@ -362,6 +366,31 @@ def _smoothed(record: Record) -> dict[str, np.ndarray]:
 _MEASURED_STARTS = ((S.VELOCITY, "velocity"), (S.P1, "p1"), (S.P2, "p2"))
 _STATE = {"position": S.POSITION, "velocity": S.VELOCITY, "p1": S.P1, "p2": S.P2,
           "motor_speed": S.SPEED}
+
+
+def excitation(t: float) -> float:
+    """A setpoint (m) that makes a record a fit can use: steps of +/-3 mm every 0.5 s on a
+    4 mm sine at 0.8 Hz, slow and fast strokes both ways (a sine alone moves at too few speeds
+    to tell the viscous from the Coulomb friction)."""
+    return 0.004 * math.sin(2 * math.pi * 0.8 * t) + (0.003 if t % 1.0 < 0.5 else -0.003)
+
+
+def synthetic_record(truth: EhaParams, setpoint, load, duration: float,
+                     noise: dict[str, float], seed: int = 0, dt: float = 1e-3) -> Record:
+    """A record of the virtual actuator `truth` in closed loop (the default PID on `setpoint`,
+    `load` on the piston; both functions of t), its signals measured with white noise of the
+    given standard deviations (seeded): a fit's known answer, or a check before a test on a
+    real actuator that its excitation can tell the parameters apart."""
+    from eha_controller import PositionController
+    from eha_sim.experiments.closed_loop import run_closed_loop
+    from eha_sim.experiments.scenarios import controller_config
+
+    tr = run_closed_loop(EhaPlant(truth), PositionController(controller_config({})), setpoint,
+                         load, duration, dt)
+    rng = np.random.default_rng(seed)
+    data = {k: tr[k] for k in ("t", "voltage", "force", "p_acc")}
+    data.update({k: tr[k] + rng.normal(0.0, s, len(tr[k])) for k, s in noise.items()})
+    return Record.from_columns(data)
 
 
 def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,

@@ -4,7 +4,8 @@ Prints, as name=value: the real-time factor of the closed loop (simulated s per 
 of CORE_REPEATS after warm-up), its maximum position error against the tight-tolerance Radau
 reference, the speed-up numba gives over the same code run as plain Python, and the wall time
 of the default datasheet (`eha datasheet`) on every core and on one, and the runs per second of
-a study (`eha study`) on a local Dask cluster of one worker and of one per core.
+a study (`eha study`) on a local Dask cluster of one worker and of one per core, and the wall
+time of `eha fit` on a known answer.
 """
 
 from __future__ import annotations
@@ -71,6 +72,7 @@ def run_bench(reference: bool = True) -> dict[str, float]:
     out["numba_speedup"] = round(PYTHON_SPAN_S / short_wall / py, 1)
     out.update(datasheet_walls())
     out.update(study_throughput())
+    out.update(fit_wall())
     if reference:
         ref, ref_wall, _ = _timed(s, ReferencePlant)
         out["core_max_err_m"] = float(f"{np.abs(tr['position'] - ref['position']).max():.3g}")
@@ -124,3 +126,32 @@ def study_throughput(rounds: int = 2) -> dict[str, float]:
                 del futures
     out["study_parallel_ratio"] = round(out[names[cores]] / out[names[1]], 2)
     return out
+
+
+# The ground truth of `fit_wall` (and of tests/unit/test_fit.py): the default plant with these
+# parameters changed, measured with this noise.
+FIT_CHANGES = {"viscous_friction": 1.3, "coulomb_friction": 0.8, "pump_internal_leakage": 2.0,
+               "bulk_modulus": 0.85}
+FIT_NOISE = {"position": 2e-6, "velocity": 5e-4, "p1": 5e3, "p2": 5e3, "motor_speed": 0.5}
+
+
+def fit_wall() -> dict[str, float]:
+    """Wall time of the fit of the four changed parameters from 3 s of the excitation with a
+    load step, measured with noise (seeds 1-3: the worst and the mean), and the largest error
+    of an estimate."""
+    from eha_sim.experiments.fit import excitation, fit, synthetic_record
+    from eha_sim.experiments.profiles import Profile
+    from eha_sim.model.params import load_params
+
+    start = load_params()
+    truth = start.with_(**{k: getattr(start, k) * f for k, f in FIT_CHANGES.items()})
+    walls, errors = [], []
+    for seed in (1, 2, 3):
+        record = synthetic_record(truth, excitation, Profile(kind="step", start=1.5, value=1e4),
+                                  3.0, FIT_NOISE, seed)
+        t0 = time.perf_counter()
+        result = fit(record, start, list(FIT_CHANGES), sigma=FIT_NOISE)
+        walls.append(time.perf_counter() - t0)
+        errors += [abs(e.value / getattr(truth, e.key) - 1) for e in result.estimates]
+    return {"fit_wall_s": round(max(walls), 1), "fit_wall_mean_s": round(float(np.mean(walls)), 1),
+            "fit_max_error_pct": round(100 * max(errors), 2)}

@@ -1,38 +1,21 @@
 """Parameter estimation on a headless ground truth: a plant with changed parameters, noisy
 measurements, and the fit started from the default file."""
 
-import math
-
 import numpy as np
 import pytest
 
-from eha_controller import PositionController
-from eha_sim.experiments.closed_loop import run_closed_loop
-from eha_sim.experiments.fit import FitError, Record, fit
+from eha_sim.experiments.fit import FitError, Record, excitation, fit, synthetic_record
 from eha_sim.experiments.profiles import Profile
-from eha_sim.experiments.scenarios import controller_config
-from eha_sim.solvers.plant import EhaPlant
+from eha_sim.tools.bench import FIT_CHANGES, FIT_NOISE
 
-CHANGES = {"viscous_friction": 1.3, "coulomb_friction": 0.8, "pump_internal_leakage": 2.0,
-           "bulk_modulus": 0.85}
-NOISE = {"position": 2e-6, "velocity": 5e-4, "p1": 5e3, "p2": 5e3, "motor_speed": 0.5}
-
-
-def setpoint(t: float) -> float:
-    """Steps of +/-3 mm every 0.5 s on a 4 mm sine at 0.8 Hz: slow and fast strokes."""
-    return 0.004 * math.sin(2 * math.pi * 0.8 * t) + (0.003 if t % 1.0 < 0.5 else -0.003)
+CHANGES, NOISE = FIT_CHANGES, FIT_NOISE  # the benchmark's ground truth
 
 
 def recorded(params, duration=3.0, seed=4):
-    """A closed-loop run of `params` (steps on a sine of the setpoint, a load step), measured
-    with noise: the columns a bag gives."""
-    ctl = PositionController(controller_config({}))
-    tr = run_closed_loop(EhaPlant(params), ctl, setpoint,
-                         Profile(kind="step", start=duration / 2, value=1e4), duration, 1e-3)
-    rng = np.random.default_rng(seed)
-    data = {k: tr[k] for k in ("t", "voltage", "force", "p_acc")}
-    data.update({k: tr[k] + rng.normal(0.0, s, len(tr[k])) for k, s in NOISE.items()})
-    return data, tr
+    """Steps of +/-3 mm every 0.5 s on a 4 mm sine at 0.8 Hz (slow and fast strokes), a 10 kN
+    load step halfway, measured with noise."""
+    return synthetic_record(params, excitation, Profile(kind="step", start=duration / 2,
+                                                        value=1e4), duration, NOISE, seed)
 
 
 @pytest.fixture(scope="module")
@@ -42,14 +25,13 @@ def truth(params):
 
 @pytest.fixture(scope="module")
 def fitted(params, truth):
-    data, clean = recorded(truth)
-    return fit(Record.from_columns(data), params, list(CHANGES), sigma=NOISE), data, clean
+    return fit(recorded(truth), params, list(CHANGES), sigma=NOISE)
 
 
 def test_the_changed_parameters_are_recovered_within_3_percent_and_their_intervals(fitted, truth):
     """(Over five noise seeds the estimates were within 0.3 % and 18 of the 20 intervals held
     the true value; this is one of them.)"""
-    result, _, _ = fitted
+    result = fitted
     for e in result.estimates:
         true = getattr(truth, e.key)
         assert e.value == pytest.approx(true, rel=0.03), e
@@ -59,7 +41,7 @@ def test_the_changed_parameters_are_recovered_within_3_percent_and_their_interva
 
 
 def test_the_fitted_plant_reproduces_the_record_within_the_noise(fitted):
-    result, _, _ = fitted
+    result = fitted
     for name, sigma in NOISE.items():
         assert result.rms_after[name] < 1.5 * sigma, (name, result.rms_after)
         assert result.rms_after[name] <= result.rms_before[name]
@@ -67,8 +49,7 @@ def test_the_fitted_plant_reproduces_the_record_within_the_noise(fitted):
 
 
 def test_a_parameter_the_run_does_not_reach_is_flagged_not_identifiable(params, truth):
-    data, _ = recorded(truth, duration=1.0)
-    result = fit(Record.from_columns(data), params, ["viscous_friction", "end_stop_stiffness"],
+    result = fit(recorded(truth, duration=1.0), params, ["viscous_friction", "end_stop_stiffness"],
                  sigma=NOISE)
     stop = {e.key: e for e in result.estimates}["end_stop_stiffness"]
     assert not stop.identifiable and "not identifiable" in stop.note
