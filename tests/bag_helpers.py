@@ -104,3 +104,32 @@ def copy_bag(src: Path, dest: Path, keep) -> Path:
             w.write(topic, t_ns, data)
     w.close()
     return dest
+
+
+def noisy_copy(src: Path, dest: Path, noise: dict[str, float], seed: int = 0) -> Path:
+    """A copy of the bag `src` with white noise of these standard deviations added to the
+    piston position and velocity and the motor speed (/eha/joint_states) and to the chamber
+    pressures: measured signals, as a real actuator's bag has them."""
+    import numpy as np
+
+    from eha_sim.bags.io import TYPESTORE
+
+    rng = np.random.default_rng(seed)
+    pressures = {"/eha/chamber1_pressure": "p1", "/eha/chamber2_pressure": "p2"}
+    w = BagWriter(dest)
+    for topic, msgtype, t_ns, data in read_raw(src):
+        if topic not in w.counts:
+            w.add_topic(topic, msgtype)
+        if topic == "/eha/joint_states" or topic in pressures:
+            msg = TYPESTORE.deserialize_cdr(data, msgtype)
+            if topic in pressures:
+                msg.fluid_pressure += rng.normal(0.0, noise[pressures[topic]])
+            else:  # (the decoded arrays are views of the read-only buffer)
+                msg.position, msg.velocity = msg.position.copy(), msg.velocity.copy()
+                msg.position[0] += rng.normal(0.0, noise["position"])
+                msg.velocity[0] += rng.normal(0.0, noise["velocity"])
+                msg.velocity[1] += rng.normal(0.0, noise["motor_speed"])
+            data = TYPESTORE.serialize_cdr(msg, msgtype)
+        w.write(topic, t_ns, data)
+    w.close()
+    return dest

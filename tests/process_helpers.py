@@ -17,10 +17,12 @@ DOMAIN = int(os.environ["ROS_DOMAIN_ID"]) + 1
 
 
 def start(name, *overrides, log=None, preexec=None, ns=None, params=True):
-    """A node process from its installed command, with the params file (`params`) and in
-    namespace `ns` (`-r __ns:=`); its output to the file `log`, else to a temporary file (never
-    an unread pipe: a full pipe blocks the node). `output(p)` reads it."""
-    args = [executable(name), "--ros-args"] + ["--params-file", PARAMS] * params
+    """A node process from its installed command, with the params file (`params`: True for
+    config/eha.yaml, or a path) and in namespace `ns` (`-r __ns:=`); its output to the file
+    `log`, else to a temporary file (never an unread pipe: a full pipe blocks the node).
+    `output(p)` reads it."""
+    params_file = PARAMS if params is True else str(params) if params else None
+    args = [executable(name), "--ros-args"] + (["--params-file", params_file] if params_file else [])
     if ns:
         args += ["-r", f"__ns:={ns}"]
     for o in overrides:

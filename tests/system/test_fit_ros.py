@@ -1,0 +1,67 @@
+"""`eha fit` on a ground truth recorded over ROS: a plant node whose parameters were changed
+from config/eha.yaml, driven by a setpoint node of our own (steps on a sine) and a load step,
+recorded by the bag recorder, measurement noise added to the recorded signals; the fit from
+the default file recovers each changed parameter within 3 % and its interval."""
+
+import re
+import subprocess
+import time
+
+from bag_helpers import noisy_copy
+from process_helpers import DOMAIN, EHA, output, start, stop
+from ros_helpers import ros_context, spin_for, spin_until
+
+from eha_msgs_py import contract
+from eha_sim.experiments.fit import excitation
+from eha_sim.model.params import load_params, write_ros_file
+from eha_sim.tools.bench import FIT_CHANGES, FIT_NOISE
+
+DURATION = 3.0
+
+
+def test_a_fit_of_a_recorded_plant_recovers_its_changed_parameters(tmp_path):
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    default = load_params()
+    truth = {k: getattr(default, k) * f for k, f in FIT_CHANGES.items()}
+    truth_file = tmp_path / "truth.yaml"
+    write_ros_file(None, truth_file, "eha_plant", truth, "the recorded actuator")
+    bag = tmp_path / "bag"
+    procs = [start("bag_recorder", f"output:={bag}", "use_sim_time:=true"),
+             start("controller_node", "use_sim_time:=true"),
+             start("load_node", "use_sim_time:=true", "profile.kind:=step",
+                   "profile.value:=10000.0", f"profile.start:={DURATION / 2}")]
+    try:
+        with ros_context(DOMAIN) as (ctx, ex):
+            node = Node("setpoint_source", context=ctx)  # the excitation, on the plant's clock
+            pub = node.create_publisher(Float64, contract.POSITION_COMMAND, contract.QOS)
+            node.create_subscription(Clock, "/clock", lambda c: pub.publish(Float64(
+                data=excitation(c.clock.sec + c.clock.nanosec * 1e-9))), 10)
+            ex.add_node(node)
+            spin_until(ex, lambda: pub.get_subscription_count() > 0, 60)
+            pub.publish(Float64(data=excitation(0.0)))
+            plant = start("plant_node", f"stop_time:={DURATION}", "start_subscribers:=2",
+                          params=truth_file)
+            procs.append(plant)
+            deadline = time.monotonic() + 120
+            while "stop_time" not in output(plant) and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+                assert all(p.poll() is None for p in procs), [output(p) for p in procs]
+            assert "stop_time" in output(plant), output(plant)
+            spin_for(ex, 1.0)  # the last states to the recorder
+    finally:
+        codes = stop(*procs)
+    assert codes == [0] * len(procs), [output(p) for p in procs]
+    noisy = noisy_copy(bag, tmp_path / "noisy", FIT_NOISE, seed=4)
+    fitted_file = tmp_path / "fitted.yaml"
+    r = subprocess.run([EHA, "fit", str(noisy), "--free", ",".join(FIT_CHANGES), "--out",
+                        str(fitted_file)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    fitted = load_params(fitted_file)
+    for key, true in truth.items():
+        assert abs(getattr(fitted, key) / true - 1) < 0.03, (key, r.stdout)
+        low, high = map(float, re.search(rf"{key} .*\[(\S+), (\S+)\]", r.stdout).groups())
+        assert low <= true <= high, (key, r.stdout)
+    assert "not identifiable" not in r.stdout
