@@ -238,12 +238,12 @@ class Replay:
         U - K_c omega - R i, driven by the recorded voltage (through the current protection)
         and the measured speed over the OBSERVER_S before it: a first-order lag of L/R that
         forgets where it started (from the torque balance)."""
-        rec, speed = self.record, self.smooth["motor_speed"]
+        rec, speed, m = self.record, self.smooth["motor_speed"], self.record.measured
         p = pack(params)[0]
         first = max(0, k - round(OBSERVER_S / rec.dt))
-        i = (params.motor_viscous_friction * speed[first] + params.pump_displacement * (
-            rec.measured.get("p1", [0.0] * (k + 1))[first]
-            - rec.measured.get("p2", [0.0] * (k + 1))[first])) / params.torque_constant
+        load = m["p1"][first] - m["p2"][first] if "p1" in m and "p2" in m else 0.0
+        i = (params.motor_viscous_friction * speed[first] + params.pump_displacement * load
+             ) / params.torque_constant
         decay = math.exp(-rec.dt * params.winding_resistance / params.winding_inductance)
         for j in range(first, k):
             omega = 0.5 * (speed[j] + speed[j + 1])
