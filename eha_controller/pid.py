@@ -90,20 +90,6 @@ class PositionController:
         self.config = config
         self.reset()
 
-    @property
-    def config(self) -> PidConfig:
-        """The control law; a new one takes effect at the next update (states carry on)."""
-        return self._config
-
-    @config.setter
-    def config(self, config: PidConfig) -> None:
-        self._config = config
-        # what `update` reads, unpacked once per change (the loop is hot)
-        scaled = tuple(term in config.scaled_terms for term in "pid")
-        self._law = (config.mode == "gain_variable", *scaled, config.kp, config.ki, config.kd,
-                     config.derivative_filter_time, config.output_limit, config.gain_k1,
-                     config.gain_t)
-
     def reset(self) -> None:
         self._integral = 0.0
         self._deriv = 0.0
@@ -112,22 +98,22 @@ class PositionController:
 
     def update(self, setpoint: float, position: float, velocity: float, dt: float) -> float:
         """Voltage command for this tick; dt in s (a non-positive dt holds the integral)."""
-        variable, scale_p, scale_i, scale_d, kp, ki, kd, tf, limit, k1, t = self._law
-        position = float(position)  # Python floats: numpy scalars make every operation slower
-        kv = gain_factor(float(velocity), k1, t) if variable else 1.0
+        cfg = self.config
+        kv = gain_factor(velocity, cfg.gain_k1, cfg.gain_t) if cfg.mode == "gain_variable" else 1.0
         self.kv = kv
+        sp, si, sd = ((kv if t in cfg.scaled_terms else 1.0) for t in "pid")
         error = setpoint - position
-        last = self._last_meas
-        if last is not None and dt > 0:
-            raw = -(position - last) / dt
-            self._deriv = (tf * self._deriv + dt * raw) / (tf + dt)
+        if self._last_meas is not None and dt > 0:
+            raw = -(position - self._last_meas) / dt
+            self._deriv = (cfg.derivative_filter_time * self._deriv + dt * raw) / (
+                cfg.derivative_filter_time + dt)
         self._last_meas = position
-        p_term = (kv if scale_p else 1.0) * kp * error
-        d_term = (kv if scale_d else 1.0) * kd * self._deriv
+        p_term = sp * cfg.kp * error
+        d_term = sd * cfg.kd * self._deriv
         if dt > 0:
-            candidate = self._integral + (kv if scale_i else 1.0) * ki * error * dt
+            candidate = self._integral + si * cfg.ki * error * dt
             u = p_term + candidate + d_term
-            if abs(u) <= limit or (u > 0) != (error > 0):
+            if abs(u) <= cfg.output_limit or (u > 0) != (error > 0):
                 self._integral = candidate
         u = p_term + self._integral + d_term
-        return min(max(u, -limit), limit)
+        return min(max(u, -cfg.output_limit), cfg.output_limit)
