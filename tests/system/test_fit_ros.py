@@ -14,6 +14,7 @@ from ros_helpers import ros_context, spin_for, spin_until
 from eha_msgs_py import contract
 from eha_sim.experiments.fit import excitation
 from eha_sim.model.params import load_params, write_ros_file
+from eha_sim.nodes.plant_node import PlantNode
 from eha_sim.tools.bench import FIT_CHANGES, FIT_NOISE
 
 DURATION = 3.0
@@ -65,3 +66,11 @@ def test_a_fit_of_a_recorded_plant_recovers_its_changed_parameters(tmp_path):
         low, high = map(float, re.search(rf"{key} .*\[(\S+), (\S+)\]", r.stdout).groups())
         assert low <= true <= high, (key, r.stdout)
     assert "not identifiable" not in r.stdout
+    # the fitted file replays the recorded inputs within the noise (position RMS, segments)
+    after = float(re.search(r"position \S+ -> (\S+),", r.stdout).group(1))
+    assert after < 1.5 * FIT_NOISE["position"], r.stdout
+    with ros_context() as (ctx, _):  # the plant node loads the written file as it is
+        node = PlantNode(context=ctx, cli_args=["--ros-args", "--params-file", str(fitted_file)])
+        got = {k: node.get_parameter(k).value for k in truth}
+        node.destroy_node()
+    assert got == {k: getattr(fitted, k) for k in truth}
