@@ -132,10 +132,12 @@ def test_a_stopped_recorder_makes_lockstep_wait_and_loses_nothing(tmp_path):
         if echo is not None:
             echo.kill()
             echo.wait()
-    # the 2 s stall made simulated time (paced at real time) wait: held back by the receipts,
-    # or before the window is used up by the publisher itself (DDS blocks a reliable writer
-    # whose stopped reader's shared-memory port is full)
-    assert run_wall(log) > DURATION + 1.5
+    # the 2 s stall made simulated time (paced at real time) wait: held back by the receipts
+    # (the plant's longest hold), or before the window is used up by the publisher itself (DDS
+    # blocks a reliable writer whose stopped reader's shared-memory port is full: the run takes
+    # longer). The run's wall time alone does not show a receipt hold: the pacing is absolute,
+    # so a fast lockstep catches the stall up (4.9 s of wall for a 1.96 s hold, 2026-12-16)
+    assert longest_hold(log) > 1.5 or run_wall(log) > DURATION + 1.5, log.read_text()[-500:]
     assert_every_tick_once(bag)
 
 
