@@ -346,18 +346,15 @@ class Replay:
 
 def _smoothed(record: Record) -> dict[str, np.ndarray]:
     """The slow signals the segments start from, smoothed (a local quadratic over SMOOTH_S,
-    Savitzky-Golay), and the rates they give: the noise of a start is carried through the whole
-    segment (0.5 rad/s of motor speed is 0.1 mm/s of piston speed), the pressures' is not."""
+    Savitzky-Golay; as they are in a record shorter than that), and the position's rate: the
+    noise of a start is carried through the whole segment (0.5 rad/s of motor speed is
+    0.1 mm/s of piston speed), the pressures' is not."""
     window = max(5, 2 * round(SMOOTH_S / record.dt / 2) + 1)
-    m, out = record.measured, {}
-    if len(record.t) <= window:
-        return {"position": m["position"], "position_rate": np.gradient(m["position"], record.dt),
-                **({"motor_speed": m["motor_speed"], "motor_accel": np.gradient(
-                    m["motor_speed"], record.dt)} if "motor_speed" in m else {})}
-    for name, rate in (("position", "position_rate"), ("motor_speed", "motor_accel")):
-        if name in m:
-            out[name] = savgol_filter(m[name], window, 2)
-            out[rate] = savgol_filter(m[name], window, 2, deriv=1, delta=record.dt)
+    m, smooth = record.measured, len(record.t) > window
+    out = {name: savgol_filter(m[name], window, 2) if smooth else m[name]
+           for name in ("position", "motor_speed") if name in m}
+    out["position_rate"] = (savgol_filter(m["position"], window, 2, deriv=1, delta=record.dt)
+                            if smooth else np.gradient(m["position"], record.dt))
     return out
 
 

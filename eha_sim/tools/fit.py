@@ -38,9 +38,7 @@ def read_record(bag: Path | str, actuator: str | None = None) -> Record:
     if "voltage" not in data:
         raise FitError(f"{bag}: no voltage commands (/eha/voltage_command) at the recorded "
                        "states: the fit replays them")
-    if "force" not in data:
-        data = {**data, "force": np.zeros_like(data["t"])}  # no load node: no external force
-    return Record.from_columns(data)
+    return Record.from_columns(data)  # no /eha/external_force: no load (force 0)
 
 
 def run_fit(bag, free: list[str], params_file=None, out="fitted.yaml", figure=None,
