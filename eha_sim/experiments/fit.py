@@ -142,10 +142,13 @@ def _numeric(rule: str) -> bool:
 
 # The states each segment starts from that the fit estimates with the parameters (nuisance
 # unknowns of multiple shooting): the slow states whose error a segment would carry to its
-# end. Each is an offset from its smoothed measurement (the current: from eq. 1) in units of
-# how far that start can be off, and that is also its prior: a residual of its own, so an
-# offset cannot wander off to make up for a wrong parameter.
-SHOOTING = ((S.POSITION, 1e-6), (S.SPEED, 0.3), (S.CURRENT, 1.0))  # (state, unit: m, rad/s, A)
+# end. Each is an offset from its measurement (the motor speed: smoothed; the current: from
+# eq. 1) in units of how far that start can be off, and that is also its prior: a residual of
+# its own, so an offset cannot wander off to make up for a wrong parameter. The position's
+# unit is its noise scale: it starts from its sample as it is, because a smoothed position is
+# off by tens of um where the piston sticks and slips within the smoothing window.
+SHOOTING = (S.POSITION, S.SPEED, S.CURRENT)
+_SHOOTING_UNITS = {S.SPEED: 0.3, S.CURRENT: 1.0}  # rad/s, A
 _SHOOTING_STEP = 0.01  # forward-difference step of the offsets, in their units
 
 
@@ -168,6 +171,7 @@ class Replay:
         self.smooth = _smoothed(record)
         scales = {**SIGMA, **(sigma or {})}
         self.signals = {k: scales[k] for k in record.measured}
+        self.units = [_SHOOTING_UNITS.get(state, self.signals["position"]) for state in SHOOTING]
         self.excluded: list[int] = []  # segments no longer compared (see `exclude`)
         self.compared = np.zeros(len(record.t), dtype=bool)  # after each segment's settling
         self.segment_of = np.full(len(record.t), -1)  # the segment that writes each tick
@@ -196,7 +200,7 @@ class Replay:
             if only is not None and i != only:
                 continue
             y0 = self.initial_state(params, a) + (0.0 if shift is None else shift)
-            for (state, unit), d in zip(SHOOTING, offset, strict=True):
+            for state, unit, d in zip(SHOOTING, self.units, offset, strict=True):
                 y0[state] += d * unit
             try:
                 states = EhaPlant(params, y0).replay(rec.dt, rec.voltage[a:b], rec.force[a:b])
@@ -217,7 +221,7 @@ class Replay:
         """The measured state at tick k; what is not measured from the plant's own balance."""
         rec, m, smooth = self.record, self.record.measured, self.smooth
         y = np.zeros(N_STATES)
-        y[S.POSITION] = smooth["position"][k]
+        y[S.POSITION] = m["position"][k]
         y[S.VELOCITY] = m["velocity"][k] if "velocity" in m else smooth["position_rate"][k]
         rest = params.accumulator_initial_pressure
         y[S.P1] = m["p1"][k] if "p1" in m else rest
@@ -345,14 +349,14 @@ class Replay:
 
 
 def _smoothed(record: Record) -> dict[str, np.ndarray]:
-    """The slow signals the segments start from, smoothed (a local quadratic over SMOOTH_S,
-    Savitzky-Golay; as they are in a record shorter than that), and the position's rate: the
-    noise of a start is carried through the whole segment (0.5 rad/s of motor speed is
-    0.1 mm/s of piston speed), the pressures' is not."""
+    """The motor speed the segments start from, smoothed (a local quadratic over SMOOTH_S,
+    Savitzky-Golay; as it is in a record shorter than that), and the position's rate (the
+    start velocity where it is not measured): the noise of a start speed is carried through
+    the whole segment (0.5 rad/s of motor speed is 0.1 mm/s of piston speed)."""
     window = max(5, 2 * round(SMOOTH_S / record.dt / 2) + 1)
     m, smooth = record.measured, len(record.t) > window
     out = {name: savgol_filter(m[name], window, 2) if smooth else m[name]
-           for name in ("position", "motor_speed") if name in m}
+           for name in ("motor_speed",) if name in m}
     out["position_rate"] = (savgol_filter(m["position"], window, 2, deriv=1, delta=record.dt)
                             if smooth else np.gradient(m["position"], record.dt))
     return out
