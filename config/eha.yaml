@@ -73,6 +73,19 @@ eha_plant:
     end_stop_damping: 5.0e4          # N s/m, about 0.6 of critical with the moving mass
     relief_pressure: 2.8e+7          # Pa: line -> accumulator relief valves (28 MPa class)
     relief_flow_gain: 2.5e-10        # m^3/(s Pa): the pump's full flow at 1 MPa above it
+    # Sensors between the plant's state and the measured topics (docs/sensors.md), each in its
+    # signal's unit: noise (standard deviation), resolution (quantisation step), offset,
+    # bandwidth (Hz, first-order lag), delay (ticks), range [low, high] (low = high: none).
+    # All 0: ideal, the paper's results. config/sensors_realistic.yaml: a real drive's.
+    sensor_seed: 0                   # seed of the sensors' noise (per actuator and sensor)
+    position_sensor: {noise: 0.0, resolution: 0.0, offset: 0.0, bandwidth: 0.0, delay: 0, low: 0.0, high: 0.0}      # piston position sensor (m)
+    velocity_sensor: {noise: 0.0, resolution: 0.0, offset: 0.0, bandwidth: 0.0, delay: 0, low: 0.0, high: 0.0}      # piston velocity sensor (m/s)
+    motor_angle_sensor: {noise: 0.0, resolution: 0.0, offset: 0.0, bandwidth: 0.0, delay: 0, low: 0.0, high: 0.0}   # motor angle sensor (rad)
+    motor_speed_sensor: {noise: 0.0, resolution: 0.0, offset: 0.0, bandwidth: 0.0, delay: 0, low: 0.0, high: 0.0}   # motor speed sensor (rad/s)
+    p1_sensor: {noise: 0.0, resolution: 0.0, offset: 0.0, bandwidth: 0.0, delay: 0, low: 0.0, high: 0.0}            # chamber 1 pressure sensor (Pa)
+    p2_sensor: {noise: 0.0, resolution: 0.0, offset: 0.0, bandwidth: 0.0, delay: 0, low: 0.0, high: 0.0}            # chamber 2 pressure sensor (Pa)
+    p_acc_sensor: {noise: 0.0, resolution: 0.0, offset: 0.0, bandwidth: 0.0, delay: 0, low: 0.0, high: 0.0}         # accumulator pressure sensor (Pa)
+    current_sensor: {noise: 0.0, resolution: 0.0, offset: 0.0, bandwidth: 0.0, delay: 0, low: 0.0, high: 0.0}       # winding current sensor (A)
 
 eha_controller:
   ros__parameters:
@@ -102,6 +115,10 @@ eha_controller:
     gain_k1: 2.0                     # -, K_v = 3 at standstill (9, as Figs. 19/20 use on their PI, hunts on these stiff gains)
     gain_t: 1000.0                   # s/m, K_v - 1 halves at 0.7 mm/s
     scaled_terms: p
+    # The velocity eq. (11) reads: the state's (the plant's velocity sensor), or "position":
+    # the D term's filtered derivative of the measured position, as on a drive with a position
+    # sensor only (config/sensors_realistic.yaml; docs/sensors.md).
+    velocity_source: state
 
 eha_load:
   ros__parameters:

@@ -12,6 +12,7 @@ from typing import Any
 from eha_sim.model.rules import JOINT_PREFIX, Rule, check_keys, check_rules, number
 
 MODES = ("fixed", "gain_variable")
+VELOCITY_SOURCES = ("state", "position")  # eq. (11)'s velocity: the state's, or from the position
 # The keys of the eha_controller section that configure the node, not the control law: these
 # with their rules, and the scripted setpoint (a profile under `setpoint.`).
 CONTROLLER_NODE_RULES: dict[str, Rule] = {"rate": (number(lambda x: x > 0), "> 0 Hz"),
@@ -30,6 +31,7 @@ PID_RULES: dict[str, Rule] = {
     "output_limit": (number(lambda x: x > 0), "> 0 V"),
     "scaled_terms": (lambda x: isinstance(x, str) and bool(x) and set(x) <= TERMS,
                      "letters from 'pid'"),
+    "velocity_source": (lambda x: x in VELOCITY_SOURCES, f"one of {VELOCITY_SOURCES}"),
 }
 SETPOINT = "setpoint"
 CONTROLLER_NODE_KEYS = (*CONTROLLER_NODE_RULES, SETPOINT)
@@ -44,7 +46,10 @@ class PidConfig:
     """Controller settings (SI: error in m, output in V).
 
     mode: `fixed` PID, or `gain_variable`, where the terms named in `scaled_terms` are
-    multiplied by K_v = 1 + K_1 exp(-T |xdot|) (eq. 11, K_1 = gain_k1, T = gain_t).
+    multiplied by K_v = 1 + K_1 exp(-T |xdot|) (eq. 11, K_1 = gain_k1, T = gain_t), xdot the
+    measured velocity (`velocity_source` state) or, as on a drive with a position sensor
+    only, the D term's derivative of the measured position (`position`: a backward
+    difference through the first-order filter of derivative_filter_time).
     """
 
     mode: str
@@ -56,6 +61,7 @@ class PidConfig:
     gain_k1: float  # -, K_1 of eq. (11)
     gain_t: float  # s/m, T of eq. (11)
     scaled_terms: str  # letters of the terms K_v multiplies: any of "p", "i", "d"
+    velocity_source: str  # the xdot of eq. (11): "state" or "position"
 
     def __post_init__(self) -> None:
         try:
@@ -99,15 +105,17 @@ class PositionController:
     def update(self, setpoint: float, position: float, velocity: float, dt: float) -> float:
         """Voltage command for this tick; dt in s (a non-positive dt holds the integral)."""
         cfg = self.config
-        kv = gain_factor(velocity, cfg.gain_k1, cfg.gain_t) if cfg.mode == "gain_variable" else 1.0
-        self.kv = kv
-        sp, si, sd = ((kv if t in cfg.scaled_terms else 1.0) for t in "pid")
-        error = setpoint - position
         if self._last_meas is not None and dt > 0:
             raw = -(position - self._last_meas) / dt
             self._deriv = (cfg.derivative_filter_time * self._deriv + dt * raw) / (
                 cfg.derivative_filter_time + dt)
         self._last_meas = position
+        if cfg.velocity_source == "position":
+            velocity = -self._deriv
+        kv = gain_factor(velocity, cfg.gain_k1, cfg.gain_t) if cfg.mode == "gain_variable" else 1.0
+        self.kv = kv
+        sp, si, sd = ((kv if t in cfg.scaled_terms else 1.0) for t in "pid")
+        error = setpoint - position
         p_term = sp * cfg.kp * error
         d_term = sd * cfg.kd * self._deriv
         if dt > 0:

@@ -2,6 +2,11 @@
 
 Per control tick k (t_k = k dt): the controller reads the plant state at t_k and the setpoint
 at t_k; the plant then advances to t_(k+1) with that voltage and the load at t_k held.
+
+With `sensors`, the controller reads what they measure of the state at t_k (as the plant node
+publishes it); a tick whose joint-state frame a sensor dropped is not answered: the voltage
+of the tick before is held (as in lockstep), and the controller's next step spans both ticks.
+The measured signals are the trajectory's `measured_<channel>` columns (NaN where dropped).
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import numpy as np
 from eha_controller import PositionController
 from eha_sim.experiments.profiles import Profile
 from eha_sim.model.assembled import StateIndex
+from eha_sim.model.sensors import CHANNELS, JOINT_CHANNELS, Sensors, true_values
 from eha_sim.solvers.plant import EhaPlant
 
 # Columns of a Trajectory, sampled at each tick (before its step) and once at the end; the
@@ -41,8 +47,11 @@ class Trajectory:
 
 
 def run_closed_loop(plant: EhaPlant, controller: PositionController, setpoint: Profile,
-                    load: Profile, duration: float, dt: float) -> Trajectory:
+                    load: Profile, duration: float, dt: float,
+                    sensors: Sensors | None = None) -> Trajectory:
     """Run for `duration` s at control period `dt` s and return the sampled trajectory."""
+    if sensors is not None:
+        return _measured_loop(plant, controller, setpoint, load, duration, dt, sensors)
     n = int(round(duration / dt))
     # tick times as the nodes see them: integer nanoseconds of the stamps, times 1e-9
     t = plant.time + np.arange(n + 1) * round(dt * 1e9) * 1e-9
@@ -59,6 +68,12 @@ def run_closed_loop(plant: EhaPlant, controller: PositionController, setpoint: P
         plant.step(dt, voltage, force)
     ys[n] = y
     rows.append(rows[-1] if n else (setpoint(t[0]), 0.0, load(t[0]), 1.0))
+    return _trajectory(plant, t, ys, rows, setpoint)
+
+
+def _trajectory(plant: EhaPlant, t: np.ndarray, ys: np.ndarray, rows: list, setpoint: Profile
+                ) -> Trajectory:
+    n = len(t) - 1
     inputs = np.array(rows, dtype=float).reshape(n + 1, 4)
     inputs[n, 0] = setpoint(t[n])
     data = {"t": t, "setpoint": inputs[:, 0], "voltage": inputs[:, 1], "force": inputs[:, 2],
@@ -66,3 +81,35 @@ def run_closed_loop(plant: EhaPlant, controller: PositionController, setpoint: P
     data.update({name: ys[:, i].copy() for name, i in _STATE_COLUMNS.items()})
     data["p_acc"] = plant.p_acc(data["acc_oil_volume"])
     return Trajectory(data)
+
+
+def _measured_loop(plant: EhaPlant, controller: PositionController, setpoint: Profile,
+                   load: Profile, duration: float, dt: float, sensors: Sensors) -> Trajectory:
+    """run_closed_loop with the controller on the sensors' signals."""
+    n = int(round(duration / dt))
+    dt_ns = round(dt * 1e9)
+    t = plant.time + np.arange(n + 1) * dt_ns * 1e-9
+    ys = np.empty((n + 1, len(StateIndex)))
+    measured = np.full((n + 1, len(CHANNELS)), np.nan)
+    rows = []
+    y = plant.y_view
+    voltage, answered = 0.0, None  # the voltage held, the tick last answered
+    for k, tk in enumerate(t.tolist()):
+        ys[k] = y
+        m = sensors.measure(true_values(plant.state), tk)
+        measured[k] = [np.nan if m[c] is None else m[c] for c in CHANNELS]
+        if k == n:
+            break
+        sp = setpoint(tk)
+        if all(m[c] is not None for c in JOINT_CHANNELS):
+            step = dt if answered is None else (k - answered) * dt_ns * 1e-9
+            voltage = controller.update(sp, m["position"], m["velocity"], step)
+            answered = k
+        force = load(tk)
+        rows.append((sp, voltage, force, controller.kv))
+        plant.step(dt, voltage, force)
+    rows.append(rows[-1] if n else (setpoint(t[0]), 0.0, load(t[0]), 1.0))
+    tr = _trajectory(plant, t, ys, rows, setpoint)
+    tr.data.update({f"measured_{c}": measured[:, i] for i, c in enumerate(CHANNELS)})
+    return tr
+

@@ -29,6 +29,7 @@ from eha_sim.model.rules import (
     number,
     strings,
 )
+from eha_sim.model.sensors import SENSOR_KEYS, SensorSpec, sensor_specs
 
 FRICTION_MODELS = ("viscous", "stribeck_sign", "stribeck_tanh")
 PLANT_MODELS = ("nonlinear", "linear")  # the paper's model, or the conventional linear one
@@ -54,6 +55,8 @@ PLANT_NODE_RULES: dict[str, Rule] = {
                   and len(set(x)) == len(x), "distinct names (letters, digits, _), or empty"),
 }
 PLANT_NODE_KEYS = tuple(PLANT_NODE_RULES)
+# The keys of eha_plant that are not model parameters: the node's and the sensors'.
+NOT_MODEL_KEYS = (*PLANT_NODE_KEYS, *SENSOR_KEYS)
 
 
 class ParameterError(ValueError):
@@ -348,4 +351,14 @@ def read_section(path: Path | str | None, node: str, node_keys=(), **overrides: 
 
 def load_params(path: Path | str | None = None, **overrides: Any) -> EhaParams:
     """EhaParams from the `eha_plant` section of a params file (default: config/eha.yaml)."""
-    return EhaParams.from_dict(read_section(path, "eha_plant", PLANT_NODE_KEYS, **overrides))
+    return EhaParams.from_dict(read_section(path, "eha_plant", NOT_MODEL_KEYS, **overrides))
+
+
+def load_sensors(path: Path | str | None = None) -> tuple[dict[str, SensorSpec], int]:
+    """The sensors (by channel) and their seed in the `eha_plant` section of a params file
+    (default: config/eha.yaml)."""
+    section = read_ros_params(path or config_dir() / "eha.yaml", "eha_plant")
+    flat = {f"{k}.{sub}" if isinstance(v, dict) else k: x
+            for k, v in section.items() if k in SENSOR_KEYS
+            for sub, x in (v.items() if isinstance(v, dict) else [(None, v)])}
+    return sensor_specs(flat)

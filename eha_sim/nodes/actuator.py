@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 from eha_msgs_py import contract
+from eha_sim.model.sensors import true_values
 from eha_sim.solvers import IntegrationError
 
 RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
@@ -19,8 +21,11 @@ RELEASE_LOG_S = 0.5  # commands back after a safe state this long is logged
 
 
 class Actuator:
-    def __init__(self, node, index: int, name: str, plant, joints: tuple[str, str]) -> None:
+    def __init__(self, node, index: int, name: str, plant, joints: tuple[str, str],
+                 sensors) -> None:
         self.node, self.index, self.name, self.plant, self.joints = node, index, name, plant, joints
+        self.sensors = sensors
+        self.measure()
         self.voltage = 0.0
         self.force = 0.0
         self.last_command = time.monotonic()
@@ -95,6 +100,16 @@ class Actuator:
             except IntegrationError as exc2:
                 return str(exc2)
         return ""
+
+    def measure(self) -> None:
+        """What the sensors measure of the state now (once per tick: a tick sent again is
+        the same measurement)."""
+        s = self.plant.state
+        if self.sensors.ideal:
+            self.measured = s
+            return
+        m = self.sensors.measure(true_values(s), s.time)
+        self.measured = replace(s, **m)
 
     def publish_joint_state(self, stamp_ns: int, s) -> None:
         """The joint state of `s`, the plant's state (built once per tick: it costs)."""

@@ -22,7 +22,7 @@ from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_statuses, s
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section, refuse_changes, split
 from eha_msgs_py.receipt import RecorderTable
-from eha_sim.model import EhaParams, initial_state, pack
+from eha_sim.model import EhaParams, initial_state, pack, sensors
 from eha_sim.model.params import (
     PLANT_NODE_KEYS,
     PLANT_NODE_RULES,
@@ -31,6 +31,7 @@ from eha_sim.model.params import (
     texts,
 )
 from eha_sim.model.rules import check_rules
+from eha_sim.model.sensors import Sensors, sensor_specs
 from eha_sim.nodes.actuator import Actuator
 from eha_sim.nodes.plant_modes import LockstepMode, RealtimeMode
 from eha_sim.solvers import make_plant
@@ -44,11 +45,14 @@ class PlantNode(Node):
         super().__init__("eha_plant", **kwargs)
         self.warn_once = WarnOnce(self.get_logger())
         values, self.unknown_parameters = declare_section(
-            self, *node_section("eha_plant"), {**texts(PLANT_NODE_RULES), **rule_texts()},
-            read_only=True)
+            self, *node_section("eha_plant"), {**texts(PLANT_NODE_RULES), **rule_texts(),
+                                               **sensors.rule_texts()}, read_only=True)
         node_values, model_values = split(values, PLANT_NODE_KEYS)
+        sensor_values, model_values = split(model_values, [
+            k for k in model_values if k.split(".")[0] in sensors.SENSOR_KEYS])
         self.cfg = check_rules(node_values, PLANT_NODE_RULES)
         self.params = EhaParams.from_dict(model_values)
+        specs, seed = sensor_specs(sensor_values)
         y0 = initial_state(pack(self.params)[0], self.cfg["initial_position"])
         self.dt = 1.0 / self.cfg["rate"]
         refuse_changes(self)
@@ -56,7 +60,8 @@ class PlantNode(Node):
         prefix = self.cfg["joint_prefix"]
         self.actuators = [
             Actuator(self, i, name, make_plant(self.cfg["model"], self.params, y0),
-                     contract.joint_names(f"{prefix}{name}_" if name else prefix))
+                     contract.joint_names(f"{prefix}{name}_" if name else prefix),
+                     Sensors(specs, self.dt, seed, i))
             for i, name in enumerate(self.cfg["actuators"] or [""])]
         self._clock_pub = contract.publisher(self, contract.CLOCK) if lockstep else None
         self.recorders = RecorderTable(self.cfg["recorder_timeout"])
@@ -101,6 +106,8 @@ class PlantNode(Node):
                 self.stopped = self.failed = True
                 self.get_logger().error(f"plant stopped: {a.name + ': ' if a.name else ''}{why}")
                 return False
+        for a in self.actuators:
+            a.measure()
         self.mode.stepped()
         stop = self.cfg["stop_time"]
         if stop > 0 and self.tick * self.dt >= stop - 1e-9:
@@ -115,7 +122,7 @@ class PlantNode(Node):
     def publish_state(self, stamp_ns: int, clock: bool = False, current: bool = True) -> None:
         """The state topics (and /clock in lockstep); a tick sent again leaves out the
         (unstamped) current, which a reader could not tell from the next tick's."""
-        states = [a.plant.state for a in self.actuators]
+        states = [a.measured for a in self.actuators]
         for a, s in zip(self.actuators, states, strict=True):  # the controllers' input first:
             a.publish_joint_state(stamp_ns, s)  # the lockstep loop's critical path
         if clock:
@@ -165,6 +172,7 @@ class PlantNode(Node):
         if self.failed:
             level, message = ERROR, "stopped: integration failed"
         values = {"clock_mode": self.cfg["clock_mode"], "sim_time_s": f"{a.plant.time:.6f}",
+                  "sensors": a.sensors.describe(),
                   "watchdog": "active" if a.watchdog else "ok", "joints": ",".join(a.joints),
                   "state_topic": a.pubs[0].topic_name,
                   "ticks": self.tick, "conditions": ",".join(conditions) or "none",

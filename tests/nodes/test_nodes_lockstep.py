@@ -77,3 +77,49 @@ def test_two_lockstep_runs_are_identical():
     b, _ = lockstep_run(0.6)
     assert np.array_equal(a["position"], b["position"])
     assert np.array_equal(a["voltage"], b["voltage"])
+
+
+def test_lockstep_with_real_sensors_equals_headless_with_the_same_seed():
+    """config/sensors_realistic.yaml (noise, quantisation, lags, a delay, offsets) on the
+    plant node and velocity from the measured position in the controller: what goes over the
+    topics equals the headless loop's measured signals with the same seed, bit for bit."""
+    from dataclasses import asdict
+
+    from eha_controller import PositionController
+    from eha_sim.experiments.closed_loop import run_closed_loop
+    from eha_sim.experiments.scenarios import controller_config
+    from eha_sim.model.params import config_dir, load_params, load_sensors
+    from eha_sim.model.sensors import Sensors
+    from eha_sim.solvers.plant import EhaPlant
+
+    duration = 1.0
+    specs, seed = load_sensors(config_dir() / "sensors_realistic.yaml")
+    s = load_scenarios()["step_load"]
+    load = s.load.__class__(kind="step", start=0.5, value=1e4)
+    headless = run_closed_loop(
+        EhaPlant(load_params()), PositionController(controller_config(
+            {"velocity_source": "position"})), s.setpoint, load, duration, 1e-3,
+        Sensors(specs, 1e-3, seed))
+    sensor_overrides = {f"{c}_sensor__{k}": v for c, spec in specs.items()
+                        for k, v in asdict(spec).items()}
+    with ros_context() as (ctx, ex):
+        probe = StateProbe(context=ctx)
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
+            use_sim_time=True, setpoint__kind="step", setpoint__value=0.01,
+            velocity_source="position"))
+        load_node = LoadNode(context=ctx, parameter_overrides=overrides(
+            use_sim_time=True, profile__start=0.5))
+        for n in (probe, ctrl, load_node):
+            ex.add_node(n)
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(
+            stop_time=duration, sensor_seed=seed, **sensor_overrides))
+        ex.add_node(plant)
+        spin_until(ex, lambda: plant.stopped, timeout=120)
+        spin_until(ex, lambda: probe.complete(round(duration * 1e9)), 10)
+        tr = probe.trajectory()
+        (_, _, status), = plant.statuses().values()
+    assert status["sensors"] == "position,motor_angle,motor_speed,p1,p2,p_acc,current"
+    assert np.array_equal(tr["position"], headless["measured_position"])
+    assert np.array_equal(tr["p1"], headless["measured_p1"])
+    assert np.array_equal(tr["voltage"][:-1], headless["voltage"][:-1])
+    assert not np.array_equal(tr["position"], headless["position"])  # measured, not true

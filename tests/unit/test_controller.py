@@ -8,7 +8,8 @@ import pytest
 from eha_controller import GainError, PidConfig, PositionController, gain_factor
 
 BASE = dict(mode="fixed", kp=1000.0, ki=0.0, kd=0.0, derivative_filter_time=1e-3,
-            output_limit=10.0, gain_k1=9.0, gain_t=1000.0, scaled_terms="p")
+            output_limit=10.0, gain_k1=9.0, gain_t=1000.0, scaled_terms="p",
+            velocity_source="state")
 
 
 def ctrl(**kw):

@@ -6,7 +6,7 @@ import pytest
 import yaml
 
 from eha_sim.model.params import (
-    PLANT_NODE_KEYS,
+    NOT_MODEL_KEYS,
     EhaParams,
     ParameterError,
     config_dir,
@@ -60,7 +60,7 @@ def test_check_valve_table_must_be_monotonic(params):
 
 def test_unknown_and_missing_keys_are_errors(params, tmp_path):
     values = read_ros_params(config_dir() / "eha.yaml", "eha_plant")
-    values = {k: v for k, v in values.items() if k not in PLANT_NODE_KEYS}
+    values = {k: v for k, v in values.items() if k not in NOT_MODEL_KEYS}
     with pytest.raises(ParameterError, match=r"unknown parameter key\(s\) \['piston_aera'\]"):
         EhaParams.from_dict({**values, "piston_aera": 1e-3})
     del values["stroke"]
