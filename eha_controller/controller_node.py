@@ -59,7 +59,7 @@ class ControllerNode(Node):
         self.timeline = Timeline()
         self._last_msg = None
         self.counts = {"states": 0, "commands": 0, "rejected": 0, "clamped": 0, "repeated": 0,
-                       "held": 0}
+                       "held": 0, "dropouts": 0}
         publish_status(self, self.status)
         kind = self.setpoint_profile.kind
         self.get_logger().info(
@@ -113,6 +113,9 @@ class ControllerNode(Node):
         except contract.MessageError as exc:
             self.counts["rejected"] += 1
             self.warn_once("state", f"joint state refused: {exc}")
+            return
+        if math.isnan(x):  # the plant's sensors dropped this frame: nothing to act on
+            self.counts["dropouts"] += 1
             return
         last = self.timeline.last
         verdict = self.timeline.judge(ns)

@@ -14,7 +14,8 @@ Only common_interfaces types are used, so rqt, PlotJuggler and Foxglove show the
 | /eha/external_force | geometry_msgs/WrenchStamped | load -> plant | force.x = F_ex of eq. (8), N; positive pushes the piston towards -x |
 | /clock | rosgraph_msgs/Clock | plant -> all | simulated time (lockstep mode) |
 | /diagnostics | diagnostic_msgs/DiagnosticArray | every node | about 1 Hz |
-| /eha/recorded | sensor_msgs/TimeReference | recorders -> plant | lockstep receipt: time_ref = every tick stamped before it is recorded, source = the recorder's node (see receipt.py) |
+| /eha/injected_faults | diagnostic_msgs/DiagnosticArray | plant -> any | ground truth: a status per injected fault; latched |
+| /eha/recorded | sensor_msgs/TimeReference | recorders -> plant | lockstep receipt: every tick stamped before time_ref is recorded, source = the recorder (receipt.py) |
 
 All topics are reliable with a history of 100: a best-effort subscriber (rqt, a sensor-data
 QoS) still connects. Recorders hold the lockstep loop back by their receipts (receipt.py), so
@@ -27,7 +28,7 @@ import math
 from typing import Protocol
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -42,6 +43,7 @@ from .topics import (  # noqa: F401 - the topic names are part of the contract
     CLOCK,
     DIAGNOSTICS,
     EXTERNAL_FORCE,
+    INJECTED_FAULTS,
     JOINT_STATES,
     MOTOR_CURRENT,
     POSITION_COMMAND,
@@ -67,6 +69,7 @@ TYPES = {
     EXTERNAL_FORCE: WrenchStamped,
     CLOCK: Clock,
     DIAGNOSTICS: DiagnosticArray,
+    INJECTED_FAULTS: DiagnosticArray,
 }
 RECEIPT_TYPE = TimeReference
 _ALL_TYPES = {**TYPES, RECORDED: RECEIPT_TYPE}  # the receipts are not recorded
@@ -82,6 +85,17 @@ QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=Reliabi
 # reader's history through a stall (real time; in lockstep the receipts bound the lag).
 QOS_KEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+# The ground truth of the injected faults changes seldom: the last one waits for a late joiner.
+QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def reader_qos(topic: str) -> QoSProfile:
+    """What a subscriber that keeps everything (a recorder) reads `topic` with."""
+    return QOS_LATCHED if topic == INJECTED_FAULTS else QOS_KEEP
 
 
 def publisher(node, topic: str, qos: QoSProfile = QOS, actuator: str = ""):
@@ -155,8 +169,9 @@ def _joint_state(data) -> tuple[int, list[str], tuple, tuple, tuple]:
 
 
 def piston_measurement(data, joints: tuple[str, str] = JOINTS) -> tuple[int, float, float]:
-    """(stamp ns, position m, velocity m/s) of the piston from a serialized JointState;
-    MessageError if unusable."""
+    """(stamp ns, position m, velocity m/s) of the piston from a serialized JointState (a NaN
+    position: a frame the plant's sensors dropped, no value to act on); MessageError if
+    unusable."""
     t, names, pos, vel, _ = _joint_state(data)
     try:
         i = names.index(joints[0])
@@ -164,6 +179,8 @@ def piston_measurement(data, joints: tuple[str, str] = JOINTS) -> tuple[int, flo
     except (ValueError, IndexError):
         raise MessageError(f"joint_states without piston position and velocity (names {names}, "
                            f"{len(pos)} positions, {len(vel)} velocities)") from None
+    if math.isnan(x):  # a frame the sensors dropped (REP 117: NaN, no valid measurement)
+        return t, x, v
     if not (math.isfinite(x) and math.isfinite(v)):
         raise MessageError(f"non-finite piston state x={x!r}, v={v!r}")
     return t, x, v
@@ -192,6 +209,20 @@ def voltage_of(data, joints: tuple[str, str] = JOINTS) -> tuple[int, float]:
     if not math.isfinite(u):
         raise MessageError(f"non-finite voltage command {u!r}")
     return t, u
+
+
+def faults_message(stamp_ns: int, faults) -> DiagnosticArray:
+    """The injected faults (eha_sim.model.faults.Fault: name, size, start, ramp) as the
+    ground truth: one status per fault, level WARN, its values as strings."""
+    arr = DiagnosticArray()
+    arr.header.stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
+    arr.header.frame_id = FRAME_ID
+    arr.status = [DiagnosticStatus(level=DiagnosticStatus.WARN, name=f.name, message=f.text(),
+                                   hardware_id=FRAME_ID, values=[
+                                       KeyValue(key=k, value=repr(float(getattr(f, k))))
+                                       for k in ("size", "start", "ramp")])
+                  for f in faults]
+    return arr
 
 
 def force_message(force: float, stamp: Time) -> WrenchStamped:

@@ -46,10 +46,11 @@ def overrides_of(node: Node) -> dict[str, Parameter]:
 
 def declare_section(node: Node, section: dict[str, Any], notes: dict[str, str] | None = None,
                     rules: dict[str, str] | None = None,
-                    read_only: bool = False) -> tuple[dict[str, Any], list[str]]:
+                    read_only: bool = False, writable=()) -> tuple[dict[str, Any], list[str]]:
     """Declare the keys of `section` (nested, the file's defaults) with their types and a
     descriptor (`ros2 param describe`: the description from `notes`, the rule from `rules`, a
-    range where the rule is one, read_only for a node that reads its parameters at start);
+    range where the rule is one, read_only for a node that reads its parameters at start,
+    but for the `writable` keys);
     return the values in force (flat, dotted) and the overrides that name no declared key,
     which are logged as errors: a typo must not be ignored silently. An integer given for a
     float, or a YAML 1.1 boolean (`off`) for a string, is taken as what was meant (coerce)."""
@@ -61,7 +62,8 @@ def declare_section(node: Node, section: dict[str, Any], notes: dict[str, str] |
             overrides[key] = Parameter(key, value=coerce(overrides[key].value, value))
         try:
             node.declare_parameter(key, _ros_type(value), descriptor(
-                notes.get(key) or key, rules.get(key, ""), value, read_only))
+                notes.get(key) or key, rules.get(key, ""), value,
+                read_only and key not in writable))
         except ParameterException as exc:  # a value outside the range, or of another type
             given = overrides[key].value if key in overrides else value
             rule = rules.get(key) or f"of the type of {value!r}"
@@ -119,9 +121,16 @@ def descriptor(description: str, rule: str, default: Any, read_only: bool) -> Pa
     return d
 
 
-def refuse_changes(node: Node) -> None:
-    """Refuse every parameter change while `node` runs: it reads its parameters at start."""
+def refuse_changes(node: Node, writable=None) -> None:
+    """Refuse every parameter change while `node` runs: it reads its parameters at start; but
+    a change of `writable` keys only ({key: take(value) -> '' if taken, else why not}) is
+    theirs to take."""
+    writable = writable or {}
+
     def refuse(params) -> SetParametersResult:
+        if params and all(p.name in writable for p in params):
+            why = "; ".join(filter(None, (writable[p.name](p.value) for p in params)))
+            return SetParametersResult(successful=not why, reason=why)
         return SetParametersResult(successful=False, reason=(
             f"{[p.name for p in params]}: the parameters of {node.get_name()} are fixed while "
             "it runs; restart the node"))

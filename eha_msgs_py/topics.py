@@ -18,6 +18,7 @@ EXTERNAL_FORCE = "/eha/external_force"
 CLOCK = "/clock"
 DIAGNOSTICS = "/diagnostics"
 RECORDED = "/eha/recorded"
+INJECTED_FAULTS = "/eha/injected_faults"
 
 # The plant's state topics; the stamped topics with one message per lockstep tick (a recorder
 # says which ticks it holds of these); the topics of many publishers (no sequence to follow).

@@ -3,10 +3,12 @@
 Per control tick k (t_k = k dt): the controller reads the plant state at t_k and the setpoint
 at t_k; the plant then advances to t_(k+1) with that voltage and the load at t_k held.
 
-With `sensors`, the controller reads what they measure of the state at t_k (as the plant node
-publishes it); a tick whose joint-state frame a sensor dropped is not answered: the voltage
-of the tick before is held (as in lockstep), and the controller's next step spans both ticks.
-The measured signals are the trajectory's `measured_<channel>` columns (NaN where dropped).
+With `faults` (model.faults.FaultState of this plant and sensors), their effect at t_k is
+applied before the tick's measurement and step. With `sensors`, the controller reads what
+they measure of the state at t_k (as the plant node publishes it); a tick whose joint-state
+frame a sensor dropped is not answered: the voltage of the tick before is held (as in
+lockstep), and the controller's next step spans both ticks. The measured signals are the
+trajectory's `measured_<channel>` columns (NaN where dropped).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 from eha_controller import PositionController
 from eha_sim.experiments.profiles import Profile
 from eha_sim.model.assembled import StateIndex
+from eha_sim.model.faults import FaultState
 from eha_sim.model.sensors import CHANNELS, JOINT_CHANNELS, Sensors, true_values
 from eha_sim.solvers.plant import EhaPlant
 
@@ -48,10 +51,12 @@ class Trajectory:
 
 def run_closed_loop(plant: EhaPlant, controller: PositionController, setpoint: Profile,
                     load: Profile, duration: float, dt: float,
-                    sensors: Sensors | None = None) -> Trajectory:
+                    sensors: Sensors | None = None, faults: FaultState | None = None
+                    ) -> Trajectory:
     """Run for `duration` s at control period `dt` s and return the sampled trajectory."""
-    if sensors is not None:
-        return _measured_loop(plant, controller, setpoint, load, duration, dt, sensors)
+    if sensors is not None or faults is not None:
+        return _measured_loop(plant, controller, setpoint, load, duration, dt,
+                              sensors or Sensors({}, dt), faults)
     n = int(round(duration / dt))
     # tick times as the nodes see them: integer nanoseconds of the stamps, times 1e-9
     t = plant.time + np.arange(n + 1) * round(dt * 1e9) * 1e-9
@@ -84,19 +89,25 @@ def _trajectory(plant: EhaPlant, t: np.ndarray, ys: np.ndarray, rows: list, setp
 
 
 def _measured_loop(plant: EhaPlant, controller: PositionController, setpoint: Profile,
-                   load: Profile, duration: float, dt: float, sensors: Sensors) -> Trajectory:
-    """run_closed_loop with the controller on the sensors' signals."""
+                   load: Profile, duration: float, dt: float, sensors: Sensors,
+                   faults: FaultState | None) -> Trajectory:
+    """run_closed_loop with the controller on the sensors' signals, the faults applied."""
     n = int(round(duration / dt))
     dt_ns = round(dt * 1e9)
     t = plant.time + np.arange(n + 1) * dt_ns * 1e-9
     ys = np.empty((n + 1, len(StateIndex)))
     measured = np.full((n + 1, len(CHANNELS)), np.nan)
+    true_p_acc = np.empty(n + 1)
     rows = []
     y = plant.y_view
     voltage, answered = 0.0, None  # the voltage held, the tick last answered
     for k, tk in enumerate(t.tolist()):
+        if faults is not None:
+            faults.apply(tk)
         ys[k] = y
-        m = sensors.measure(true_values(plant.state), tk)
+        true = true_values(plant.state)
+        true_p_acc[k] = true["p_acc"]
+        m = sensors.measure(true, tk)
         measured[k] = [np.nan if m[c] is None else m[c] for c in CHANNELS]
         if k == n:
             break
@@ -111,5 +122,6 @@ def _measured_loop(plant: EhaPlant, controller: PositionController, setpoint: Pr
     rows.append(rows[-1] if n else (setpoint(t[0]), 0.0, load(t[0]), 1.0))
     tr = _trajectory(plant, t, ys, rows, setpoint)
     tr.data.update({f"measured_{c}": measured[:, i] for i, c in enumerate(CHANNELS)})
+    tr.data["p_acc"] = true_p_acc  # as it was at each tick (a fault may have changed eq. 5)
     return tr
 

@@ -54,8 +54,8 @@ def jacobian(y, u, p, table, jac) -> None:
     q_c1, q_c2, _ = refeeding_flows(p1, p2, p_ac, q_el, p, table)
     cv1 = cv2 = 0.0  # check-valve slopes by P_ac - P_line
     if p[P.REFEED] != 0.0:
-        cv1 = check_valve(p_ac - p1, table)[1]
-        cv2 = check_valve(p_ac - p2, table)[1]
+        cv1 = check_valve(p_ac - p1, table[0])[1]
+        cv2 = check_valve(p_ac - p2, table[1])[1]
     rv1, rv2 = relief_slope(p1, p), relief_slope(p2, p)
     leak = kij * (p1 - p2)
     n1 = q1 + q_c1 - area * v - leak

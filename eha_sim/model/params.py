@@ -53,6 +53,7 @@ PLANT_NODE_RULES: dict[str, Rule] = {
     "joint_prefix": JOINT_PREFIX,
     "actuators": (lambda x: strings(lambda t: re.fullmatch(ACTUATOR_NAME, t) is not None)(x)
                   and len(set(x)) == len(x), "distinct names (letters, digits, _), or empty"),
+    "faults": (strings(), "a list of 'NAME size=X [start=T] [ramp=R]' (model/faults.py)"),
 }
 PLANT_NODE_KEYS = tuple(PLANT_NODE_RULES)
 # The keys of eha_plant that are not model parameters: the node's and the sensors'.
@@ -211,9 +212,10 @@ P = ParamIndex  # the short name the compiled sub-models use
 
 
 def pack(p: EhaParams) -> tuple[np.ndarray, np.ndarray]:
-    """(parameter array indexed by ParamIndex, check-valve table as a 2 x n array)."""
+    """(parameter array indexed by ParamIndex, check-valve tables as a 2 x 2 x n array: per
+    valve (line 1, line 2) the rows dp and flow)."""
     a = np.array([_PACKERS.get(f.name, float)(getattr(p, f.name)) for f in _PACKED])
-    table = np.array([p.check_valve_pressure, p.check_valve_flow], dtype=float)
+    table = np.array([[p.check_valve_pressure, p.check_valve_flow]] * 2, dtype=float)
     return a, table
 
 

@@ -31,13 +31,14 @@ def low_pressure_slope(v_oil: float, p) -> float:
 
 @jit
 def check_valve(dp: float, table):
-    """(flow, d flow / d dp) of the look-up table of Figs. 6: the flow from the accumulator into
-    a line for dp = P_ac - P_line, closed (0) at or below the first breakpoint, linear between
-    breakpoints (the floats of np.interp) and held beyond the last."""
+    """(flow, d flow / d dp) of a valve's look-up table of Figs. 6 (rows: dp, flow): the flow
+    from the accumulator into a line for dp = P_ac - P_line, held at the first breakpoint's
+    (0: closed) at or below it, linear between breakpoints (the floats of np.interp) and held
+    beyond the last."""
     xp, fp = table[0], table[1]
     last = xp.shape[0] - 1
     if dp <= xp[0]:
-        return 0.0, 0.0
+        return fp[0], 0.0
     if dp >= xp[last]:
         return fp[last], 0.0
     j = 0
@@ -69,10 +70,11 @@ def relief_slope(pressure: float, p) -> float:
 @jit
 def refeeding_flows(p1: float, p2: float, p_ac: float, q_el: float, p, table):
     """(Q_c1, Q_c2, Q_ac) of eq. (4), the check-valve flows counted net of the relief flows
-    (into the lines); without the circuit the case drains at constant P_ac."""
+    (into the lines); without the circuit the case drains at constant P_ac. `table[j]` is the
+    valve of line j + 1 (the same table, unless a fault changed one: faults.py)."""
     q_r1, q_r2 = relief_flow(p1, p), relief_flow(p2, p)
     if p[P.REFEED] == 0.0:
         return -q_r1, -q_r2, q_el + q_r1 + q_r2
-    q_c1 = check_valve_flow(p_ac - p1, table) - q_r1
-    q_c2 = check_valve_flow(p_ac - p2, table) - q_r2
+    q_c1 = check_valve_flow(p_ac - p1, table[0]) - q_r1
+    q_c2 = check_valve_flow(p_ac - p2, table[1]) - q_r2
     return q_c1, q_c2, q_el - q_c1 - q_c2

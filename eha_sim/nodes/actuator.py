@@ -13,7 +13,8 @@ import time
 from dataclasses import replace
 
 from eha_msgs_py import contract
-from eha_sim.model.sensors import true_values
+from eha_sim.model.faults import FaultError, FaultState
+from eha_sim.model.sensors import JOINT_CHANNELS, true_values
 from eha_sim.solvers import IntegrationError
 
 RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
@@ -22,10 +23,17 @@ RELEASE_LOG_S = 0.5  # commands back after a safe state this long is logged
 
 class Actuator:
     def __init__(self, node, index: int, name: str, plant, joints: tuple[str, str],
-                 sensors) -> None:
+                 sensors, faults: list) -> None:
         self.node, self.index, self.name, self.plant, self.joints = node, index, name, plant, joints
         self.sensors = sensors
-        self.measure()
+        try:
+            self.faults: FaultState | None = FaultState(*plant.packed, sensors, faults)
+        except ValueError as exc:  # the linear model
+            if faults:
+                raise FaultError(str(exc)) from None
+            self.faults = None
+        self.dropped = False  # the sensors dropped this tick's joint-state frame
+        self.sample(0.0)
         self.voltage = 0.0
         self.force = 0.0
         self.last_command = time.monotonic()
@@ -101,15 +109,29 @@ class Actuator:
                 return str(exc2)
         return ""
 
-    def measure(self) -> None:
-        """What the sensors measure of the state now (once per tick: a tick sent again is
-        the same measurement)."""
+    def set_faults(self, faults: list) -> None:
+        if self.faults is None:
+            raise FaultError("faults act on the nonlinear model; the linear one is fixed at "
+                             "its operating point")
+        self.faults.set(faults)
+
+    def sample(self, t: float) -> None:
+        """The faults' effect at the tick's time t (s, its stamp: the headless loop's floats),
+        then what the sensors measure of the state (once per tick: a tick sent again is the
+        same measurement). A value the sensors drop is NaN (REP 117: no valid measurement); a
+        dropped joint-state value drops the frame."""
         s = self.plant.state
+        if self.faults is not None:
+            self.faults.apply(t)
+        self.dropped = False
         if self.sensors.ideal:
             self.measured = s
             return
-        m = self.sensors.measure(true_values(s), s.time)
-        self.measured = replace(s, **m)
+        m = self.sensors.measure(true_values(s), t)
+        if any(m[c] is None for c in JOINT_CHANNELS):
+            self.dropped = True
+            m.update(dict.fromkeys(JOINT_CHANNELS, math.nan))
+        self.measured = replace(s, **{c: math.nan if v is None else v for c, v in m.items()})
 
     def publish_joint_state(self, stamp_ns: int, s) -> None:
         """The joint state of `s`, the plant's state (built once per tick: it costs)."""

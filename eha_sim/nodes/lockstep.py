@@ -53,6 +53,11 @@ class Lockstep:
         self.inputs[actuator].got_voltage = True
         return True
 
+    def hold_voltage(self, actuator: int = 0) -> None:
+        """The current tick's state went out without a value to act on (its sensors dropped
+        the frame): no command will answer it, the last one is held (a drive's hold)."""
+        self.inputs[actuator].got_voltage = True
+
     def force(self, stamp_ns: int, force: float, actuator: int = 0) -> str:
         """An announced force: 'taken', 'stale' (for a tick gone by) or 'ahead' (beyond
         FORCE_HORIZON_NS: a load node on another clock)."""

@@ -85,19 +85,25 @@ class LockstepMode:
 
     def try_step(self) -> None:
         node = self.node
-        if node.stopped or not self.lock.may_step(time.monotonic()):
-            return
-        for a in node.actuators:
-            a.force = self.lock.force_at_tick(a.force, a.index)
-        rtf = node.cfg["real_time_factor"]
-        if rtf > 0:  # pace: simulated time may not run ahead of rtf x wall time
-            ahead = (self.tick + 1) * node.dt / rtf - (time.monotonic() - node.t_start)
-            if ahead > 0:
-                time.sleep(ahead)
-        if not node.step():
-            return
-        self.last_progress = time.monotonic()
-        node.publish_state(self.lock.tick_ns, clock=self.tick % node.cfg["clock_divider"] == 0)
+        while not node.stopped and self.lock.may_step(time.monotonic()):
+            for a in node.actuators:
+                a.force = self.lock.force_at_tick(a.force, a.index)
+            rtf = node.cfg["real_time_factor"]
+            if rtf > 0:  # pace: simulated time may not run ahead of rtf x wall time
+                ahead = (self.tick + 1) * node.dt / rtf - (time.monotonic() - node.t_start)
+                if ahead > 0:
+                    time.sleep(ahead)
+            if not node.step():
+                return
+            self.last_progress = time.monotonic()
+            node.publish_state(self.lock.tick_ns, clock=self.tick % node.cfg["clock_divider"] == 0)
+            self._hold_dropped()
+
+    def _hold_dropped(self) -> None:
+        """The ticks whose frame the sensors dropped are answered by the held voltage."""
+        for a in self.node.actuators:
+            if a.dropped:
+                self.lock.hold_voltage(a.index)
 
     def stepped(self) -> None:
         self.lock.stepped()
@@ -127,6 +133,8 @@ class LockstepMode:
             self.started = True
             self.last_progress = node.t_start = time.monotonic()
             node.publish_state(0, clock=True)
+            self._hold_dropped()
+            self.try_step()
 
     def missing(self) -> list[str]:
         """The input topics the current tick still waits for (with the forces refused as

@@ -23,6 +23,7 @@ from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section, refuse_changes, split
 from eha_msgs_py.receipt import RecorderTable
 from eha_sim.model import EhaParams, initial_state, pack, sensors
+from eha_sim.model.faults import Fault, FaultError, parse_faults
 from eha_sim.model.params import (
     PLANT_NODE_KEYS,
     PLANT_NODE_RULES,
@@ -46,7 +47,8 @@ class PlantNode(Node):
         self.warn_once = WarnOnce(self.get_logger())
         values, self.unknown_parameters = declare_section(
             self, *node_section("eha_plant"), {**texts(PLANT_NODE_RULES), **rule_texts(),
-                                               **sensors.rule_texts()}, read_only=True)
+                                               **sensors.rule_texts()}, read_only=True,
+            writable=("faults",))
         node_values, model_values = split(values, PLANT_NODE_KEYS)
         sensor_values, model_values = split(model_values, [
             k for k in model_values if k.split(".")[0] in sensors.SENSOR_KEYS])
@@ -55,14 +57,19 @@ class PlantNode(Node):
         specs, seed = sensor_specs(sensor_values)
         y0 = initial_state(pack(self.params)[0], self.cfg["initial_position"])
         self.dt = 1.0 / self.cfg["rate"]
-        refuse_changes(self)
+        faults = parse_faults(self.cfg["faults"])
+        refuse_changes(self, {"faults": self._set_faults})
         lockstep = self.cfg["clock_mode"] == "lockstep"
         prefix = self.cfg["joint_prefix"]
         self.actuators = [
             Actuator(self, i, name, make_plant(self.cfg["model"], self.params, y0),
                      contract.joint_names(f"{prefix}{name}_" if name else prefix),
-                     Sensors(specs, self.dt, seed, i))
+                     Sensors(specs, self.dt, seed, i), faults)
             for i, name in enumerate(self.cfg["actuators"] or [""])]
+        self.faults = faults
+        self._truth_pubs = [contract.publisher(self, contract.INJECTED_FAULTS, contract.QOS_LATCHED,
+                                               actuator=a.name) for a in self.actuators]
+        self._publish_truth(0)
         self._clock_pub = contract.publisher(self, contract.CLOCK) if lockstep else None
         self.recorders = RecorderTable(self.cfg["recorder_timeout"])
         self.counts = {"overruns": 0}
@@ -73,6 +80,33 @@ class PlantNode(Node):
         self.check_subscribers()
         self.get_logger().info(self.describe())
         self.mode.start()
+
+    # --- injected faults ------------------------------------------------------------
+
+    def _set_faults(self, texts) -> str:
+        """`faults` set while running: each entry without a start starts on the next tick
+        (one unchanged keeps its start); '' if taken, else why not (nothing changes)."""
+        t_next = self.tick_time(self.tick + 1)
+        try:
+            faults = [self._kept(f) for f in parse_faults(texts, default_start=t_next)]
+            for a in self.actuators:
+                a.set_faults(faults)
+        except FaultError as exc:
+            return str(exc)
+        self.faults = faults
+        self._publish_truth(round(t_next * 1e9))
+        self.get_logger().info("faults injected: " + ("; ".join(f.text() for f in faults)
+                                                      or "none (healed)"))
+        return ""
+
+    def _kept(self, fault: Fault) -> Fault:
+        """An entry equal to a fault in force but for the start it was given by default."""
+        return next((f for f in self.faults if (f.name, f.size, f.ramp) ==
+                     (fault.name, fault.size, fault.ramp) and fault.start_by_default), fault)
+
+    def _publish_truth(self, stamp_ns: int) -> None:
+        for pub in self._truth_pubs:
+            pub.publish(contract.faults_message(stamp_ns, self.faults))
 
     def describe(self) -> str:
         """One line on what it does: mode, rate, topics, what it waits for."""
@@ -95,6 +129,10 @@ class PlantNode(Node):
         """Ticks stepped since the start."""
         return self.mode.tick
 
+    def tick_time(self, tick: int) -> float:
+        """The time of a tick (s) as its stamp gives it (integer ns, times 1e-9)."""
+        return tick * round(self.dt * 1e9) * 1e-9
+
     # --- stepping and publishing ----------------------------------------------------
 
     def step(self) -> bool:
@@ -106,8 +144,9 @@ class PlantNode(Node):
                 self.stopped = self.failed = True
                 self.get_logger().error(f"plant stopped: {a.name + ': ' if a.name else ''}{why}")
                 return False
+        t = self.tick_time(self.tick + 1)
         for a in self.actuators:
-            a.measure()
+            a.sample(t)
         self.mode.stepped()
         stop = self.cfg["stop_time"]
         if stop > 0 and self.tick * self.dt >= stop - 1e-9:
@@ -167,12 +206,15 @@ class PlantNode(Node):
             level, message = ERROR, (
                 f"{clocks} publishers of /clock: one simulated clock per graph (host several "
                 "actuators in one plant node: actuators:=[...])")
+        if self.faults and level == OK:
+            level, message = WARN, f"running; faults injected: {', '.join(f.name for f in self.faults)}"
         if a.watchdog:
             level, message = ERROR, "watchdog: no voltage command; safe state (0 V, motor braked)"
         if self.failed:
             level, message = ERROR, "stopped: integration failed"
         values = {"clock_mode": self.cfg["clock_mode"], "sim_time_s": f"{a.plant.time:.6f}",
                   "sensors": a.sensors.describe(),
+                  "faults": "; ".join(f.text() for f in self.faults) or "none",
                   "watchdog": "active" if a.watchdog else "ok", "joints": ",".join(a.joints),
                   "state_topic": a.pubs[0].topic_name,
                   "ticks": self.tick, "conditions": ",".join(conditions) or "none",

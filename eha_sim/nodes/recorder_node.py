@@ -94,7 +94,7 @@ class RecorderNode(Node):
             cls.__class__.__import_type_support__()  # as create_subscription does
             with self.handle:
                 handle = _rclpy.Subscription(self.handle, cls, contract.relative(topic),
-                                             contract.QOS_KEEP.get_c_qos_profile())
+                                             contract.reader_qos(topic).get_c_qos_profile())
             self._subs.append((topic, handle, cls, name in STAMPED))
         tick_topics = [t for t in topics if t in contract.TICK_TOPICS]
         self.receipt = Receipt(tick_topics)

@@ -69,3 +69,8 @@ class LinearEhaPlant(EhaPlant):
     @property
     def conditions(self) -> frozenset[str]:
         return frozenset()
+
+    @property
+    def packed(self):
+        raise ValueError("faults act on the nonlinear model; the linear one is fixed at its "
+                         "operating point")

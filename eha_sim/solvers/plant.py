@@ -144,6 +144,12 @@ class EhaPlant:
         return self._t
 
     @property
+    def packed(self) -> tuple[np.ndarray, np.ndarray]:
+        """The packed parameters and check-valve tables the integrator reads, live: what an
+        injected fault writes into (model.faults.FaultState)."""
+        return self._p, self._table
+
+    @property
     def position(self) -> float:
         return float(self._y[StateIndex.POSITION])
 

@@ -183,7 +183,7 @@ def test_accumulator_law(params):
 
 
 def test_check_valve_table(params):
-    _, table = pack(params)
+    table = pack(params)[1][0]  # line 1's valve (line 2's is the same)
     assert check_valve_flow(-1e5, table) == 0.0
     assert check_valve_flow(1.5e4, table) == 0.0           # below cracking
     assert check_valve_flow(1e5, table) == pytest.approx(params.check_valve_flow[2])

@@ -1,0 +1,119 @@
+"""Injected faults on the plant node: at start (parameters), while running (`ros2 param set`,
+here its service through a parameter client), the ground truth on eha/injected_faults, and
+the lockstep loop with faults equal to the headless loop with the same faults."""
+
+import numpy as np
+from rcl_interfaces.srv import SetParameters
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from ros_helpers import overrides, ros_context, spin_until
+
+from eha_controller import PositionController
+from eha_controller.controller_node import ControllerNode
+from eha_msgs_py import contract
+from eha_msgs_py.diagnostics import WARN
+from eha_sim.experiments.closed_loop import run_closed_loop
+from eha_sim.experiments.profiles import Profile
+from eha_sim.experiments.scenarios import controller_config
+from eha_sim.model.faults import FaultState, parse_faults
+from eha_sim.model.params import P, load_params
+from eha_sim.model.sensors import Sensors
+from eha_sim.nodes.load_node import LoadNode
+from eha_sim.nodes.plant_node import PlantNode
+from eha_sim.solvers.plant import EhaPlant
+from eha_sim.tools.probe import StateProbe
+
+FAULTS = ["pump_internal_leakage size=3 start=0.2 ramp=0.2", "p1_bias size=1e5 start=0.1",
+          "position_dropout size=1 start=0.5 end=0.52", "friction size=1.5 start=0.6"]
+DURATION = 0.8
+
+
+def test_lockstep_with_faults_equals_headless_with_the_same_faults():
+    plant_model = EhaPlant(load_params())
+    sensors = Sensors({}, 1e-3)
+    headless = run_closed_loop(
+        plant_model, PositionController(controller_config({})), Profile(kind="step", value=0.01),
+        Profile(kind="step", start=0.4, value=1e4), DURATION, 1e-3, sensors,
+        FaultState(*plant_model.packed, sensors, parse_faults(FAULTS)))
+    truths = []
+    with ros_context() as (ctx, ex):
+        probe = StateProbe(context=ctx)
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
+            use_sim_time=True, setpoint__kind="step", setpoint__value=0.01))
+        load = LoadNode(context=ctx, parameter_overrides=overrides(
+            use_sim_time=True, profile__start=0.4))
+        watcher = Node("truth_watcher", context=ctx)
+        watcher.create_subscription(contract.TYPES[contract.INJECTED_FAULTS],
+                                    contract.relative(contract.INJECTED_FAULTS), truths.append,
+                                    contract.QOS_LATCHED)
+        for n in (probe, ctrl, load, watcher):
+            ex.add_node(n)
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(
+            stop_time=DURATION, faults=FAULTS))
+        ex.add_node(plant)
+        spin_until(ex, lambda: plant.stopped, timeout=120)
+        spin_until(ex, lambda: probe.complete(round(DURATION * 1e9)) and truths, 10)
+        tr = probe.trajectory()
+        (level, message, values), = plant.statuses().values()
+        dropouts = ctrl.counts["dropouts"]
+    k = np.round(tr["t"] / 1e-3).astype(int)
+    assert len(k) == round(DURATION * 1000) + 1 - 20  # the 20 dropped frames got no answer
+    assert np.all(np.isnan(headless["measured_position"][500:520]))
+    assert np.array_equal(tr["position"], headless["measured_position"][k])
+    assert np.array_equal(tr["p1"], headless["measured_p1"][k])
+    assert np.array_equal(tr["voltage"][:-1], headless["voltage"][k][:-1])
+    assert dropouts == 20
+    # the ground truth names every fault with its size and times; /diagnostics says it too
+    truth = {s.name: {kv.key: float(kv.value) for kv in s.values} for s in truths[-1].status}
+    assert truth["pump_internal_leakage"] == {"size": 3.0, "start": 0.2, "ramp": 0.2}
+    assert set(truth) == {f.split()[0] for f in FAULTS}
+    assert level == WARN and "faults injected" in message and "friction size=1.5" in values["faults"]
+
+
+def set_faults(ex, node, texts):
+    """`ros2 param set /eha_plant faults [...]`, through the node's parameter service."""
+    client = node.create_client(SetParameters, "/eha_plant/set_parameters")
+    spin_until(ex, client.service_is_ready, 10)
+    future = client.call_async(SetParameters.Request(parameters=[
+        Parameter("faults", value=texts).to_parameter_msg()]))
+    spin_until(ex, future.done, 10)
+    return future.result().results[0]
+
+
+def test_a_fault_set_while_running_acts_from_the_next_tick_and_bad_ones_are_refused():
+    truths = []
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
+            use_sim_time=True, setpoint__kind="step", setpoint__value=0.01))
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(
+            wait_for_load=False, start_subscribers=1, real_time_factor=1.0))
+        user = Node("user", context=ctx)
+        user.create_subscription(contract.TYPES[contract.INJECTED_FAULTS],
+                                 contract.relative(contract.INJECTED_FAULTS), truths.append,
+                                 contract.QOS_LATCHED)
+        for n in (ctrl, plant, user):
+            ex.add_node(n)
+        spin_until(ex, lambda: plant.tick > 200, 30)
+        a = plant.actuators[0]
+        healthy = a.faults.p[P.KIP]
+        result = set_faults(ex, user, ["pump_internal_leakage size=4"])
+        assert result.successful, result.reason
+        start = plant.faults[0].start
+        spin_until(ex, lambda: a.plant.time >= start + 0.01, 10)
+        assert a.faults.p[P.KIP] == 4 * healthy
+        spin_until(ex, lambda: truths and truths[-1].status, 10)
+        stamp = truths[-1].header.stamp
+        assert round(start * 1e9) == stamp.sec * 10**9 + stamp.nanosec  # the tick it acts from
+        assert truths[-1].status[0].name == "pump_internal_leakage"
+        # bad requests: refused with the reason, nothing changes
+        for texts, words in ((["pump_leak size=2"], "unknown fault"),
+                             (["friction size=-1"], "must be >= 0")):
+            result = set_faults(ex, user, texts)
+            assert not result.successful and words in result.reason, result.reason
+        assert plant.faults[0].name == "pump_internal_leakage"
+        res = plant.set_parameters([Parameter("rate", value=500.0)])[0]
+        assert not res.successful and "read-only" in res.reason
+        # healed: no fault (`ros2 param set /eha_plant faults "['']"`: the CLI cannot send [])
+        assert set_faults(ex, user, [""]).successful
+        spin_until(ex, lambda: a.faults.p[P.KIP] == healthy, 10)
+        assert not truths[-1].status  # the ground truth says: none
