@@ -54,7 +54,7 @@ def test_lockstep_with_faults_equals_headless_with_the_same_faults():
         spin_until(ex, lambda: plant.stopped, timeout=120)
         spin_until(ex, lambda: probe.complete(round(DURATION * 1e9)) and truths, 10)
         tr = probe.trajectory()
-        (level, message, values), = plant.statuses().values()
+        level, message, values = plant.status(plant.actuators[0])
         dropouts = ctrl.counts["dropouts"]
     k = np.round(tr["t"] / 1e-3).astype(int)
     assert len(k) == round(DURATION * 1000) + 1 - 20  # the 20 dropped frames got no answer
@@ -64,10 +64,12 @@ def test_lockstep_with_faults_equals_headless_with_the_same_faults():
     assert np.array_equal(tr["voltage"][:-1], headless["voltage"][k][:-1])
     assert dropouts == 20
     # the ground truth names every fault with its size and times; /diagnostics says it too
-    truth = {s.name: {kv.key: float(kv.value) for kv in s.values} for s in truths[-1].status}
+    last = [m for m in truths if m.status][-1]  # (a plant of an earlier test may be latched)
+    truth = {s.name: {kv.key: float(kv.value) for kv in s.values} for s in last.status}
     assert truth["pump_internal_leakage"] == {"size": 3.0, "start": 0.2, "ramp": 0.2}
     assert set(truth) == {f.split()[0] for f in FAULTS}
-    assert level == WARN and "faults injected" in message and "friction size=1.5" in values["faults"]
+    assert level == WARN and "faults injected" in message, message
+    assert "friction size=1.5" in values["faults"]
 
 
 def set_faults(ex, node, texts):
