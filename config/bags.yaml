@@ -5,3 +5,4 @@ step_load: {scenario: step_load, runs: [nonlinear]}
 refeeding: {scenario: refeeding, runs: [with_refeeding, linear]}
 low_velocity_fixed: {scenario: friction_compensation, runs: [fixed]}
 low_velocity_gain_variable: {scenario: friction_compensation, runs: [gain_variable]}
+internal_leakage: {scenario: internal_leakage, runs: [healthy, leaking]}

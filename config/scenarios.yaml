@@ -61,3 +61,18 @@ friction_compensation:
     fixed: {controller: {mode: fixed}}
     gain_variable: {controller: {mode: gain_variable}}
   metrics: {}
+internal_leakage:
+  figure: Fault injection
+  title: Pump internal leakage growing to x10 while the 10 kN load is held
+  kind: fault
+  duration: 6.0
+  control_period: 1.0e-3
+  setpoint: {kind: step, start: 0.0, value: 0.01}
+  load: {kind: step, start: 2.5, value: 1.0e+4}
+  runs:
+    healthy: {}
+    leaking: {plant: {faults: ["pump_internal_leakage size=10 start=3.0 ramp=2.0"]}}
+  metrics:
+    fault_start: 3.0
+    leakage_factor: 10.0
+    hold_window: [5.5, 6.0]     # the load held, the leakage at its full size

@@ -57,6 +57,7 @@ class ControllerNode(Node):
         contract.subscription(self, contract.POSITION_COMMAND, self._on_command)
         self.command: float | None = None
         self.timeline = Timeline()
+        self._acted: int | None = None  # the stamp of the last state acted on
         self._last_msg = None
         self.counts = {"states": 0, "commands": 0, "rejected": 0, "clamped": 0, "repeated": 0,
                        "held": 0, "dropouts": 0}
@@ -114,13 +115,11 @@ class ControllerNode(Node):
             self.counts["rejected"] += 1
             self.warn_once("state", f"joint state refused: {exc}")
             return
-        if math.isnan(x):  # the plant's sensors dropped this frame: nothing to act on
-            self.counts["dropouts"] += 1
-            return
         last = self.timeline.last
-        verdict = self.timeline.judge(ns)
+        verdict = self.timeline.judge(ns)  # a dropped frame keeps the timeline too
+        dropped = math.isnan(x)  # the plant's sensors dropped this frame: nothing to act on
         if verdict == "repeat":  # a tick sent again: the same answer again
-            if self._last_msg is not None:
+            if self._last_msg is not None and not dropped:
                 self.counts["repeated"] += 1
                 self._pub.publish(self._last_msg)
             return
@@ -134,9 +133,15 @@ class ControllerNode(Node):
             self.get_logger().info(f"state time jumped from {last * 1e-9:.3f} to "
                                    f"{ns * 1e-9:.3f} s and went on: a new run")
             self.controller.reset()
-        if verdict == "new":
+            self._acted = None
+        if dropped:
+            self.counts["dropouts"] += 1
+            return
+        if verdict == "new" or self._acted is None:
             self.shaper.reset(x)
-        dt = self.period if verdict == "new" else (ns - last) * 1e-9
+        # the step since the state last acted on (over a dropped frame: both ticks)
+        dt = self.period if verdict == "new" or self._acted is None else (ns - self._acted) * 1e-9
+        self._acted = ns
         t = ns * 1e-9
         if self.setpoint_profile.kind != "off":
             setpoint = self.setpoint_profile(t)

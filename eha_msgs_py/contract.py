@@ -212,15 +212,16 @@ def voltage_of(data, joints: tuple[str, str] = JOINTS) -> tuple[int, float]:
 
 
 def faults_message(stamp_ns: int, faults) -> DiagnosticArray:
-    """The injected faults (eha_sim.model.faults.Fault: name, size, start, ramp) as the
-    ground truth: one status per fault, level WARN, its values as strings."""
+    """The injected faults (eha_sim.model.faults.Fault: name, size, start, ramp, end) as the
+    ground truth: one status per fault, level WARN, its values as strings (no end: none)."""
     arr = DiagnosticArray()
     arr.header.stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
     arr.header.frame_id = FRAME_ID
     arr.status = [DiagnosticStatus(level=DiagnosticStatus.WARN, name=f.name, message=f.text(),
                                    hardware_id=FRAME_ID, values=[
                                        KeyValue(key=k, value=repr(float(getattr(f, k))))
-                                       for k in ("size", "start", "ramp")])
+                                       for k in ("size", "start", "ramp", "end")
+                                       if math.isfinite(getattr(f, k))])
                   for f in faults]
     return arr
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from eha_sim.experiments.closed_loop import Trajectory, run_closed_loop
-from eha_sim.experiments.scenarios import Run, Scenario, build
+from eha_sim.experiments.closed_loop import Trajectory
+from eha_sim.experiments.scenarios import Run, Scenario, run_run
 
 
 def _last_exit(t: np.ndarray, outside: np.ndarray, t0: float) -> float:
@@ -73,15 +73,26 @@ def tracking_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
     return {"rms_error_m": float(np.sqrt(np.mean(e**2))), "max_error_m": float(np.abs(e).max())}
 
 
+def fault_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
+    """What a fault does to the step-and-load run: the position error, and the motor speed
+    and load pressure while the load is held (the mean over `hold_window`)."""
+    hold = tr.window(*s.metrics["hold_window"])
+    after = tr["t"] >= s.metrics["fault_start"]
+    error = np.abs(tr["position"] - tr["setpoint"])
+    return {"max_error_after_fault_m": float(error[after].max()),
+            "hold_error_m": float(error[hold].max()),
+            "hold_motor_speed_rad_s": float(tr["motor_speed"][hold].mean()),
+            "hold_dp_pa": float((tr["p1"] - tr["p2"])[hold].mean())}
+
+
 MEASURES = {"step_load": step_load_metrics, "pressure": pressure_metrics,
-            "low_velocity": low_velocity_metrics, "tracking": tracking_metrics}
+            "low_velocity": low_velocity_metrics, "tracking": tracking_metrics,
+            "fault": fault_metrics}
 
 
 def run_metrics(s: Scenario, run: Run, params_file=None) -> dict[str, float]:
     """The metrics of one run of a scenario, headless."""
-    plant, controller = build(s, run, params_file)
-    tr = run_closed_loop(plant, controller, s.setpoint, s.load, s.duration, s.control_period)
-    return {k: float(v) for k, v in MEASURES[s.kind](s, tr).items()}
+    return {k: float(v) for k, v in MEASURES[s.kind](s, run_run(s, run, params_file)).items()}
 
 
 def evaluate(s: Scenario, trajectories: dict[str, Trajectory]) -> dict[str, dict[str, float]]:
@@ -115,6 +126,20 @@ def claims(s: Scenario, m: dict[str, dict[str, float]]) -> list[tuple[str, bool]
              st["peak_velocity_mps"] > 10 * v_ramp and st["slip_events"] >= 3),
             ("without Stribeck friction the ramp is followed smoothly (peak < 2x ramp speed)",
              vi["peak_velocity_mps"] < 2 * v_ramp),
+        ]
+    if s.kind == "fault":
+        ok, bad = m["healthy"], m["leaking"]
+        k, key = s.metrics["leakage_factor"], "pump_internal_leakage"
+        from eha_sim.model.params import load_params
+        kip = getattr(load_params(), key)
+        extra = kip * (k * bad["hold_dp_pa"] - ok["hold_dp_pa"]) / load_params().pump_displacement
+        return [
+            ("the position loop hides most of it: the piston stays within 3 % of the step",
+             bad["max_error_after_fault_m"] < 0.03 * abs(s.setpoint.value)),
+            ("the motor turns faster to hold the load, by the extra leakage over the "
+             "displacement (within 10 %)",
+             abs(bad["hold_motor_speed_rad_s"] - ok["hold_motor_speed_rad_s"] - extra)
+             < 0.1 * extra),
         ]
     fx, gv = m["fixed"], m["gain_variable"]
     return [("the gain-variable PID cuts the RMS tracking error by at least 30 %",

@@ -13,10 +13,13 @@ from eha_controller import PidConfig, PositionController
 from eha_controller.pid import CONTROLLER_NODE_KEYS
 from eha_sim.experiments.closed_loop import Trajectory, run_closed_loop
 from eha_sim.experiments.profiles import Profile
-from eha_sim.model.params import PLANT_MODELS, config_dir, load_params, read_section
+from eha_sim.model.faults import FaultState, parse_faults
+from eha_sim.model.params import PLANT_MODELS, config_dir, load_params, load_sensors, read_section
+from eha_sim.model.sensors import SENSOR_KEYS, Sensors
 from eha_sim.solvers import make_plant
 
-KINDS = ("step_load", "pressure", "low_velocity", "tracking")
+KINDS = ("step_load", "pressure", "low_velocity", "tracking", "fault")
+INSTRUMENT_KEYS = ("faults", *SENSOR_KEYS)  # plant keys of a run that are the node's, not the model's
 
 
 @dataclass(frozen=True)
@@ -79,19 +82,42 @@ def controller_config(overrides: dict[str, Any], params_file: Path | str | None 
                                             **overrides))
 
 
+def _plant_overrides(scenario: Scenario, run: Run) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A run's plant overrides: (the model's, the sensors' and faults' of the plant node)."""
+    over = {**scenario.plant, **run.plant}
+    instruments = {k: over.pop(k) for k in list(over) if k in INSTRUMENT_KEYS}
+    return over, instruments
+
+
 def build(scenario: Scenario, run: Run, params_file: Path | str | None = None):
     """(plant, controller) of one run."""
-    params = load_params(params_file, **{**scenario.plant, **run.plant})
+    params = load_params(params_file, **_plant_overrides(scenario, run)[0])
     plant = make_plant(run.model, params)
     config = controller_config({**scenario.controller, **run.controller}, params_file)
     return plant, PositionController(config)
 
 
+def instruments(scenario: Scenario, run: Run, plant, params_file: Path | str | None = None
+                ) -> tuple[Sensors | None, FaultState | None]:
+    """The sensors (None: all ideal) and the injected faults (None: none) of one run on its
+    plant, from the params file and the run's plant overrides (`faults`, `<signal>_sensor`)."""
+    over = _plant_overrides(scenario, run)[1]
+    faults = parse_faults(over.pop("faults", []))
+    specs, seed = load_sensors(params_file, **over)
+    dt = scenario.control_period
+    ideal = all(spec.ideal for spec in specs.values())
+    sensors = None if ideal and not faults else Sensors(specs, dt, seed)
+    return sensors, FaultState(*plant.packed, sensors, faults) if faults else None
+
+
+def run_run(scenario: Scenario, run: Run, params_file: Path | str | None = None) -> Trajectory:
+    """One run of a scenario, headless, with its sensors and faults."""
+    plant, controller = build(scenario, run, params_file)
+    sensors, faults = instruments(scenario, run, plant, params_file)
+    return run_closed_loop(plant, controller, scenario.setpoint, scenario.load,
+                           scenario.duration, scenario.control_period, sensors, faults)
+
+
 def run_scenario(scenario: Scenario, params_file: Path | str | None = None) -> dict[str, Trajectory]:
     """Trajectories of all runs of a scenario, by run name."""
-    out = {}
-    for run in scenario.runs:
-        plant, controller = build(scenario, run, params_file)
-        out[run.name] = run_closed_loop(plant, controller, scenario.setpoint, scenario.load,
-                                        scenario.duration, scenario.control_period)
-    return out
+    return {run.name: run_run(scenario, run, params_file) for run in scenario.runs}

@@ -50,7 +50,6 @@ SENSOR_FAULTS: dict[str, tuple[float, str]] = {
 FAULTS: dict[str, tuple[float, str]] = {
     **{k: v[:2] for k, v in PLANT_FAULTS.items()},
     **{f"{c}_{kind}": v for c in CHANNELS for kind, v in SENSOR_FAULTS.items()}}
-_OPEN_SPAN = 1e8  # Pa: a stuck-open valve's table spans +/- this (beyond any pressure here)
 
 
 class FaultError(ValueError):
@@ -87,6 +86,8 @@ class Fault:
             raise FaultError(f"fault {self.name}: size={self.size!r} must be in [0, 1]")
         elif kind in ("stuck", "dropout") and self.size not in (0, 1):
             raise FaultError(f"fault {self.name}: size={self.size!r} must be 0 or 1")
+        elif self.name in ("winding_resistance", "torque_constant") and not self.size > 0:
+            raise FaultError(f"fault {self.name}: size={self.size!r} must be > 0 (a factor)")
         elif (self.name in PLANT_FAULTS or kind == "noise") and self.size < 0:
             raise FaultError(f"fault {self.name}: size={self.size!r} must be >= 0 (a factor)")
 
@@ -157,17 +158,21 @@ class FaultState:
         self.healthy_p, self.healthy_table = p.copy(), table.copy()
         self.faults: list[Fault] = []
         self._settled = True  # nothing ramps: apply() has nothing to do until the next change
+        self._pending: list[Fault] | None = None  # set() hands a new list over to apply()
         self.set(faults or [])
 
     def set(self, faults: list[Fault]) -> None:
-        """Replace the faults in force (those left out heal)."""
+        """Replace the faults in force (those left out heal) from the next `apply` on (safe
+        from another thread than the one that applies: a real-time plant's tick thread)."""
         if self.sensors is None and any(f.name not in PLANT_FAULTS for f in faults):
             raise FaultError("sensor faults need the plant's sensors")
-        self.faults = list(faults)
-        self._settled = False
+        self._pending = list(faults)
 
     def apply(self, t: float) -> None:
         """Write the faults' effect at time t (s); cheap while nothing starts or ramps."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            self.faults, self._settled = pending, False
         if self._settled:
             return
         p, table = self.p, self.table
@@ -183,17 +188,15 @@ class FaultState:
             else:
                 for i in targets:
                     p[i] *= k
-            if name == "winding_resistance" and k > 0:
+            if name == "winding_resistance":
                 p[P.I_MAX] /= k  # the protection's band R I_max is the healthy one
         for j in (0, 1):
+            table[j, 1] *= effects.get(f"check_valve_{j + 1}", 1.0)
             opening = effects.get(f"check_valve_{j + 1}_open", 0.0)
-            if opening > 0:
+            if opening > 0:  # held off its seat: a leak both ways beside the valve's own flow
                 xp, fp = self.healthy_table[j]
                 full = fp[-1] / xp[-1]  # the valve's conductance wide open (m^3/(s Pa))
-                table[j, 0] = np.linspace(-_OPEN_SPAN, _OPEN_SPAN, xp.shape[0])
-                table[j, 1] = opening * full * table[j, 0]
-            else:
-                table[j, 1] *= effects.get(f"check_valve_{j + 1}", 1.0)
+                table[j, 1] += opening * full * xp
         if self.sensors is not None:
             for c, sensor in self.sensors.sensors.items():
                 sf = sensor.faults

@@ -202,6 +202,7 @@ def validate(p: EhaParams) -> None:
         )
 
 
+CHECK_VALVE_SPAN = 1e8  # Pa: the packed tables reach this far back (beyond any pressure here)
 # How a value goes into the packed array (float by default).
 _PACKERS = {"refeeding": float, "stroke": lambda x: x / 2,
             "friction_model": FRICTION_MODELS.index}
@@ -212,10 +213,12 @@ P = ParamIndex  # the short name the compiled sub-models use
 
 
 def pack(p: EhaParams) -> tuple[np.ndarray, np.ndarray]:
-    """(parameter array indexed by ParamIndex, check-valve tables as a 2 x 2 x n array: per
-    valve (line 1, line 2) the rows dp and flow)."""
+    """(parameter array indexed by ParamIndex, check-valve tables as a 2 x 2 x (n + 1) array:
+    per valve (line 1, line 2) the rows dp and flow, led by a closed breakpoint at
+    -CHECK_VALVE_SPAN (the same flows; where a valve stuck open leaks back: faults.py))."""
     a = np.array([_PACKERS.get(f.name, float)(getattr(p, f.name)) for f in _PACKED])
-    table = np.array([[p.check_valve_pressure, p.check_valve_flow]] * 2, dtype=float)
+    valve = [[-CHECK_VALVE_SPAN, *p.check_valve_pressure], [0.0, *p.check_valve_flow]]
+    table = np.array([valve] * 2, dtype=float)
     return a, table
 
 
@@ -356,10 +359,13 @@ def load_params(path: Path | str | None = None, **overrides: Any) -> EhaParams:
     return EhaParams.from_dict(read_section(path, "eha_plant", NOT_MODEL_KEYS, **overrides))
 
 
-def load_sensors(path: Path | str | None = None) -> tuple[dict[str, SensorSpec], int]:
+def load_sensors(path: Path | str | None = None, **overrides: Any
+                 ) -> tuple[dict[str, SensorSpec], int]:
     """The sensors (by channel) and their seed in the `eha_plant` section of a params file
-    (default: config/eha.yaml)."""
+    (default: config/eha.yaml), a sensor's overrides given as a mapping of its keys."""
     section = read_ros_params(path or config_dir() / "eha.yaml", "eha_plant")
+    for key, value in overrides.items():
+        section[key] = {**section.get(key, {}), **value} if isinstance(value, dict) else value
     flat = {f"{k}.{sub}" if isinstance(v, dict) else k: x
             for k, v in section.items() if k in SENSOR_KEYS
             for sub, x in (v.items() if isinstance(v, dict) else [(None, v)])}

@@ -174,5 +174,7 @@ class Sensors:
 
     def measure(self, values: dict[str, float], t: float) -> dict[str, float | None]:
         if self.ideal:
+            for c, sensor in self.sensors.items():
+                sensor.last = values[c]  # what a fault that sticks would hold
             return dict(values)
         return {c: self.sensors[c].sample(values[c], t) for c in CHANNELS}

@@ -120,9 +120,9 @@ class Actuator:
         then what the sensors measure of the state (once per tick: a tick sent again is the
         same measurement). A value the sensors drop is NaN (REP 117: no valid measurement); a
         dropped joint-state value drops the frame."""
-        s = self.plant.state
         if self.faults is not None:
             self.faults.apply(t)
+        s = self.plant.state  # after the faults: eq. (5) with a gas loss in effect
         self.dropped = False
         if self.sensors.ideal:
             self.measured = s

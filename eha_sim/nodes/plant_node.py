@@ -101,8 +101,9 @@ class PlantNode(Node):
 
     def _kept(self, fault: Fault) -> Fault:
         """An entry equal to a fault in force but for the start it was given by default."""
-        return next((f for f in self.faults if (f.name, f.size, f.ramp) ==
-                     (fault.name, fault.size, fault.ramp) and fault.start_by_default), fault)
+        return next((f for f in self.faults if (f.name, f.size, f.ramp, f.end) ==
+                     (fault.name, fault.size, fault.ramp, fault.end) and fault.start_by_default),
+                    fault)
 
     def _publish_truth(self, stamp_ns: int) -> None:
         for pub in self._truth_pubs:

@@ -28,7 +28,7 @@ from eha_sim.experiments import claims, evaluate, load_scenarios, run_scenario
 from eha_sim.model.params import ParameterError
 
 UNITS = (("_pct", "%", 1.0), ("_mps", "mm/s", 1e3), ("_m", "mm", 1e3), ("_pa", "MPa", 1e-6),
-         ("_s", "s", 1.0))
+         ("_rad_s", "rad/s", 1.0), ("_s", "s", 1.0))
 
 
 def _fmt(key: str, value: float) -> str:
@@ -36,6 +36,11 @@ def _fmt(key: str, value: float) -> str:
         if key.endswith(suffix):
             return f"{key[: -len(suffix)]} = {value * scale:.4g} {unit}"
     return f"{key} = {value:.4g}"
+
+
+def _source(s) -> str:
+    """Whose claim a scenario checks: the paper's (its figures), or this project's."""
+    return "paper" if s.figure.startswith("Fig") else "claim"
 
 
 def _select(scenarios: dict, names: list[str], default: list[str]) -> list[str]:
@@ -66,7 +71,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
             for run, values in metrics.items():
                 print(f"  {run}: " + "; ".join(_fmt(k, v) for k, v in values.items()))
             for text, ok in checked:
-                print(f"  paper: {text}: {'holds' if ok else 'DOES NOT HOLD'}")
+                print(f"  {_source(s)}: {text}: {'holds' if ok else 'DOES NOT HOLD'}")
     if args.json:
         print(json.dumps(report, indent=2))
     return 1 if failed else 0
@@ -104,7 +109,7 @@ def cmd_ros(args: argparse.Namespace) -> int:
             failed += bool(lacking) or len(k) != len(ref["t"])
         for text, ok in claims(s, metrics):
             failed += not ok
-            print(f"  paper: {text}: {'holds' if ok else 'DOES NOT HOLD'}")
+            print(f"  {_source(s)}: {text}: {'holds' if ok else 'DOES NOT HOLD'}")
     return 1 if failed else 0
 
 

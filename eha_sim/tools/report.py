@@ -3,7 +3,8 @@
 One figure per file, axes labelled with units, and a side-by-side variant of each comparison:
 Fig. 14 (position under the step and the load), Figs. 15/16 (pressures of the linear model and
 with the refeeding circuit), Fig. 17 (velocity on the 0.075 mm/s ramp), Figs. 19/20 (tracking
-and its error without and with the gain-variable PID).
+and its error without and with the gain-variable PID), and the injected internal leakage of
+the fault scenario (position error and motor speed, healthy and leaking).
 """
 
 from __future__ import annotations
@@ -49,6 +50,17 @@ def _velocity(ax, tr: Trajectory, title: str, v_ramp: float) -> None:
     ax.axhline(v_ramp * 1e3, color="k", ls="--", label=f"ramp {v_ramp * 1e3:.3f} mm/s")
     ax.set(xlabel="time (s)", ylabel="velocity (mm/s)", title=title)
     ax.legend(loc="best")
+
+
+def _fault(axes, runs: dict[str, Trajectory], start: float, title: str) -> None:
+    for name, tr in runs.items():
+        axes[0].plot(tr["t"], (tr["position"] - tr["setpoint"]) * 1e3, label=name)
+        axes[1].plot(tr["t"], tr["motor_speed"], label=name)
+    for ax in axes:
+        ax.axvline(start, color="k", ls=":", lw=0.8, label="fault starts (ground truth)")
+    axes[0].set(ylabel="position error (mm)", title=title, xlim=(2.0, None), ylim=(-0.5, 0.5))
+    axes[1].set(xlabel="time (s)", ylabel="motor speed (rad/s)", ylim=(-20, 80))
+    axes[0].legend(loc="best")
 
 
 def _save(fig, path: Path) -> Path:
@@ -99,4 +111,10 @@ def make_figures(out: Path | str, bags: Path | str | None = None) -> list[Path]:
     _tracking(axes[:, 0], fixed, "Fig. 19: fixed PID")
     _tracking(axes[:, 1], gv, "Fig. 20: gain-variable PID")
     files.append(_save(fig, out / "fig19_20_tracking_side_by_side.png"))
+
+    leak = {r: load_run(bags, "internal_leakage", r) for r in ("healthy", "leaking")}
+    start = load_scenarios()["internal_leakage"].metrics["fault_start"]
+    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    _fault(axes, leak, start, "Pump internal leakage growing to x10 under the 10 kN load")
+    files.append(_save(fig, out / "fault_internal_leakage.png"))
     return files

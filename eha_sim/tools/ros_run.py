@@ -35,7 +35,8 @@ NODES = ("plant_node", "controller_node", "load_node")
 RECORDER_END_S = 10.0  # at most this long for the recorders to hold the last tick
 RECORDER_START_S = 60.0  # at most this long for a recorder to start before the other nodes
 # What a scenario's bag holds: the state, the pressures, the commands and the load.
-RECORDED = [*topics.STATE_TOPICS, topics.VOLTAGE_COMMAND, topics.EXTERNAL_FORCE]
+RECORDED = [*topics.STATE_TOPICS, topics.VOLTAGE_COMMAND, topics.EXTERNAL_FORCE,
+            topics.INJECTED_FAULTS]
 # one message a tick (the load is announced where it changes)
 TICK_RECORDED = [*topics.STATE_TOPICS, topics.VOLTAGE_COMMAND]
 

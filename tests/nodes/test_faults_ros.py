@@ -24,7 +24,8 @@ from eha_sim.solvers.plant import EhaPlant
 from eha_sim.tools.probe import StateProbe
 
 FAULTS = ["pump_internal_leakage size=3 start=0.2 ramp=0.2", "p1_bias size=1e5 start=0.1",
-          "position_dropout size=1 start=0.5 end=0.52", "friction size=1.5 start=0.6"]
+          "position_dropout size=1 start=0.5 end=0.52", "friction size=1.5 start=0.6",
+          "accumulator_gas_loss size=0.2 start=0.3 ramp=0.1"]
 DURATION = 0.8
 
 
@@ -61,6 +62,8 @@ def test_lockstep_with_faults_equals_headless_with_the_same_faults():
     assert np.all(np.isnan(headless["measured_position"][500:520]))
     assert np.array_equal(tr["position"], headless["measured_position"][k])
     assert np.array_equal(tr["p1"], headless["measured_p1"][k])
+    assert np.array_equal(tr["p_acc"], headless["measured_p_acc"][k])
+    assert tr["p_acc"][-1] < 0.85e6  # the gas loss: 20 % off the 1 MPa precharge
     assert np.array_equal(tr["voltage"][:-1], headless["voltage"][k][:-1])
     assert dropouts == 20
     # the ground truth names every fault with its size and times; /diagnostics says it too

@@ -136,3 +136,19 @@ def test_every_page_has_a_title_and_says_what_it_holds_and_the_readme_links_it()
         lines = page.read_text().splitlines()
         assert lines[0].startswith("# ") and lines[1] == "" and lines[2].strip(), page.name
         assert f"docs/{page.name}" in readme_links, f"README.md does not link docs/{page.name}"
+
+
+def test_the_detector_example_scores_the_reference_bag(monkeypatch, capsys):
+    """The code block of docs/fault_injection.md, run as it is: no false alarm in either run,
+    the growing leakage found within a second of its start (the ground truth's)."""
+    text = (DOCS / "fault_injection.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    monkeypatch.chdir(ROOT)
+    scope: dict = {}
+    exec(compile(code, "fault_injection.md", "exec"), scope)  # noqa: S102 - the doc's example
+    scores = scope["scores"]
+    assert scores["healthy"]["false_alarms"] == 0 and scores["healthy"]["fault_at_s"] == float("inf")
+    leaking = scores["leaking"]
+    assert leaking["fault_at_s"] == 3.0 and leaking["false_alarms"] == 0
+    assert 0.2 < leaking["delay_s"] < 1.0
+    assert "leaking" in capsys.readouterr().out

@@ -10,7 +10,7 @@ from eha_sim.experiments.closed_loop import run_closed_loop
 from eha_sim.experiments.profiles import Profile
 from eha_sim.experiments.scenarios import controller_config
 from eha_sim.model.faults import Fault, FaultError, FaultState, parse_faults
-from eha_sim.model.sensors import Sensors, SensorSpec
+from eha_sim.model.sensors import CHANNELS, Sensors, SensorSpec
 from eha_sim.solvers.plant import EhaPlant
 
 DT = 1e-3
@@ -110,6 +110,20 @@ def test_a_check_valve_stuck_open_ties_its_line_to_the_accumulator(params):
     assert stuck["position"][-1] < healthy["position"][-1] - 5e-3
 
 
+def test_a_valve_held_partly_off_its_seat_leaks_back_beside_its_own_flow(params):
+    from eha_sim.model.refeeding import check_valve_flow
+    plant = EhaPlant(params)
+    p, table = plant.packed
+    healthy = table.copy()
+    FaultState(p, table, None, [Fault("check_valve_2_open", 0.1)]).apply(0.0)
+    full = params.check_valve_flow[-1] / params.check_valve_pressure[-1]
+    for dp in (-2e6, -1e5, 0.0, 1e5, 3e5):
+        leak = 0.1 * full * dp
+        assert check_valve_flow(dp, table[1]) == pytest.approx(
+            check_valve_flow(dp, healthy[1]) + leak, abs=1e-12)
+        assert check_valve_flow(dp, table[0]) == check_valve_flow(dp, healthy[0])  # line 1 as it was
+
+
 def test_winding_resistance_up_lowers_the_current_limited_stall_force(params):
     """At the end stop under full voltage the motor stalls at the current the protection
     allows: its voltage band is the healthy R I_max (firmware), so with R x k the winding
@@ -155,6 +169,19 @@ def test_sensor_faults_stuck_drift_dropout_noise(params):
     assert np.std(drift) == pytest.approx(3e4, rel=0.15) and abs(np.mean(drift)) < 1e4
 
 
+def test_a_stuck_sensor_holds_its_last_value_whatever_the_others_are():
+    values = {c: 0.0 for c in CHANNELS}
+    for specs in ({}, {"p1": SensorSpec(noise=1.0)}):
+        sensors = Sensors(specs, DT)
+        state = FaultState(np.ones(40), np.ones((2, 2, 5)), sensors,
+                           [Fault("position_stuck", 1, start=2 * DT)])
+        out = []
+        for k in range(4):
+            state.apply(k * DT)
+            out.append(sensors.measure({**values, "position": float(k)}, k * DT)["position"])
+        assert out == [0.0, 1.0, 1.0, 1.0], specs
+
+
 def test_dropped_frames_hold_the_last_voltage_until_they_are_back(params):
     tr = run(params, [Fault("position_dropout", 1, start=0.1, end=0.12)], 0.15)
     k, back = 100, 120
@@ -172,6 +199,7 @@ def test_dropped_frames_hold_the_last_voltage_until_they_are_back(params):
     ("friction size=2 start=-1", "must be >= 0 s"),
     ("friction size=x", "not key=number"),
     ("friction size=2 start=1 end=0.5", "must be after start"),
+    ("winding_resistance size=0", "must be > 0"),
 ])
 def test_bad_fault_requests_are_refused_with_the_reason(text, words):
     with pytest.raises(FaultError, match=words):

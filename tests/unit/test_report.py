@@ -17,7 +17,7 @@ def test_figures_from_the_reference_bags(tmp_path):
         "fig14_position.png", "fig15_pressure_linear.png", "fig16_pressure_with_refeeding.png",
         "fig15_16_pressures_side_by_side.png", "fig17_velocity.png",
         "fig17_velocity_side_by_side.png", "fig19_tracking.png", "fig20_tracking.png",
-        "fig19_20_tracking_side_by_side.png"])
+        "fig19_20_tracking_side_by_side.png", "fault_internal_leakage.png"])
     for f in files:
         data = f.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, f

@@ -101,6 +101,18 @@ def test_the_tuning_choices_of_the_ramp_scenarios(results):
     assert abs(pi - p) < 0.1 * p
 
 
+def test_a_growing_internal_leakage_under_the_load(results):
+    """x10 pump leakage while the load is held: the loop keeps the piston within a fifth of a
+    millimetre, the motor speed to hold the load rises six-fold, by the leaked flow."""
+    _, m = results["internal_leakage"]
+    ok, bad = m["healthy"], m["leaking"]
+    assert ok["max_error_after_fault_m"] < 5e-5 < bad["max_error_after_fault_m"] < 2.5e-4
+    assert bad["hold_motor_speed_rad_s"] > 5 * ok["hold_motor_speed_rad_s"]
+    leaked = 1e-13 * (10 * bad["hold_dp_pa"] - ok["hold_dp_pa"]) / 2e-7  # K_ip, D of eha.yaml
+    assert bad["hold_motor_speed_rad_s"] - ok["hold_motor_speed_rad_s"] == pytest.approx(
+        leaked, rel=0.05)
+
+
 def test_every_claim_holds(results):
     for name, s in SCENARIOS.items():
         for text, ok in claims(s, results[name][1]):
