@@ -7,11 +7,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 3550000000
-    message_count: 42716
+    message_count: 42718
     path: refeeding.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 42716
+  message_count: 42718
   relative_file_paths:
   - refeeding.mcap
   ros_distro: rosbags
@@ -19,6 +19,29 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
+  - message_count: 1
+    topic_metadata:
+      name: /with_refeeding/eha/injected_faults
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 100
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: diagnostic_msgs/msg/DiagnosticArray
+      type_description_hash: 
+        RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
   - message_count: 3501
     topic_metadata:
       name: /with_refeeding/eha/joint_states
@@ -180,6 +203,29 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/WrenchStamped
       type_description_hash: 
         RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
+  - message_count: 1
+    topic_metadata:
+      name: /linear/eha/injected_faults
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 100
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: diagnostic_msgs/msg/DiagnosticArray
+      type_description_hash: 
+        RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
   - message_count: 3501
     topic_metadata:
       name: /linear/eha/joint_states

@@ -58,9 +58,11 @@ def _fault(axes, runs: dict[str, Trajectory], start: float, title: str) -> None:
         axes[1].plot(tr["t"], tr["motor_speed"], label=name)
     for ax in axes:
         ax.axvline(start, color="k", ls=":", lw=0.8, label="fault starts (ground truth)")
-    axes[0].set(ylabel="position error (mm)", title=title, xlim=(2.0, None), ylim=(-0.5, 0.5))
+    axes[0].set(xlabel="time (s)", ylabel="position error (mm)", title=title, xlim=(2.0, None),
+                ylim=(-0.5, 0.5))
     axes[1].set(xlabel="time (s)", ylabel="motor speed (rad/s)", ylim=(-20, 80))
-    axes[0].legend(loc="best")
+    for ax in axes:
+        ax.legend(loc="upper left")
 
 
 def _save(fig, path: Path) -> Path:

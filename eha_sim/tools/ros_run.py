@@ -162,7 +162,7 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
         ctx = Context()
         rclpy.init(context=ctx, domain_id=int(env.get("ROS_DOMAIN_ID", "0")))
         ex = make_executor(ctx)
-        probe = StateProbe(context=ctx, pressures=s.kind == "pressure", voltage=False)
+        probe = StateProbe(context=ctx, pressures=s.kind in ("pressure", "fault"), voltage=False)
         ex.add_node(probe)
         last_ns = round(s.duration * 1e9)
         names = NODES + ("bag_recorder",) if record else NODES

@@ -33,11 +33,11 @@ def test_every_axis_has_a_unit_and_every_plot_a_legend(tmp_path, monkeypatch):
 
     monkeypatch.setattr(report, "_save", inspect)
     make_figures(tmp_path)
-    assert len(seen) == 9
-    unit = re.compile(r"\((s|mm|um|mm/s|MPa, absolute)\)$")
+    assert len(seen) == 10
+    unit = re.compile(r"\((s|mm|um|mm/s|rad/s|MPa, absolute)\)$")
     for name, axes in seen.items():
-        assert len(axes) == (2 if name.startswith("fig19") or name.startswith("fig20") else 1) * (
-            2 if "side_by_side" in name else 1), name
+        two = name.startswith(("fig19", "fig20", "fault"))
+        assert len(axes) == (2 if two else 1) * (2 if "side_by_side" in name else 1), name
         for xlabel, ylabel, legend in axes:
             assert unit.search(xlabel) and unit.search(ylabel), (name, xlabel, ylabel)
             assert legend is not None and legend.get_texts(), name
