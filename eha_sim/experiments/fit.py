@@ -46,6 +46,11 @@ SCOUT_S = 0.03  # s, the segments of the scout pass
 SCOUT_SETTLE_S = 0.01  # s not compared of each (no more: a third of its segment)
 OUTLIER = 4.0  # a segment's misfit this many times the median's (and noise scales) is left out
 MAX_EXCLUDED = 0.25  # of the segments, at most
+# Evaluations of the joint solve at most: from the scout's parameters and each segment's own
+# offsets it has, on the bench's three noise seeds, the uncapped solve's estimates to 0.01 %
+# within them; past them it creeps along stick-slip cliffs of the offsets (one seed: 250
+# evaluations, 125 s, for the same estimates).
+JOINT_NFEV = 40
 _RULE_BOUNDS = {"positive": (0.0, math.inf), "nonnegative": (0.0, math.inf)}
 
 
@@ -144,11 +149,10 @@ def _numeric(rule: str) -> bool:
 # unknowns of multiple shooting): the slow states whose error a segment would carry to its
 # end. Each is an offset from its measurement (the motor speed: smoothed; the current: from
 # eq. 1) in units of how far that start can be off, and that is also its prior: a residual of
-# its own, so an offset cannot wander off to make up for a wrong parameter. The position's
-# unit is its noise scale: it starts from its sample as it is, because a smoothed position is
-# off by tens of um where the piston sticks and slips within the smoothing window.
-SHOOTING = (S.POSITION, S.SPEED, S.CURRENT)
-_SHOOTING_UNITS = {S.SPEED: 0.3, S.CURRENT: 1.0}  # rad/s, A
+# its own, so an offset cannot wander off to make up for a wrong parameter. The position
+# starts from its sample as it is: a smoothed one is off by tens of um where the piston sticks
+# and slips within the smoothing window.
+SHOOTING = ((S.POSITION, 1e-6), (S.SPEED, 0.3), (S.CURRENT, 1.0))  # (state, unit: m, rad/s, A)
 _SHOOTING_STEP = 0.01  # forward-difference step of the offsets, in their units
 
 
@@ -171,7 +175,6 @@ class Replay:
         self.smooth = _smoothed(record)
         scales = {**SIGMA, **(sigma or {})}
         self.signals = {k: scales[k] for k in record.measured}
-        self.units = [_SHOOTING_UNITS.get(state, self.signals["position"]) for state in SHOOTING]
         self.excluded: list[int] = []  # segments no longer compared (see `exclude`)
         self.compared = np.zeros(len(record.t), dtype=bool)  # after each segment's settling
         self.segment_of = np.full(len(record.t), -1)  # the segment that writes each tick
@@ -200,7 +203,7 @@ class Replay:
             if only is not None and i != only:
                 continue
             y0 = self.initial_state(params, a) + (0.0 if shift is None else shift)
-            for state, unit, d in zip(SHOOTING, self.units, offset, strict=True):
+            for (state, unit), d in zip(SHOOTING, offset, strict=True):
                 y0[state] += d * unit
             try:
                 states = EhaPlant(params, y0).replay(rec.dt, rec.voltage[a:b], rec.force[a:b])
@@ -435,7 +438,8 @@ def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,
                          f"misfit is {misfit[i]:.1f} noise scales (a stick-slip event?)"
                          for i in outliers]
         sol = least_squares(replay.residuals, z, bounds=bounds, jac_sparsity=replay.sparsity(),
-                            diff_step=steps, x_scale=1.0, xtol=1e-8, ftol=1e-8)
+                            diff_step=steps, x_scale=1.0, xtol=1e-8, ftol=1e-8,
+                            max_nfev=JOINT_NFEV)
         z = sol.x
         if not outliers:
             break
