@@ -207,6 +207,7 @@ class FaultState:
                 sf.stuck = effects.get(f"{c}_stuck", 0.0) >= 1.0
                 sf.dropout = effects.get(f"{c}_dropout", 0.0) >= 1.0
                 sf.noise_factor = effects.get(f"{c}_noise", 1.0)
+            self.sensors.faulted = not all(s.faults.none for s in self.sensors.sensors.values())
         self._settled = all(f.progress(t) == 1.0 and math.isinf(f.end) or t + 1e-9 >= f.end
                             for f in self.faults)
 

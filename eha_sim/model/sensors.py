@@ -5,7 +5,8 @@ pressures, the winding current) passes through its own sensor, once per control 
 
   first-order lag (bandwidth) -> + offset, fault bias and drift -> + white noise
   -> range (saturation) -> quantisation (resolution) -> delay (whole ticks)
-  -> a stuck sensor repeats its last output; a dropped-out one gives None (no message).
+  -> a stuck sensor repeats what it gave on the fault's first tick; a dropped-out one
+  gives None (no value).
 
 A sensor with everything 0 is ideal: it passes the value through untouched, so the default
 (all ideal) leaves the paper's results as they were. The noise comes from one generator per
@@ -107,7 +108,8 @@ def true_values(state: Any) -> dict[str, float]:
 
 class SensorFaults:
     """What is injected into one sensor now (faults.py sets it): a bias, a drift rate (from
-    `drift_since`, s), stuck at its last output, dropped out, its noise times `noise_factor`."""
+    `drift_since`, s), stuck (at what it gave on the fault's first tick), dropped out, its
+    noise times `noise_factor`."""
 
     def __init__(self) -> None:
         self.bias = 0.0
@@ -130,7 +132,7 @@ class Sensor:
         self.gain = 1.0 - math.exp(-dt * 2 * math.pi * spec.bandwidth) if spec.bandwidth else 1.0
         self.lagged: float | None = None
         self.line: deque[float] = deque(maxlen=spec.delay + 1)
-        self.last: float | None = None  # the last output (a stuck sensor repeats it)
+        self.held: float | None = None  # what a stuck sensor repeats
 
     def sample(self, x: float, t: float) -> float | None:
         s, f = self.spec, self.faults
@@ -144,9 +146,11 @@ class Sensor:
             y = s.resolution * round(y / s.resolution)
         self.line.append(y)
         y = self.line[0]  # `delay` ticks old (the first value until the line is full)
-        if f.stuck and self.last is not None:
-            y = self.last
-        self.last = y
+        if f.stuck:  # frozen at what it gave on the fault's first tick
+            self.held = y if self.held is None else self.held
+            y = self.held
+        else:
+            self.held = None
         return None if f.dropout else y
 
 
@@ -161,11 +165,13 @@ class Sensors:
         self.sensors = {c: Sensor(specs.get(c, SensorSpec()), dt, np.random.default_rng(
             np.random.SeedSequence([seed, actuator, i]))) for i, c in enumerate(CHANNELS)}
         self.specs_ideal = all(s.spec.ideal for s in self.sensors.values())
+        self.faulted = False  # a sensor fault is in effect (faults.py keeps it so)
 
     @property
     def ideal(self) -> bool:
-        """Every sensor ideal and no sensor fault: the true values pass through."""
-        return self.specs_ideal and all(s.faults.none for s in self.sensors.values())
+        """Every sensor ideal and no sensor fault: the true values pass through (asked every
+        tick: two flags)."""
+        return self.specs_ideal and not self.faulted
 
     def describe(self) -> str:
         """The sensors that are not ideal, or 'ideal'."""
@@ -174,7 +180,5 @@ class Sensors:
 
     def measure(self, values: dict[str, float], t: float) -> dict[str, float | None]:
         if self.ideal:
-            for c, sensor in self.sensors.items():
-                sensor.last = values[c]  # what a fault that sticks would hold
             return dict(values)
         return {c: self.sensors[c].sample(values[c], t) for c in CHANNELS}

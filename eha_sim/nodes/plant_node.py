@@ -69,8 +69,8 @@ class PlantNode(Node):
         self.faults = faults
         self._truth_pubs = [contract.publisher(self, contract.INJECTED_FAULTS, contract.QOS_LATCHED,
                                                actuator=a.name) for a in self.actuators]
-        self._publish_truth(0)
         self._clock_pub = contract.publisher(self, contract.CLOCK) if lockstep else None
+        self._publish_truth(0)
         self.recorders = RecorderTable(self.cfg["recorder_timeout"])
         self.counts = {"overruns": 0}
         self.stopped = self.failed = False
@@ -106,6 +106,10 @@ class PlantNode(Node):
                     fault)
 
     def _publish_truth(self, stamp_ns: int) -> None:
+        """The faults in force, stamped with the tick they act from (real time: now, on the
+        ROS clock the states are stamped with)."""
+        if self._clock_pub is None:
+            stamp_ns = self.get_clock().now().nanoseconds
         for pub in self._truth_pubs:
             pub.publish(contract.faults_message(stamp_ns, self.faults))
 

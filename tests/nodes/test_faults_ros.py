@@ -122,3 +122,32 @@ def test_a_fault_set_while_running_acts_from_the_next_tick_and_bad_ones_are_refu
         assert set_faults(ex, user, [""]).successful
         spin_until(ex, lambda: a.faults.p[P.KIP] == healthy, 10)
         assert not truths[-1].status  # the ground truth says: none
+
+
+def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
+    """In real time the ticks run on a thread of their own: a fault set over the parameter
+    service is taken at the start of a tick, a heal too, and the ground truth is stamped on
+    the ROS clock the states carry."""
+    truths = []
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
+            setpoint__kind="step", setpoint__value=0.005))
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(
+            clock_mode="realtime", wait_for_load=False))
+        user = Node("user", context=ctx)
+        user.create_subscription(contract.TYPES[contract.INJECTED_FAULTS],
+                                 contract.relative(contract.INJECTED_FAULTS), truths.append,
+                                 contract.QOS_LATCHED)
+        for n in (ctrl, plant, user):
+            ex.add_node(n)
+        spin_until(ex, lambda: plant.tick > 300, 30)
+        a = plant.actuators[0]
+        healthy = a.faults.p[P.R]
+        assert set_faults(ex, user, ["winding_resistance size=2"]).successful
+        spin_until(ex, lambda: a.faults.p[P.R] == 2 * healthy, 5)
+        spin_until(ex, lambda: truths and truths[-1].status, 5)
+        stamp = truths[-1].header.stamp.sec + truths[-1].header.stamp.nanosec * 1e-9
+        assert abs(stamp - user.get_clock().now().nanoseconds * 1e-9) < 5.0  # the ROS clock
+        assert set_faults(ex, user, [""]).successful
+        spin_until(ex, lambda: a.faults.p[P.R] == healthy, 5)
+        assert not plant.failed and plant.tick > 300

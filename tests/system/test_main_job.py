@@ -31,17 +31,20 @@ def test_the_scenarios_over_ros_recorded_and_plotted(tmp_path):
     assert run.returncode == 0, run.stdout + run.stderr
     claims = re.findall(r"paper: .*: (holds|DOES NOT HOLD)", run.stdout)
     assert claims == ["holds"] * 8, run.stdout
+    ours = re.findall(r"claim: .*: (holds|DOES NOT HOLD)", run.stdout)  # the fault scenario's
+    assert ours == ["holds"] * 2, run.stdout
     runs = re.findall(r"(\d+) of (\d+) ticks received.*max \|x_ros - x_headless\| = (\S+) m",
                       run.stdout)
-    assert len(runs) == 7 and all(got == want and float(d) == 0.0 for got, want, d in runs), runs
+    assert len(runs) == 9 and all(got == want and float(d) == 0.0 for got, want, d in runs), runs
     held = re.findall(r"held of the plant's (\d+) ticks: (.*); missing: (.*)", run.stdout)
-    assert len(held) == 7 and all(m == "none" for *_, m in held), held
+    assert len(held) == 9 and all(m == "none" for *_, m in held), held
     for ticks, counts, _ in held:  # the probe and each state topic of the bag: every tick
         per_topic = dict(item.rsplit(" ", 1) for item in counts.split(", "))
         assert per_topic["recorder_lost"] == "0" and per_topic.pop("external_force")
+        assert int(per_topic.pop("injected_faults")) >= 1  # the ground truth, on each change
         assert set(per_topic.values()) == {ticks, "0"}, per_topic
     recorded = sorted(p for p in bags.iterdir() if (p / "metadata.yaml").exists())
-    assert len(recorded) == 7
+    assert len(recorded) == 9
     for bag in recorded:  # zstd-compressed chunks, as ros2 bag info reads them
         check_metadata(bag, "mcap")
 
@@ -49,7 +52,7 @@ def test_the_scenarios_over_ros_recorded_and_plotted(tmp_path):
                             capture_output=True, text=True, timeout=300)
     assert report.returncode == 0, report.stderr
     made = [Path(line) for line in report.stdout.split()]
-    assert len(made) == 9 and all(p.parent == figures for p in made)
+    assert len(made) == 10 and all(p.parent == figures for p in made)
     # the recorded runs are the reference runs: the same figures, pixel for pixel
     reference = {p.name: p for p in make_figures(tmp_path / "reference")}
     for p in made:

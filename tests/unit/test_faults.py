@@ -160,7 +160,7 @@ def test_sensor_faults_stuck_drift_dropout_noise(params):
                       Fault("p1_noise", 3.0, start=0.5), Fault("current_dropout", 1)], 0.8,
              load=Profile(), sensors=sensors)
     m = tr["measured_position"]
-    assert np.all(m[200:] == m[199]) and m[199] != m[0]  # stuck at its last value
+    assert np.all(m[200:] == m[200]) and m[200] != m[0]  # stuck at its first value
     assert np.all(np.isnan(tr["measured_current"]))
     err = tr["measured_p1"] - tr["p1"]
     assert np.std(err[:500]) == pytest.approx(1e4, rel=0.15)
@@ -169,7 +169,7 @@ def test_sensor_faults_stuck_drift_dropout_noise(params):
     assert np.std(drift) == pytest.approx(3e4, rel=0.15) and abs(np.mean(drift)) < 1e4
 
 
-def test_a_stuck_sensor_holds_its_last_value_whatever_the_others_are():
+def test_a_stuck_sensor_holds_its_first_value_whatever_the_others_are():
     values = {c: 0.0 for c in CHANNELS}
     for specs in ({}, {"p1": SensorSpec(noise=1.0)}):
         sensors = Sensors(specs, DT)
@@ -179,7 +179,7 @@ def test_a_stuck_sensor_holds_its_last_value_whatever_the_others_are():
         for k in range(4):
             state.apply(k * DT)
             out.append(sensors.measure({**values, "position": float(k)}, k * DT)["position"])
-        assert out == [0.0, 1.0, 1.0, 1.0], specs
+        assert out == [0.0, 1.0, 2.0, 2.0], specs
 
 
 def test_dropped_frames_hold_the_last_voltage_until_they_are_back(params):
