@@ -37,7 +37,7 @@ def check_valve(dp: float, table):
     beyond the last."""
     xp, fp = table[0], table[1]
     last = xp.shape[0] - 1
-    if dp <= xp[0]:
+    if dp <= xp[0] or (dp <= xp[1] and fp[0] == fp[1]):  # (a closed valve: the usual case)
         return fp[0], 0.0
     if dp >= xp[last]:
         return fp[last], 0.0
