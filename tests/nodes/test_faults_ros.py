@@ -2,6 +2,8 @@
 here its service through a parameter client), the ground truth on eha/injected_faults, and
 the lockstep loop with faults equal to the headless loop with the same faults."""
 
+from contextlib import contextmanager
+
 import numpy as np
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
@@ -29,6 +31,31 @@ FAULTS = ["pump_internal_leakage size=3 start=0.2 ramp=0.2", "p1_bias size=1e5 s
 DURATION = 0.8
 
 
+def truth_watcher(ctx, truths: list) -> Node:
+    """A node of the user's that keeps every ground truth of eha/injected_faults."""
+    node = Node("user", context=ctx)
+    node.create_subscription(contract.TYPES[contract.INJECTED_FAULTS],
+                             contract.relative(contract.INJECTED_FAULTS), truths.append,
+                             contract.QOS_LATCHED)
+    return node
+
+
+@contextmanager
+def running_loop(truths: list, controller: dict, plant: dict):
+    """A controller on a step and a plant without a load node, 0.3 s into the run, and the
+    user's node: (executor, plant node, user node)."""
+    with ros_context() as (ctx, ex):
+        nodes = [ControllerNode(context=ctx, parameter_overrides=overrides(
+                     setpoint__kind="step", **controller)),
+                 PlantNode(context=ctx, parameter_overrides=overrides(wait_for_load=False,
+                                                                      **plant)),
+                 truth_watcher(ctx, truths)]
+        for n in nodes:
+            ex.add_node(n)
+        spin_until(ex, lambda: nodes[1].tick > 300, 30)
+        yield ex, nodes[1], nodes[2]
+
+
 def test_lockstep_with_faults_equals_headless_with_the_same_faults():
     plant_model = EhaPlant(load_params())
     sensors = Sensors({}, 1e-3)
@@ -43,10 +70,7 @@ def test_lockstep_with_faults_equals_headless_with_the_same_faults():
             use_sim_time=True, setpoint__kind="step", setpoint__value=0.01))
         load = LoadNode(context=ctx, parameter_overrides=overrides(
             use_sim_time=True, profile__start=0.4))
-        watcher = Node("truth_watcher", context=ctx)
-        watcher.create_subscription(contract.TYPES[contract.INJECTED_FAULTS],
-                                    contract.relative(contract.INJECTED_FAULTS), truths.append,
-                                    contract.QOS_LATCHED)
+        watcher = truth_watcher(ctx, truths)
         for n in (probe, ctrl, load, watcher):
             ex.add_node(n)
         plant = PlantNode(context=ctx, parameter_overrides=overrides(
@@ -87,18 +111,8 @@ def set_faults(ex, node, texts):
 
 def test_a_fault_set_while_running_acts_from_the_next_tick_and_bad_ones_are_refused():
     truths = []
-    with ros_context() as (ctx, ex):
-        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
-            use_sim_time=True, setpoint__kind="step", setpoint__value=0.01))
-        plant = PlantNode(context=ctx, parameter_overrides=overrides(
-            wait_for_load=False, start_subscribers=1, real_time_factor=1.0))
-        user = Node("user", context=ctx)
-        user.create_subscription(contract.TYPES[contract.INJECTED_FAULTS],
-                                 contract.relative(contract.INJECTED_FAULTS), truths.append,
-                                 contract.QOS_LATCHED)
-        for n in (ctrl, plant, user):
-            ex.add_node(n)
-        spin_until(ex, lambda: plant.tick > 200, 30)
+    with running_loop(truths, dict(use_sim_time=True, setpoint__value=0.01),
+                      dict(start_subscribers=1, real_time_factor=1.0)) as (ex, plant, user):
         a = plant.actuators[0]
         healthy = a.faults.p[P.KIP]
         result = set_faults(ex, user, ["pump_internal_leakage size=4"])
@@ -129,18 +143,8 @@ def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
     service is taken at the start of a tick, a heal too, and the ground truth is stamped on
     the ROS clock the states carry."""
     truths = []
-    with ros_context() as (ctx, ex):
-        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
-            setpoint__kind="step", setpoint__value=0.005))
-        plant = PlantNode(context=ctx, parameter_overrides=overrides(
-            clock_mode="realtime", wait_for_load=False))
-        user = Node("user", context=ctx)
-        user.create_subscription(contract.TYPES[contract.INJECTED_FAULTS],
-                                 contract.relative(contract.INJECTED_FAULTS), truths.append,
-                                 contract.QOS_LATCHED)
-        for n in (ctrl, plant, user):
-            ex.add_node(n)
-        spin_until(ex, lambda: plant.tick > 300, 30)
+    with running_loop(truths, dict(setpoint__value=0.005),
+                      dict(clock_mode="realtime")) as (ex, plant, user):
         a = plant.actuators[0]
         healthy = a.faults.p[P.R]
         assert set_faults(ex, user, ["winding_resistance size=2"]).successful
@@ -150,4 +154,4 @@ def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
         assert abs(stamp - user.get_clock().now().nanoseconds * 1e-9) < 5.0  # the ROS clock
         assert set_faults(ex, user, [""]).successful
         spin_until(ex, lambda: a.faults.p[P.R] == healthy, 5)
-        assert not plant.failed and plant.tick > 300
+        assert not plant.failed
