@@ -73,6 +73,4 @@ internal_leakage:
     healthy: {}
     leaking: {plant: {faults: ["pump_internal_leakage size=10 start=3.0 ramp=2.0"]}}
   metrics:
-    fault_start: 3.0
-    leakage_factor: 10.0
     hold_window: [5.5, 6.0]     # the load held, the leakage at its full size

@@ -49,6 +49,12 @@ class Trajectory:
         return (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
 
 
+def tick_times(plant: EhaPlant, n: int, dt: float) -> np.ndarray:
+    """The times of ticks 0..n as the nodes see them: integer nanoseconds of the stamps,
+    times 1e-9."""
+    return plant.time + np.arange(n + 1) * round(dt * 1e9) * 1e-9
+
+
 def run_closed_loop(plant: EhaPlant, controller: PositionController, setpoint: Profile,
                     load: Profile, duration: float, dt: float,
                     sensors: Sensors | None = None, faults: FaultState | None = None
@@ -58,8 +64,7 @@ def run_closed_loop(plant: EhaPlant, controller: PositionController, setpoint: P
         return _measured_loop(plant, controller, setpoint, load, duration, dt,
                               sensors or Sensors({}, dt), faults)
     n = int(round(duration / dt))
-    # tick times as the nodes see them: integer nanoseconds of the stamps, times 1e-9
-    t = plant.time + np.arange(n + 1) * round(dt * 1e9) * 1e-9
+    t = tick_times(plant, n, dt)
     ys = np.empty((n + 1, len(StateIndex)))
     rows = []  # setpoint, voltage, force, kv
     y = plant.y_view
@@ -94,7 +99,7 @@ def _measured_loop(plant: EhaPlant, controller: PositionController, setpoint: Pr
     """run_closed_loop with the controller on the sensors' signals, the faults applied."""
     n = int(round(duration / dt))
     dt_ns = round(dt * 1e9)
-    t = plant.time + np.arange(n + 1) * dt_ns * 1e-9
+    t = tick_times(plant, n, dt)
     ys = np.empty((n + 1, len(StateIndex)))
     measured = np.full((n + 1, len(CHANNELS)), np.nan)
     true_p_acc = np.empty(n + 1)

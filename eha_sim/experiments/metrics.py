@@ -6,7 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from eha_sim.experiments.closed_loop import Trajectory
-from eha_sim.experiments.scenarios import Run, Scenario, run_run
+from eha_sim.experiments.scenarios import Run, Scenario, run_faults, run_run
+from eha_sim.model.faults import Fault
+from eha_sim.model.params import load_params
 
 
 def _last_exit(t: np.ndarray, outside: np.ndarray, t0: float) -> float:
@@ -73,11 +75,17 @@ def tracking_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
     return {"rms_error_m": float(np.sqrt(np.mean(e**2))), "max_error_m": float(np.abs(e).max())}
 
 
+def fault_of(s: Scenario) -> Fault:
+    """The fault a fault scenario injects (in its one faulty run)."""
+    (fault,), = (f for f in (run_faults(s, r) for r in s.runs) if f)
+    return fault
+
+
 def fault_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
     """What a fault does to the step-and-load run: the position error, and the motor speed
     and load pressure while the load is held (the mean over `hold_window`)."""
     hold = tr.window(*s.metrics["hold_window"])
-    after = tr["t"] >= s.metrics["fault_start"]
+    after = tr["t"] >= fault_of(s).start
     error = np.abs(tr["position"] - tr["setpoint"])
     return {"max_error_after_fault_m": float(error[after].max()),
             "hold_error_m": float(error[hold].max()),
@@ -129,10 +137,9 @@ def claims(s: Scenario, m: dict[str, dict[str, float]]) -> list[tuple[str, bool]
         ]
     if s.kind == "fault":
         ok, bad = m["healthy"], m["leaking"]
-        k, key = s.metrics["leakage_factor"], "pump_internal_leakage"
-        from eha_sim.model.params import load_params
-        kip = getattr(load_params(), key)
-        extra = kip * (k * bad["hold_dp_pa"] - ok["hold_dp_pa"]) / load_params().pump_displacement
+        fault, p = fault_of(s), load_params()
+        kip = getattr(p, fault.name)  # the healthy leakage coefficient the fault multiplies
+        extra = kip * (fault.size * bad["hold_dp_pa"] - ok["hold_dp_pa"]) / p.pump_displacement
         return [
             ("the position loop hides most of it: the piston stays within 3 % of the step",
              bad["max_error_after_fault_m"] < 0.03 * abs(s.setpoint.value)),

@@ -13,7 +13,7 @@ from eha_controller import PidConfig, PositionController
 from eha_controller.pid import CONTROLLER_NODE_KEYS
 from eha_sim.experiments.closed_loop import Trajectory, run_closed_loop
 from eha_sim.experiments.profiles import Profile
-from eha_sim.model.faults import FaultState, parse_faults
+from eha_sim.model.faults import Fault, FaultState, parse_faults
 from eha_sim.model.params import PLANT_MODELS, config_dir, load_params, load_sensors, read_section
 from eha_sim.model.sensors import SENSOR_KEYS, Sensors
 from eha_sim.solvers import make_plant
@@ -89,6 +89,11 @@ def _plant_overrides(scenario: Scenario, run: Run) -> tuple[dict[str, Any], dict
     return over, instruments
 
 
+def run_faults(scenario: Scenario, run: Run) -> list[Fault]:
+    """The faults a run injects (its plant overrides' `faults`)."""
+    return parse_faults(_plant_overrides(scenario, run)[1].get("faults", []))
+
+
 def build(scenario: Scenario, run: Run, params_file: Path | str | None = None):
     """(plant, controller) of one run."""
     params = load_params(params_file, **_plant_overrides(scenario, run)[0])
@@ -102,7 +107,8 @@ def instruments(scenario: Scenario, run: Run, plant, params_file: Path | str | N
     """The sensors (None: all ideal) and the injected faults (None: none) of one run on its
     plant, from the params file and the run's plant overrides (`faults`, `<signal>_sensor`)."""
     over = _plant_overrides(scenario, run)[1]
-    faults = parse_faults(over.pop("faults", []))
+    over.pop("faults", None)
+    faults = run_faults(scenario, run)
     specs, seed = load_sensors(params_file, **over)
     dt = scenario.control_period
     ideal = all(spec.ideal for spec in specs.values())

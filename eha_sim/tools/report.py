@@ -18,6 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from eha_sim.bags.reference import bags_dir, load_run  # noqa: E402
 from eha_sim.experiments.closed_loop import Trajectory  # noqa: E402
+from eha_sim.experiments.metrics import fault_of  # noqa: E402
 from eha_sim.experiments.scenarios import load_scenarios  # noqa: E402
 
 
@@ -115,7 +116,7 @@ def make_figures(out: Path | str, bags: Path | str | None = None) -> list[Path]:
     files.append(_save(fig, out / "fig19_20_tracking_side_by_side.png"))
 
     leak = {r: load_run(bags, "internal_leakage", r) for r in ("healthy", "leaking")}
-    start = load_scenarios()["internal_leakage"].metrics["fault_start"]
+    start = fault_of(load_scenarios()["internal_leakage"]).start
     fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     _fault(axes, leak, start, "Pump internal leakage growing to x10 under the 10 kN load")
     files.append(_save(fig, out / "fault_internal_leakage.png"))

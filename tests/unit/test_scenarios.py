@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from eha_sim.experiments import claims, evaluate, load_scenarios, run_scenario
-from eha_sim.model.params import config_dir
+from eha_sim.model.params import config_dir, load_params
 
 SCENARIOS = load_scenarios()
 VARIANTS = load_scenarios(config_dir() / "variants.yaml")
@@ -108,7 +108,9 @@ def test_a_growing_internal_leakage_under_the_load(results):
     ok, bad = m["healthy"], m["leaking"]
     assert ok["max_error_after_fault_m"] < 5e-5 < bad["max_error_after_fault_m"] < 2.5e-4
     assert bad["hold_motor_speed_rad_s"] > 5 * ok["hold_motor_speed_rad_s"]
-    leaked = 1e-13 * (10 * bad["hold_dp_pa"] - ok["hold_dp_pa"]) / 2e-7  # K_ip, D of eha.yaml
+    p, k = load_params(), 10.0  # the scenario's pump_internal_leakage size=10
+    leaked = p.pump_internal_leakage * (k * bad["hold_dp_pa"] - ok["hold_dp_pa"]) \
+        / p.pump_displacement
     assert bad["hold_motor_speed_rad_s"] - ok["hold_motor_speed_rad_s"] == pytest.approx(
         leaked, rel=0.05)
 
