@@ -134,6 +134,7 @@ class RecorderNode(Node):
                 ws.wait(50_000_000)  # 50 ms: the stop flag is seen that often
                 self._take_all()
             self._take_all()  # what arrived before the stop goes into the bag too
+            self._put_stop()  # after the last message taken: the writer drains, then closes
         except Exception as exc:  # noqa: BLE001 - the thread must not end silently
             # what is queued is still written and the bag closed; no plant waits any more
             self.intake_error = f"{type(exc).__name__}: {exc}"
@@ -326,6 +327,7 @@ class RecorderNode(Node):
         mcap = list(self.writer.path.glob("*.mcap"))
         return level, message, {
             "output": str(self.writer.path), "written_count": sum(self.writer.counts.values()),
+            "written": json.dumps(dict(self.writer.counts)),
             "lost_count": sum(lost.values()) + self.lost_failed,
             "lost": json.dumps(lost), "joined_after": json.dumps(self.joined_after()),
             "repeats_skipped_count": self.receipt.repeats, "queue": self._queue.qsize(),
@@ -338,10 +340,19 @@ class RecorderNode(Node):
         Also when the context shuts down with the node not destroyed: no thread outlives it."""
         self._ready.set()
         self._stop.set()
-        self._intake.join(timeout=2.0)
-        if self._writer.is_alive():
-            self._queue.put(STOP)  # after everything taken: the writer drains the queue first
-            self._writer.join(timeout=30.0)
+        self._intake.join(timeout=10.0)
+        if self.intake_error or self._intake.is_alive():  # no STOP from intake
+            self._put_stop()
+        self._writer.join(timeout=30.0)
+
+    def _put_stop(self) -> None:
+        """STOP behind everything queued, while a writer is there to take it."""
+        while self._writer.is_alive():
+            try:
+                self._queue.put(STOP, timeout=0.1)
+                return
+            except queue.Full:
+                pass
 
     def destroy_node(self) -> None:
         self._stop_threads()

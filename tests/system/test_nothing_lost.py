@@ -231,12 +231,15 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
         time.sleep(2.0)  # longer than what the transports' buffers hold of 1 kHz x 5 topics
         rec.send_signal(signal.SIGCONT)
         wait_for(log, "stop_time", nodes[-1], timeout=30)
-        time.sleep(1.0)
+        ticks = int(re.search(r"reached after (\d+) ticks", log.read_text())[1])  # states published
+        # what the publisher held back comes with its repair of the gap, at its next heartbeats
+        # (Fast DDS: every 3 s, longer on a loaded machine): stopped once it has all arrived
+        recorder_status(lambda s: sum(json.loads(s.get(k, "{}")).get("/eha/joint_states", 0)
+                                      for k in ("written", "lost", "joined_after")) == ticks)
         assert stop(rec) == [0], output(rec)
     finally:
         rec.send_signal(signal.SIGCONT)
         stop(rec, *nodes)
-    ticks = int(re.search(r"reached after (\d+) ticks", log.read_text())[1])  # states published
     data = custom_data(bag)
     recorded = len(bag_messages(bag)["/eha/joint_states"])
     lost = data["eha.lost_messages"].get("/eha/joint_states", 0)
