@@ -35,7 +35,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState, TimeReference
 from std_msgs.msg import Float64
 
-from . import cdr
+from . import cdr, dropouts
 from .topics import (  # noqa: F401 - the topic names are part of the contract
     ACCUMULATOR_PRESSURE,
     CHAMBER1_PRESSURE,
@@ -147,14 +147,27 @@ def joint_names(prefix: str = "") -> tuple[str, str]:
 
 
 def joint_state_message(s: PlantStateLike, stamp_ns: int, area: float, torque_constant: float,
-                        joints: tuple[str, str] = JOINTS) -> bytes:
-    """/eha/joint_states of a plant state (serialized): piston and motor joints."""
-    return cdr.joint_state(stamp_ns, (s.position, s.motor_angle), (s.velocity, s.motor_speed),
-                           (area * (s.p1 - s.p2), torque_constant * s.current), joints, FRAME_ID)
+                        joints: tuple[str, str] = JOINTS, dropped=()) -> bytes | None:
+    """/eha/joint_states of a plant state (serialized): piston and motor joints, without
+    what the sensors dropped (dropouts.py); None when both joints dropped out."""
+    if not dropped:
+        return cdr.joint_state(stamp_ns, (s.position, s.motor_angle), (s.velocity, s.motor_speed),
+                               (area * (s.p1 - s.p2), torque_constant * s.current), joints, FRAME_ID)
+    keep = [not out for out in dropouts.frames_out(dropped)]
+    if not any(keep):
+        return None
+    pick = lambda pair: [v for v, k in zip(pair, keep, strict=True) if k]  # noqa: E731
+    effort = () if any(c in dropped for c in dropouts.EFFORT_SOURCES) else pick(
+        (area * (s.p1 - s.p2), torque_constant * s.current))
+    return cdr.joint_state(stamp_ns, pick((s.position, s.motor_angle)),
+                           pick((s.velocity, s.motor_speed)), effort, pick(joints), FRAME_ID)
 
 
-def optional_messages(s: PlantStateLike, stamp_ns: int, wanted) -> list:
-    """P1, P2, P_ac (FluidPressure) and the current (Float64), serialized; None where not wanted."""
+def optional_messages(s: PlantStateLike, stamp_ns: int, wanted, dropped=()) -> list:
+    """P1, P2, P_ac (FluidPressure) and the current (Float64), serialized; None where not
+    wanted or dropped out."""
+    wanted = [w and c not in dropped for w, c in zip(wanted, ("p1", "p2", "p_acc", "current"),
+                                                       strict=True)]
     out = [cdr.fluid_pressure(stamp_ns, p, FRAME_ID) if w else None
            for p, w in zip((s.p1, s.p2, s.p_acc), wanted[:3], strict=True)]
     out.append(cdr.float64(s.current) if wanted[3] else None)
@@ -169,26 +182,32 @@ def _joint_state(data) -> tuple[int, list[str], tuple, tuple, tuple]:
 
 
 def piston_measurement(data, joints: tuple[str, str] = JOINTS) -> tuple[int, float, float]:
-    """(stamp ns, position m, velocity m/s) of the piston from a serialized JointState (a NaN
-    position: a frame the plant's sensors dropped, no value to act on); MessageError if
+    """(stamp ns, position m, velocity m/s) of the piston from a serialized JointState: NaN,
+    NaN where the plant's sensors dropped the piston (a state with only this actuator's motor,
+    dropouts.py) or where a position is NaN (REP 117: no valid measurement); MessageError if
     unusable."""
     t, names, pos, vel, _ = _joint_state(data)
+    if joints[0] not in names and names == [joints[1]] and len(pos) == len(vel) == 1:
+        return t, math.nan, math.nan
     try:
         i = names.index(joints[0])
         x, v = pos[i], vel[i]
     except (ValueError, IndexError):
         raise MessageError(f"joint_states without piston position and velocity (names {names}, "
                            f"{len(pos)} positions, {len(vel)} velocities)") from None
-    if math.isnan(x):  # a frame the sensors dropped (REP 117: NaN, no valid measurement)
-        return t, x, v
+    if math.isnan(x):
+        return t, x, math.nan
     if not (math.isfinite(x) and math.isfinite(v)):
         raise MessageError(f"non-finite piston state x={x!r}, v={v!r}")
     return t, x, v
 
 
 def motor_measurement(data, joints: tuple[str, str] = JOINTS) -> tuple[float, float]:
-    """(angle rad, speed rad/s) of the motor from a serialized JointState of the plant."""
+    """(angle rad, speed rad/s) of the motor from a serialized JointState of the plant (NaN,
+    NaN where its sensors dropped the motor)."""
     _, names, pos, vel, _ = _joint_state(data)
+    if joints[1] not in names:
+        return math.nan, math.nan
     i = names.index(joints[1])
     return pos[i], vel[i]
 

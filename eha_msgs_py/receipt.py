@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import time
 
+from .dropouts import Silences
+
 WINDOW = 50  # ticks a recorder may lag; below the contract's history depth of 100
 GONE_NS = (2**31 - 1) * 1_000_000_000  # "holds everything": a recorder that left
 
@@ -25,8 +27,10 @@ GONE_NS = (2**31 - 1) * 1_000_000_000  # "holds everything": a recorder that lef
 class Receipt:
     """A recorder's side: the last stamp held per tick topic, and repeats filtered out."""
 
-    def __init__(self, tick_topics) -> None:
+    def __init__(self, tick_topics, silences: Silences | None = None) -> None:
         self.held: dict[str, int] = {t: -1 for t in tick_topics}
+        self.silences = silences  # the plant's dropouts: topics it does not send for a while
+        self.tick_ns: int | None = None  # the shortest step between two stamps of a topic
         self._recent: dict[str, dict[int, bytes]] = {}
         self.repeats = 0
 
@@ -43,13 +47,26 @@ class Receipt:
         return False
 
     def hold(self, topic: str, t_ns: int) -> None:
-        if topic in self.held and t_ns > self.held[topic]:
+        last = self.held.get(topic)
+        if last is not None and t_ns > last:
+            if last >= 0 and (self.tick_ns is None or t_ns - last < self.tick_ns):
+                self.tick_ns = t_ns - last
             self.held[topic] = t_ns
 
     def holds_before(self) -> int:
         """Every tick stamped before this (ns) is held on every tick topic (the latest of
-        each topic, that is: a tick lost on the way is not waited for); 0 = none yet."""
-        return min(self.held.values()) + 1 if self.held else GONE_NS
+        each topic, that is: a tick lost on the way is not waited for; a topic whose next
+        tick the plant does not send for a dropout holds up to the dropout's end); 0 = none
+        yet."""
+        if not self.held:
+            return GONE_NS
+        return int(min(min(self._held(t, h) for t, h in self.held.items()) + 1, GONE_NS - 1))
+
+    def _held(self, topic: str, held: int) -> float:
+        if self.silences is None or self.tick_ns is None or held < 0:
+            return held
+        end = self.silences.silent_until(topic, held + self.tick_ns)
+        return held if end == held + self.tick_ns else end - 1
 
 
 class Sequence:

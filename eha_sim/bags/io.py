@@ -179,10 +179,13 @@ def check_recorded(path: Path | str) -> None:
             for t, n, a, b in losses))
 
 
-def check_grid(path: Path | str, topic: str, stamps: list[int], period_ns: int) -> None:
-    """BagError if the sorted stamps of a topic with one message a tick skip a tick."""
+def check_grid(path: Path | str, topic: str, stamps: list[int], period_ns: int,
+               silent=None) -> None:
+    """BagError if the sorted stamps of a topic with one message a tick skip a tick (but for
+    the ticks `silent(t_ns)` says the plant did not send)."""
     for a, b in itertools.pairwise(stamps):
-        if b - a > 1.5 * period_ns:
+        if b - a > 1.5 * period_ns and not (silent is not None and all(
+                silent(t) for t in range(a + period_ns, b - period_ns // 2, period_ns))):
             raise BagError(f"{path}: {topic} has a gap from {a * 1e-9:.3f} s to {b * 1e-9:.3f} s "
                            f"({round((b - a) / period_ns) - 1} ticks missing)")
 

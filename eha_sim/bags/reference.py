@@ -8,6 +8,7 @@ import numpy as np
 import yaml
 
 from eha_msgs_py import topics
+from eha_msgs_py.dropouts import FRAMES, Silences, faults_of, frames_out
 from eha_sim.bags.io import BagError, check_grid, check_recorded, read_messages
 from eha_sim.experiments.closed_loop import Trajectory
 from eha_sim.experiments.scenarios import Scenario, load_scenarios
@@ -50,39 +51,49 @@ def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Traje
 
     Columns: t, position, velocity, motor_angle, motor_speed from /eha/joint_states, the
     pressures, voltage (the command answering each state), force (the load in force at each
-    tick) and, given the scenario, its setpoint."""
+    tick) and, given the scenario, its setpoint. What the plant did not send for a sensor
+    dropout (its ground truth in the bag says when, eha_msgs_py/dropouts.py) is NaN; a tick
+    without any joint state is not a row."""
     check_recorded(path)
     rows: dict[str, dict[int, dict[str, float]]] = {}
     forces: dict[str, list[tuple[int, float]]] = {}
     stamps_of: dict[str, list[int]] = {}  # per topic with one message a tick
+    silences: dict[str, Silences] = {}
     for topic, t_ns, msg in read_messages(path):
         # a merged bag has /RUN/eha/..., one recorded in a namespace /NS/eha/...
-        run, base = topics.namespace_of(topic), topics.contract_name(topic)
+        run, base = topics.namespace_of(topic).strip("/"), topics.contract_name(topic)
         if base in topics.TICK_TOPICS:
             stamps_of.setdefault(topic, []).append(t_ns)
-        row = rows.setdefault(run.strip("/"), {}).setdefault(t_ns, {})
+        if base == topics.INJECTED_FAULTS:
+            silences.setdefault(run, Silences()).truth(*faults_of(msg))
+            continue
+        row = rows.setdefault(run, {}).setdefault(t_ns, {})
         if base == topics.JOINT_STATES:
-            row.update(position=msg.position[0], velocity=msg.velocity[0],
-                       motor_angle=msg.position[1], motor_speed=msg.velocity[1])
+            row.update(_joints(msg))
         elif base in _PRESSURES:
             row[_PRESSURES[base]] = msg.fluid_pressure
         elif base == topics.VOLTAGE_COMMAND:
             row["voltage"] = msg.effort[0]
         elif base == topics.EXTERNAL_FORCE:
-            forces.setdefault(run.strip("/"), []).append((t_ns, msg.wrench.force.x))
+            forces.setdefault(run, []).append((t_ns, msg.wrench.force.x))
     if not rows:
         raise BagError(f"{path}: no EHA topics in this bag")
     for topic, stamps in stamps_of.items():
         if len(stamps) < 2:
             continue
         period = round(s.control_period * 1e9) if s is not None else int(np.median(np.diff(stamps)))
-        check_grid(path, topic, stamps, period)
+        sil = silences.get(topics.namespace_of(topic).strip("/"))
+        base = topics.contract_name(topic)
+        check_grid(path, topic, stamps, period, None if sil is None else (
+            lambda t, b=base, sil=sil: sil.silent(b, t)))
     out = {}
     for run, by_t in rows.items():
-        stamps = sorted(t for t, r in by_t.items() if "position" in r)
-        cols = set.intersection(*(set(by_t[t]) for t in stamps))
+        stamps = sorted(t for t, r in by_t.items() if "motor_angle" in r)
+        sil = silences.get(run, Silences())
+        have = [set(by_t[t]) | _silent_columns(sil.dropped(t)) for t in stamps]
+        cols = set.intersection(*have) if have else set()
         data = {"t": np.array(stamps, dtype=float) * 1e-9}
-        data.update({c: np.array([by_t[t][c] for t in stamps]) for c in cols})
+        data.update({c: np.array([by_t[t].get(c, np.nan) for t in stamps]) for c in cols})
         announced = sorted(forces.get(run, []))
         if announced:
             at = np.searchsorted([a for a, _ in announced], stamps, side="right") - 1
@@ -91,3 +102,25 @@ def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Traje
             data["setpoint"] = np.array([s.setpoint(t) for t in data["t"]])
         out[run] = Trajectory(data)
     return out
+
+
+def _joints(msg) -> dict[str, float]:
+    """The piston's and the motor's values of a joint state (NaN for a joint left out)."""
+    out = dict.fromkeys(_JOINT_COLUMNS, np.nan)
+    for i, name in enumerate(msg.name):
+        for joint, (pos, vel) in FRAMES.items():
+            if name.endswith(joint):
+                out[pos], out[vel] = msg.position[i], msg.velocity[i]
+    return out
+
+
+def _silent_columns(dropped: set[str]) -> set[str]:
+    """The columns the plant did not send with these channels dropped."""
+    out = {c for c in dropped if c in _COLUMNS}
+    if frames_out(dropped)[0]:
+        out.add("voltage")
+    return out
+
+
+_JOINT_COLUMNS = [c for pair in FRAMES.values() for c in pair]  # the channels are the columns
+_COLUMNS = {*_JOINT_COLUMNS, *_PRESSURES.values()}

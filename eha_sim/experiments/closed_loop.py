@@ -21,7 +21,7 @@ from eha_controller import PositionController
 from eha_sim.experiments.profiles import Profile
 from eha_sim.model.assembled import StateIndex
 from eha_sim.model.faults import FaultState
-from eha_sim.model.sensors import CHANNELS, JOINT_CHANNELS, Sensors, true_values
+from eha_sim.model.sensors import CHANNELS, PISTON_CHANNELS, Sensors, true_values
 from eha_sim.solvers.plant import EhaPlant
 
 # Columns of a Trajectory, sampled at each tick (before its step) and once at the end; the
@@ -117,7 +117,7 @@ def _measured_loop(plant: EhaPlant, controller: PositionController, setpoint: Pr
         if k == n:
             break
         sp = setpoint(tk)
-        if all(m[c] is not None for c in JOINT_CHANNELS):
+        if all(m[c] is not None for c in PISTON_CHANNELS):
             step = dt if answered is None else (k - answered) * dt_ns * 1e-9
             voltage = controller.update(sp, m["position"], m["velocity"], step)
             answered = k

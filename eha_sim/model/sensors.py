@@ -26,7 +26,7 @@ import numpy as np
 from eha_sim.model.rules import Rule, check_keys, check_rules, integer, number
 
 CHANNELS = ("position", "velocity", "motor_angle", "motor_speed", "p1", "p2", "p_acc", "current")
-JOINT_CHANNELS = CHANNELS[:4]  # one JointState frame: lost whole if one of them drops out
+PISTON_CHANNELS = CHANNELS[:2]  # the piston's frame: without one of them the controller has nothing
 UNITS = {"position": "m", "velocity": "m/s", "motor_angle": "rad", "motor_speed": "rad/s",
          "p1": "Pa", "p2": "Pa", "p_acc": "Pa", "current": "A"}
 SEED_KEY = "sensor_seed"

@@ -12,9 +12,9 @@ import math
 import time
 from dataclasses import replace
 
-from eha_msgs_py import contract
+from eha_msgs_py import contract, dropouts
 from eha_sim.model.faults import FaultError, FaultState
-from eha_sim.model.sensors import JOINT_CHANNELS, true_values
+from eha_sim.model.sensors import true_values
 from eha_sim.solvers import IntegrationError
 
 RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
@@ -32,7 +32,6 @@ class Actuator:
             if faults:
                 raise FaultError(str(exc)) from None
             self.faults = None
-        self.dropped = False  # the sensors dropped this tick's joint-state frame
         self.sample(0.0)
         self.voltage = 0.0
         self.force = 0.0
@@ -118,30 +117,32 @@ class Actuator:
     def sample(self, t: float) -> None:
         """The faults' effect at the tick's time t (s, its stamp: the headless loop's floats),
         then what the sensors measure of the state (once per tick: a tick sent again is the
-        same measurement). A value the sensors drop is NaN (REP 117: no valid measurement); a
-        dropped joint-state value drops the frame."""
+        same measurement). What the sensors drop is not sent (dropouts.py); `dropped` says
+        the piston went (the controller has nothing to answer)."""
         if self.faults is not None:
             self.faults.apply(t)
         s = self.plant.state  # after the faults: eq. (5) with a gas loss in effect
+        self.lost: frozenset[str] = frozenset()
         self.dropped = False
         if self.sensors.ideal:
             self.measured = s
             return
         m = self.sensors.measure(true_values(s), t)
-        if any(m[c] is None for c in JOINT_CHANNELS):
-            self.dropped = True
-            m.update(dict.fromkeys(JOINT_CHANNELS, math.nan))
+        self.lost = frozenset(c for c, v in m.items() if v is None)
+        self.dropped = dropouts.frames_out(self.lost)[0]
         self.measured = replace(s, **{c: math.nan if v is None else v for c, v in m.items()})
 
     def publish_joint_state(self, stamp_ns: int, s) -> None:
         """The joint state of `s`, the plant's state (built once per tick: it costs)."""
         p = self.plant.params
-        self.pubs[0].publish(contract.joint_state_message(
-            s, stamp_ns, p.piston_area, p.torque_constant, self.joints))
+        msg = contract.joint_state_message(s, stamp_ns, p.piston_area, p.torque_constant,
+                                           self.joints, self.lost)
+        if msg is not None:
+            self.pubs[0].publish(msg)
 
     def publish_optional(self, stamp_ns: int, s, current: bool = True) -> None:
         wanted = self.optional if current else self.optional[:3] + [False]
-        for pub, msg in zip(self.pubs[1:], contract.optional_messages(s, stamp_ns, wanted),
+        for pub, msg in zip(self.pubs[1:], contract.optional_messages(s, stamp_ns, wanted, self.lost),
                             strict=True):
             if msg is not None:
                 pub.publish(msg)

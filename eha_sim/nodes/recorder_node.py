@@ -28,12 +28,15 @@ import threading
 import time
 from pathlib import Path
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from eha_msgs_py import contract
 from eha_msgs_py.cdr import stamp_ns
 from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_status
+from eha_msgs_py.dropouts import Silences, faults_of
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section, refuse_changes
 from eha_msgs_py.receipt import GONE_NS, Receipt, Sequence
@@ -88,6 +91,8 @@ class RecorderNode(Node):
         self.sim_time = self.get_parameter("use_sim_time").value
         # with simulated time, /clock is taken too (recorded or not): it dates the unstamped
         taken = [contract.CLOCK] * (self.sim_time and contract.CLOCK not in topics) + topics
+        # the ground truth too: what the plant does not send for a dropout is not waited for
+        taken += [contract.INJECTED_FAULTS] * (contract.INJECTED_FAULTS not in topics)
         for topic in sorted(taken, key=lambda t: t != contract.CLOCK):  # /clock first in each round
             cls = contract.TYPES[topic]
             name = msgtype_name(cls)
@@ -97,7 +102,8 @@ class RecorderNode(Node):
                                              contract.reader_qos(topic).get_c_qos_profile())
             self._subs.append((topic, handle, cls, name in STAMPED))
         tick_topics = [t for t in topics if t in contract.TICK_TOPICS]
-        self.receipt = Receipt(tick_topics)
+        self.silences = Silences()
+        self.receipt = Receipt(tick_topics, self.silences)
         self._states = [h for t, h, _, _ in self._subs if t in contract.STATE_TOPICS]
         # in the lockstep handshake only if it records a tick topic
         self._receipt_pub = contract.publisher(self, contract.RECORDED) \
@@ -168,8 +174,10 @@ class RecorderNode(Node):
         t_ns = stamp_ns(data) if stamped else self._time_of(info)
         if topic == contract.CLOCK:
             self._clocks.append((info.get("source_timestamp", 0), t_ns))
-            if topic not in self._topics:
-                return
+        elif topic == contract.INJECTED_FAULTS:
+            self.silences.truth(*faults_of(deserialize_message(data, DiagnosticArray)))
+        if topic not in self._topics:
+            return
         if topic == contract.JOINT_STATES and self.clock_check == "not yet":
             self._check_stamp(t_ns)
         seq = self.sequences.get(topic)

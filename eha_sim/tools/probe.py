@@ -12,6 +12,7 @@ from rclpy.node import Node
 
 from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import LEVEL_NAMES
+from eha_msgs_py.dropouts import Silences, faults_of
 from eha_msgs_py.receipt import GONE_NS, Receipt
 from eha_sim.experiments.closed_loop import Trajectory
 
@@ -43,7 +44,10 @@ class StateProbe(Node):
                 lambda d: self._put(contract.VOLTAGE_COMMAND, *contract.voltage_of(d, joints), "voltage"),
                 contract.QOS_KEEP, raw=True)
             topics.append(contract.VOLTAGE_COMMAND)
-        self.receipt = Receipt(topics)
+        self.silences = Silences()  # what the plant does not send for a dropout: not waited for
+        self.receipt = Receipt(topics, self.silences)
+        contract.subscription(self, contract.INJECTED_FAULTS,
+                              lambda m: self.silences.truth(*faults_of(m)), contract.QOS_LATCHED)
         self._receipts = contract.publisher(self, contract.RECORDED)
         self._sent, self._since = -1, 0
         self.create_timer(0.25, self._send_receipt)

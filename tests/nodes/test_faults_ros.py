@@ -27,7 +27,8 @@ from eha_sim.tools.probe import StateProbe
 
 FAULTS = ["pump_internal_leakage size=3 start=0.2 ramp=0.2", "p1_bias size=1e5 start=0.1",
           "position_dropout size=1 start=0.5 end=0.52", "friction size=1.5 start=0.6",
-          "accumulator_gas_loss size=0.2 start=0.3 ramp=0.1"]
+          "accumulator_gas_loss size=0.2 start=0.3 ramp=0.1",
+          "motor_speed_dropout size=1 start=0.51 end=0.515", "p2_dropout size=1 start=0.65 end=0.75"]
 DURATION = 0.8
 
 
@@ -81,6 +82,16 @@ def test_lockstep_with_faults_equals_headless_with_the_same_faults():
         tr = probe.trajectory()
         level, message, values = plant.status(plant.actuators[0])
         dropouts = ctrl.counts["dropouts"]
+        waited_out = dict(plant.recorders.dropped)
+    # a dropout sends nothing: the piston left out of the joint states (the motor still in
+    # them), no joint state with the motor out too, no P2 for 100 ticks (twice the recorders'
+    # window: the probe's receipts do not wait for what the ground truth says is not sent)
+    got = {round(ns / 1e6): v for ns, v in probe.samples.items()}
+    assert all(np.isnan(got[k]["position"]) and np.isfinite(got[k]["motor_angle"])
+               for k in (*range(500, 510), *range(515, 520)))
+    assert all("position" not in got[k] for k in range(510, 515))
+    assert all("p2" not in got[k] for k in range(650, 750))
+    assert "p2" in got[649] and "p2" in got[750] and not waited_out
     k = np.round(tr["t"] / 1e-3).astype(int)
     assert len(k) == round(DURATION * 1000) + 1 - 20  # the 20 dropped frames got no answer
     assert np.all(np.isnan(headless["measured_position"][500:520]))
@@ -89,7 +100,7 @@ def test_lockstep_with_faults_equals_headless_with_the_same_faults():
     assert np.array_equal(tr["p_acc"], headless["measured_p_acc"][k])
     assert tr["p_acc"][-1] < 0.85e6  # the gas loss: 20 % off the 1 MPa precharge
     assert np.array_equal(tr["voltage"][:-1], headless["voltage"][k][:-1])
-    assert dropouts == 20
+    assert dropouts == 15  # states without the piston; the 5 without a state are not seen
     # the ground truth names every fault with its size and times; /diagnostics says it too
     last = [m for m in truths if m.status][-1]  # (a plant of an earlier test may be latched)
     truth = {s.name: {kv.key: float(kv.value) for kv in s.values} for s in last.status}
