@@ -14,6 +14,7 @@ from eha_controller import PositionController
 from eha_controller.controller_node import ControllerNode
 from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import WARN
+from eha_sim.bags.reference import trajectories
 from eha_sim.experiments.closed_loop import run_closed_loop
 from eha_sim.experiments.profiles import Profile
 from eha_sim.experiments.scenarios import controller_config
@@ -22,6 +23,7 @@ from eha_sim.model.params import P, load_params
 from eha_sim.model.sensors import Sensors
 from eha_sim.nodes.load_node import LoadNode
 from eha_sim.nodes.plant_node import PlantNode
+from eha_sim.nodes.recorder_node import RecorderNode
 from eha_sim.solvers.plant import EhaPlant
 from eha_sim.tools.probe import StateProbe
 
@@ -57,7 +59,7 @@ def running_loop(truths: list, controller: dict, plant: dict):
         yield ex, nodes[1], nodes[2]
 
 
-def test_lockstep_with_faults_equals_headless_with_the_same_faults():
+def test_lockstep_with_faults_equals_headless_with_the_same_faults(tmp_path):
     plant_model = EhaPlant(load_params())
     sensors = Sensors({}, 1e-3)
     headless = run_closed_loop(
@@ -72,7 +74,9 @@ def test_lockstep_with_faults_equals_headless_with_the_same_faults():
         load = LoadNode(context=ctx, parameter_overrides=overrides(
             use_sim_time=True, profile__start=0.4))
         watcher = truth_watcher(ctx, truths)
-        for n in (probe, ctrl, load, watcher):
+        rec = RecorderNode(context=ctx, parameter_overrides=overrides(
+            use_sim_time=True, output=str(tmp_path / "bag")))
+        for n in (probe, ctrl, load, watcher, rec):
             ex.add_node(n)
         plant = PlantNode(context=ctx, parameter_overrides=overrides(
             stop_time=DURATION, faults=FAULTS))
@@ -83,6 +87,7 @@ def test_lockstep_with_faults_equals_headless_with_the_same_faults():
         level, message, values = plant.status(plant.actuators[0])
         dropouts = ctrl.counts["dropouts"]
         waited_out = dict(plant.recorders.dropped)
+        spin_until(ex, lambda: probe.recorders_hold(round(DURATION * 1e9)), 10)
     # a dropout sends nothing: the piston left out of the joint states (the motor still in
     # them), no joint state with the motor out too, no P2 for 100 ticks (twice the recorders'
     # window: the probe's receipts do not wait for what the ground truth says is not sent)
@@ -92,6 +97,14 @@ def test_lockstep_with_faults_equals_headless_with_the_same_faults():
     assert all("position" not in got[k] for k in range(510, 515))
     assert all("p2" not in got[k] for k in range(650, 750))
     assert "p2" in got[649] and "p2" in got[750] and not waited_out
+    # the bag (the recorder in the handshake did not wait for them either) reads back with
+    # NaN where nothing was sent, and without the 5 ticks that had no joint state
+    bag = trajectories(tmp_path / "bag")[""]
+    kb = np.round(bag["t"] / 1e-3).astype(int)
+    assert len(kb) == round(DURATION * 1000) + 1 - 5 and not set(range(510, 515)) & set(kb)
+    for col in ("position", "p2", "motor_speed"):
+        assert np.array_equal(bag[col], headless[f"measured_{col}"][kb], equal_nan=True), col
+    assert np.isnan(bag["p2"][kb == 700]) and np.isnan(bag["voltage"][kb == 505])
     k = np.round(tr["t"] / 1e-3).astype(int)
     assert len(k) == round(DURATION * 1000) + 1 - 20  # the 20 dropped frames got no answer
     assert np.all(np.isnan(headless["measured_position"][500:520]))
