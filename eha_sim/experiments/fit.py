@@ -79,6 +79,12 @@ class Record:
         t = np.asarray(data["t"], dtype=float)
         if len(t) < 3:
             raise FitError(f"the record has {len(t)} ticks: too short to fit")
+        for k in ("voltage", *SIGMA):
+            bad = ~np.isfinite(np.asarray(data.get(k, t), dtype=float))
+            if bad.any():  # a sensor dropout of the bag (bags/reference.py: NaN) or worse
+                raise FitError(f"the record has no valid {k} at {int(bad.sum())} ticks from "
+                               f"t={t[np.argmax(bad)]:.6g} s (a sensor dropout?): a fit needs "
+                               "every tick; fit a record without them")
         dt = np.diff(t)
         if not np.allclose(dt, dt[0], rtol=1e-6, atol=1e-9) or not dt[0] > 0:
             gap = int(np.argmax(np.abs(dt - np.median(dt))))

@@ -95,7 +95,8 @@ def cmd_ros(args: argparse.Namespace) -> int:
             if record is not None and record.exists():
                 shutil.rmtree(record)
             tr, rtf, held = run_over_ros(s, run, args.params, record=record)
-            lacking = missing(held)
+            silent = held.pop("silent")
+            lacking = missing(held, silent)
             metrics[run.name] = MEASURES[s.kind](s, tr)
             ref = headless[run.name]
             k = np.rint(tr["t"] / s.control_period).astype(int)  # tick of each received sample
@@ -106,7 +107,7 @@ def cmd_ros(args: argparse.Namespace) -> int:
             print(f"  {run.name}: held of the plant's {held['plant']} ticks: " + ", ".join(
                 f"{t.removeprefix('/eha/')} {n}" for t, n in held.items() if t != "plant")
                   + f"; missing: {lacking or 'none'}")
-            failed += bool(lacking) or len(k) != len(ref["t"])
+            failed += bool(lacking) or len(k) != len(ref["t"]) - silent["probe"]
         for text, ok in claims(s, metrics):
             failed += not ok
             print(f"  {_source(s)}: {text}: {'holds' if ok else 'DOES NOT HOLD'}")

@@ -25,6 +25,7 @@ import numpy as np
 import yaml
 
 from eha_msgs_py import topics
+from eha_msgs_py.dropouts import Silences
 from eha_sim.bags.io import bag_index, merge_bags, recorded_losses
 from eha_sim.bags.reference import bag_specs, bags_dir
 from eha_sim.experiments.closed_loop import Trajectory
@@ -132,13 +133,24 @@ def held_counts(plant_log: str, probe: int, bag: Path | None) -> dict[str, int]:
     return held
 
 
-def missing(held: dict[str, int]) -> dict[str, int]:
-    """Per probe and per topic with one message a tick: how many of the plant's ticks lack."""
-    ticks = held["plant"]
-    out = {k: ticks - n for k, n in held.items()
-           if (k == "probe" or k in TICK_RECORDED) and n != ticks}
+def missing(held: dict[str, int], silent: dict[str, int] | None = None) -> dict[str, int]:
+    """Per probe and per topic with one message a tick: how many of the plant's ticks lack
+    (but for the `silent` ticks it did not send for a sensor dropout, per topic)."""
+    silent = silent or {}
+    out = {k: held["plant"] - silent.get(k, 0) - n for k, n in held.items()
+           if (k == "probe" or k in TICK_RECORDED) and n != held["plant"] - silent.get(k, 0)}
     if held.get("recorder_lost"):
         out["recorder_lost"] = held["recorder_lost"]
+    return out
+
+
+def silent_counts(silences: Silences, ticks: int, dt_ns: int, pressures: bool) -> dict[str, int]:
+    """The ticks of each recorded topic, and of the probe's complete samples (a joint state,
+    and the accumulator pressure if it takes pressures), that a dropout left unsent."""
+    stamps = [k * dt_ns for k in range(ticks)]
+    out = {t: sum(silences.silent(t, ns) for ns in stamps) for t in TICK_RECORDED}
+    out["probe"] = sum(silences.silent(topics.JOINT_STATES, ns) or pressures and silences.silent(
+        topics.ACCUMULATOR_PRESSURE, ns) for ns in stamps)
     return out
 
 
@@ -148,7 +160,8 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
     processes; with `record`, a bag_recorder process records the run into a bag at that path.
 
     The real-time factor is simulated time over the wall time from the first state received
-    to the last (node start-up excluded); what was held is `held_counts`."""
+    to the last (node start-up excluded); what was held is `held_counts`, with under "silent"
+    what sensor dropouts left unsent (`silent_counts`)."""
     import rclpy
     from rclpy.context import Context
 
@@ -192,6 +205,8 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
             rclpy.try_shutdown(context=ctx)
         tr = probe.trajectory()
         held = held_counts((Path(tmp) / "plant_node.log").read_text(), len(tr["t"]), record)
+        held["silent"] = silent_counts(probe.silences, held["plant"], round(s.control_period * 1e9),
+                                       "p_acc" in probe.wanted)
     tr.data["setpoint"] = np.array([s.setpoint(t) for t in tr["t"]])
     return tr, rtf, held
 
@@ -209,7 +224,7 @@ def make_reference_bags(out: Path | None = None, log=print) -> dict[str, Path]:
             for run_name in spec["runs"]:
                 recorded[run_name] = Path(tmp) / run_name
                 _, rtf, held = run_over_ros(s, runs[run_name], record=recorded[run_name])
-                if missing(held):
+                if missing(held, held.pop("silent")):
                     raise RuntimeError(f"{name}: {s.name}/{run_name} misses {missing(held)}")
                 log(f"{name}: recorded {s.name}/{run_name} at {rtf:.2f}x real time")
             dest = out / name

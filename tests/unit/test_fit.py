@@ -70,6 +70,15 @@ def test_a_gap_in_the_ticks_is_refused_with_its_time():
         Record.from_columns({"t": t, "voltage": np.zeros(19), "position": np.zeros(19)})
 
 
+def test_a_sensor_dropout_is_refused_with_its_signal_and_time():
+    """A bag read back with a dropout has NaN where the plant sent nothing (bags/reference.py)."""
+    p1 = np.full(20, 1e6)
+    p1[12:15] = np.nan
+    with pytest.raises(FitError, match=r"no valid p1 at 3 ticks from t=0.012 s \(a sensor dropout"):
+        Record.from_columns({"t": np.arange(20) * 1e-3, "voltage": np.zeros(20),
+                             "position": np.zeros(20), "p1": p1})
+
+
 @pytest.mark.parametrize("free, words", [(["no_such_key"], "not a plant parameter"),
                                          (["friction_model"], "not a number to fit"),
                                          ([], "at least one"),

@@ -1,0 +1,68 @@
+"""Faults set on a running plant process from another process, as `ros2 param set /eha_plant
+faults "[...]"` does (its SetParameters service over DDS): a sensor dropout and its healing act
+from the tick the ground truth names, nothing else is disturbed, a bad request is refused with
+its reason and changes nothing."""
+
+from process_helpers import DOMAIN, output, start, stop
+from rcl_interfaces.srv import SetParameters
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from ros_helpers import ros_context, spin_until
+
+from eha_msgs_py import contract
+from eha_msgs_py.cdr import stamp_ns
+
+MS = 1_000_000
+
+
+def test_a_dropout_set_and_healed_from_another_process_acts_from_the_ticks_its_truth_names():
+    nodes = [start("controller_node", "use_sim_time:=true", "setpoint.kind:=step",
+                   "setpoint.value:=0.005"),
+             start("plant_node", "wait_for_load:=false", "stop_time:=8.0", "real_time_factor:=1.0")]
+    try:
+        with ros_context(DOMAIN) as (ctx, ex):
+            user = Node("user", context=ctx)
+            ex.add_node(user)
+            stamps = {contract.JOINT_STATES: [], contract.CHAMBER1_PRESSURE: []}
+            for topic, got in stamps.items():
+                contract.subscription(user, topic, lambda d, g=got: g.append(stamp_ns(d)),
+                                      contract.QOS_KEEP, raw=True)
+            truths = []
+            contract.subscription(user, contract.INJECTED_FAULTS, truths.append, contract.QOS_LATCHED)
+            client = user.create_client(SetParameters, "/eha_plant/set_parameters")
+
+            def set_faults(texts):
+                spin_until(ex, client.service_is_ready, 30)
+                future = client.call_async(SetParameters.Request(parameters=[
+                    Parameter("faults", Parameter.Type.STRING_ARRAY, texts).to_parameter_msg()]))
+                spin_until(ex, future.done, 10)
+                return future.result().results[0]
+
+            def sim_time_passes(s):
+                t = stamps[contract.JOINT_STATES][-1] if stamps[contract.JOINT_STATES] else 0
+                spin_until(ex, lambda: stamps[contract.JOINT_STATES] and
+                           stamps[contract.JOINT_STATES][-1] > t + s * 1e9, 60)
+
+            sim_time_passes(1.0)
+            assert set_faults(["p1_dropout size=1"]).successful
+            sim_time_passes(0.5)
+            refused = set_faults(["p1_dropout size=1", "pump_internal_leakage size=-1"])
+            assert not refused.successful and "must be >= 0" in refused.reason, refused.reason
+            sim_time_passes(0.5)
+            assert set_faults([""]).successful  # `ros2 param set ... faults "['']"`: healed
+            sim_time_passes(0.5)
+            spin_until(ex, lambda: len(truths) >= 3, 10)
+    finally:
+        codes = stop(*nodes)
+    assert codes == [0, 0], [output(n, 6000) for n in nodes]
+    # the truth: healthy at the start, the dropout from the tick after the request, healed
+    assert [[s.name for s in m.status] for m in truths] == [[], ["p1_dropout"], []]
+    t_on = round(float({kv.key: kv.value for kv in truths[1].status[0].values}["start"]) * 1e9)
+    t_off = contract.time_ns(truths[2].header.stamp)
+    assert t_off - t_on > 900 * MS  # the refused request did not heal or restart it
+    # P1 is not sent from t_on up to t_off, and at every other tick; the states never stop
+    js, p1 = stamps[contract.JOINT_STATES], stamps[contract.CHAMBER1_PRESSURE]
+    assert js == list(range(js[0], js[-1] + 1, MS))
+    last = min(js[-1], p1[-1])  # the run was left with states and pressures in flight
+    assert [t for t in range(js[0], last + 1, MS) if t not in set(p1)] == list(
+        range(t_on, t_off, MS))
