@@ -23,8 +23,9 @@ eha_plant:
     # one simulated clock, each under its name (left/eha/...), its joints prefixed "<name>_".
     joint_prefix: ""                 # prefix of the joint names (left_ -> left_piston, left_motor)
     actuators: []                    # names of hosted actuators; empty: one, in the node's namespace
-    # Injected faults (docs/fault_injection.md), "NAME size=X [start=T] [ramp=R]" each, e.g.
-    # "pump_internal_leakage size=3 start=1 ramp=2"; settable while the node runs (the only
+    # Injected faults (docs/fault_injection.md), "[ACTUATOR/]NAME size=X [start=T] [ramp=R]
+    # [end=E]" each, e.g. "pump_internal_leakage size=3 start=1 ramp=2" (on every hosted
+    # actuator; "left/..." on actuator left only); settable while the node runs (the only
     # parameter that is), the ground truth on eha/injected_faults.
     faults: []
     # Motor, eq. (1); current protection of Fig. 2

@@ -29,7 +29,7 @@ from scipy.signal import savgol_filter
 from scipy.sparse import lil_matrix
 from scipy.stats import t as student_t
 
-from eha_sim.model.assembled import N_STATES, S
+from eha_sim.model.assembled import N_STATES, StateIndex
 from eha_sim.model.motor import protected_voltage
 from eha_sim.model.params import EhaParams, ParameterError, pack
 from eha_sim.solvers.plant import EhaPlant, IntegrationError
@@ -158,7 +158,8 @@ def _numeric(rule: str) -> bool:
 # its own, so an offset cannot wander off to make up for a wrong parameter. The position
 # starts from its sample as it is: a smoothed one is off by tens of um where the piston sticks
 # and slips within the smoothing window.
-SHOOTING = ((S.POSITION, 1e-6), (S.SPEED, 0.3), (S.CURRENT, 1.0))  # (state, unit: m, rad/s, A)
+# (state, unit: m, rad/s, A)
+SHOOTING = ((StateIndex.POSITION, 1e-6), (StateIndex.SPEED, 0.3), (StateIndex.CURRENT, 1.0))
 _SHOOTING_STEP = 0.01  # forward-difference step of the offsets, in their units
 
 
@@ -230,20 +231,20 @@ class Replay:
         """The measured state at tick k; what is not measured from the plant's own balance."""
         rec, m, smooth = self.record, self.record.measured, self.smooth
         y = np.zeros(N_STATES)
-        y[S.POSITION] = m["position"][k]
-        y[S.VELOCITY] = m["velocity"][k] if "velocity" in m else smooth["position_rate"][k]
+        y[StateIndex.POSITION] = m["position"][k]
+        y[StateIndex.VELOCITY] = m["velocity"][k] if "velocity" in m else smooth["position_rate"][k]
         rest = params.accumulator_initial_pressure
-        y[S.P1] = m["p1"][k] if "p1" in m else rest
-        y[S.P2] = m["p2"][k] if "p2" in m else rest
-        y[S.SPEED] = smooth["motor_speed"][k] if "motor_speed" in m else 0.0
+        y[StateIndex.P1] = m["p1"][k] if "p1" in m else rest
+        y[StateIndex.P2] = m["p2"][k] if "p2" in m else rest
+        y[StateIndex.SPEED] = smooth["motor_speed"][k] if "motor_speed" in m else 0.0
         if rec.p_acc is not None and params.refeeding:
             ratio = params.accumulator_initial_pressure / max(rec.p_acc[k], 1.0)
-            y[S.ACC_OIL] = params.accumulator_initial_gas_volume * (
+            y[StateIndex.ACC_OIL] = params.accumulator_initial_gas_volume * (
                 1.0 - ratio ** (1.0 / params.polytropic_exponent))
         if rec.current is not None:
-            y[S.CURRENT] = rec.current[k]
+            y[StateIndex.CURRENT] = rec.current[k]
         elif "motor_speed" in m:
-            y[S.CURRENT] = self.observed_current(params, k)
+            y[StateIndex.CURRENT] = self.observed_current(params, k)
         return y
 
     def observed_current(self, params: EhaParams, k: int) -> float:
@@ -373,9 +374,9 @@ def _smoothed(record: Record) -> dict[str, np.ndarray]:
 
 # The start states taken from the measurement as they are (their noise is propagated into the
 # intervals, `Replay.start_noise`), with the signal that measures each.
-_MEASURED_STARTS = ((S.VELOCITY, "velocity"), (S.P1, "p1"), (S.P2, "p2"))
-_STATE = {"position": S.POSITION, "velocity": S.VELOCITY, "p1": S.P1, "p2": S.P2,
-          "motor_speed": S.SPEED}
+_MEASURED_STARTS = ((StateIndex.VELOCITY, "velocity"), (StateIndex.P1, "p1"), (StateIndex.P2, "p2"))
+_STATE = {"position": StateIndex.POSITION, "velocity": StateIndex.VELOCITY, "p1": StateIndex.P1,
+          "p2": StateIndex.P2, "motor_speed": StateIndex.SPEED}
 
 
 def excitation(t: float) -> float:

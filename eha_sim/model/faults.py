@@ -18,22 +18,22 @@ from typing import Any
 
 import numpy as np
 
-from eha_sim.model.params import P
+from eha_sim.model.params import ParamIndex
 from eha_sim.model.sensors import CHANNELS, Sensors
 
 # Plant faults: (healthy size, what the size is, the packed parameters it multiplies).
 _FACTOR = "a factor on its healthy value (1: healthy)"
 PLANT_FAULTS: dict[str, tuple[float, str, tuple[int, ...]]] = {
-    "pump_internal_leakage": (1.0, _FACTOR, (P.KIP,)),
-    "pump_external_leakage": (1.0, _FACTOR, (P.KEP,)),
-    "jack_internal_leakage": (1.0, _FACTOR, (P.KIJ,)),
+    "pump_internal_leakage": (1.0, _FACTOR, (ParamIndex.KIP,)),
+    "pump_external_leakage": (1.0, _FACTOR, (ParamIndex.KEP,)),
+    "jack_internal_leakage": (1.0, _FACTOR, (ParamIndex.KIJ,)),
     # the winding's R x k; the drive's current protection keeps its firmware band R I_max of
     # the healthy winding (eq. 1, Fig. 2), so the current it allows falls to I_max / k
-    "winding_resistance": (1.0, _FACTOR, (P.R,)),
+    "winding_resistance": (1.0, _FACTOR, (ParamIndex.R,)),
     # demagnetisation: one flux, so the back-EMF constant falls with the torque constant
-    "torque_constant": (1.0, _FACTOR, (P.KI, P.KC)),
-    "friction": (1.0, _FACTOR + " of the Coulomb and static friction", (P.FC, P.FS)),
-    "accumulator_gas_loss": (0.0, "the fraction of the gas charge lost, in [0, 1)", (P.PACI,)),
+    "torque_constant": (1.0, _FACTOR, (ParamIndex.KI, ParamIndex.KC)),
+    "friction": (1.0, _FACTOR + " of the Coulomb and static friction", (ParamIndex.FC, ParamIndex.FS)),
+    "accumulator_gas_loss": (0.0, "the fraction of the gas charge lost, in [0, 1)", (ParamIndex.PACI,)),
     "check_valve_1": (1.0, "a factor on line 1's valve flow (0: stuck closed)", ()),
     "check_valve_2": (1.0, "a factor on line 2's valve flow (0: stuck closed)", ()),
     "check_valve_1_open": (0.0, "the opening line 1's valve is stuck at, in [0, 1] (1: full)", ()),
@@ -161,11 +161,15 @@ class FaultState:
         self._pending: list[Fault] | None = None  # set() hands a new list over to apply()
         self.set(faults or [])
 
+    def check(self, faults: list[Fault]) -> None:
+        """FaultError if these faults cannot act here."""
+        if self.sensors is None and any(f.name not in PLANT_FAULTS for f in faults):
+            raise FaultError("sensor faults need the plant's sensors")
+
     def set(self, faults: list[Fault]) -> None:
         """Replace the faults in force (those left out heal) from the next `apply` on (safe
         from another thread than the one that applies: a real-time plant's tick thread)."""
-        if self.sensors is None and any(f.name not in PLANT_FAULTS for f in faults):
-            raise FaultError("sensor faults need the plant's sensors")
+        self.check(faults)
         self._pending = list(faults)
 
     def apply(self, t: float) -> None:
@@ -184,12 +188,12 @@ class FaultState:
             if k is None or not targets:
                 continue
             if name == "accumulator_gas_loss":
-                p[P.PACI] *= 1.0 - k
+                p[ParamIndex.PACI] *= 1.0 - k
             else:
                 for i in targets:
                     p[i] *= k
             if name == "winding_resistance":
-                p[P.I_MAX] /= k  # the protection's band R I_max is the healthy one
+                p[ParamIndex.I_MAX] /= k  # the protection's band R I_max is the healthy one
         for j in (0, 1):
             table[j, 1] *= effects.get(f"check_valve_{j + 1}", 1.0)
             opening = effects.get(f"check_valve_{j + 1}_open", 0.0)

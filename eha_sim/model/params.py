@@ -53,7 +53,7 @@ PLANT_NODE_RULES: dict[str, Rule] = {
     "joint_prefix": JOINT_PREFIX,
     "actuators": (lambda x: strings(lambda t: re.fullmatch(ACTUATOR_NAME, t) is not None)(x)
                   and len(set(x)) == len(x), "distinct names (letters, digits, _), or empty"),
-    "faults": (strings(), "a list of 'NAME size=X [start=T] [ramp=R]' (model/faults.py)"),
+    "faults": (strings(), "a list of '[ACTUATOR/]NAME size=X [start=T] [ramp=R] [end=E]' (model/faults.py)"),
 }
 PLANT_NODE_KEYS = tuple(PLANT_NODE_RULES)
 # The keys of eha_plant that are not model parameters: the node's and the sensors'.

@@ -108,11 +108,17 @@ class Actuator:
                 return str(exc2)
         return ""
 
-    def set_faults(self, faults: list) -> None:
-        if self.faults is None:
+    def check_faults(self, faults: list) -> None:
+        """FaultError if these faults cannot act on this actuator."""
+        if self.faults is None and faults:
             raise FaultError("faults act on the nonlinear model; the linear one is fixed at "
                              "its operating point")
-        self.faults.set(faults)
+        if self.faults is not None:
+            self.faults.check(faults)
+
+    def set_faults(self, faults: list) -> None:
+        if self.faults is not None:
+            self.faults.set(faults)
 
     def sample(self, t: float) -> None:
         """The faults' effect at the tick's time t (s, its stamp: the headless loop's floats),

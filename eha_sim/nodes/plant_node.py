@@ -57,16 +57,17 @@ class PlantNode(Node):
         specs, seed = sensor_specs(sensor_values)
         y0 = initial_state(pack(self.params)[0], self.cfg["initial_position"])
         self.dt = 1.0 / self.cfg["rate"]
-        faults = parse_faults(self.cfg["faults"])
+        names = self.cfg["actuators"] or [""]
+        # per actuator: the faults in force
+        self.faults: list[list[Fault]] = faults_per_actuator(self.cfg["faults"], names)
         refuse_changes(self, {"faults": self._set_faults})
         lockstep = self.cfg["clock_mode"] == "lockstep"
         prefix = self.cfg["joint_prefix"]
         self.actuators = [
             Actuator(self, i, name, make_plant(self.cfg["model"], self.params, y0),
                      contract.joint_names(f"{prefix}{name}_" if name else prefix),
-                     Sensors(specs, self.dt, seed, i), faults)
-            for i, name in enumerate(self.cfg["actuators"] or [""])]
-        self.faults = faults
+                     Sensors(specs, self.dt, seed, i), self.faults[i])
+            for i, name in enumerate(names)]
         self._truth_pubs = [contract.publisher(self, contract.INJECTED_FAULTS, contract.QOS_LATCHED,
                                                actuator=a.name) for a in self.actuators]
         self._clock_pub = contract.publisher(self, contract.CLOCK) if lockstep else None
@@ -88,30 +89,35 @@ class PlantNode(Node):
         (one unchanged keeps its start); '' if taken, else why not (nothing changes)."""
         t_next = self.tick_time(self.tick + 1)
         try:
-            faults = [self._kept(f) for f in parse_faults(texts, default_start=t_next)]
-            for a in self.actuators:
-                a.set_faults(faults)
+            faults = [[self._kept(f, i) for f in fs] for i, fs in enumerate(faults_per_actuator(
+                texts, [a.name for a in self.actuators], default_start=t_next))]
+            for a, fs in zip(self.actuators, faults, strict=True):
+                a.check_faults(fs)
         except FaultError as exc:
             return str(exc)
+        for a, fs in zip(self.actuators, faults, strict=True):
+            a.set_faults(fs)
         self.faults = faults
         self._publish_truth(round(t_next * 1e9))
-        self.get_logger().info("faults injected: " + ("; ".join(f.text() for f in faults)
-                                                      or "none (healed)"))
+        said = [f"{a.name}/{f.text()}" if a.name else f.text()
+                for a, fs in zip(self.actuators, faults, strict=True) for f in fs]
+        self.get_logger().info("faults injected: " + ("; ".join(said) or "none (healed)"))
         return ""
 
-    def _kept(self, fault: Fault) -> Fault:
-        """An entry equal to a fault in force but for the start it was given by default."""
-        return next((f for f in self.faults if (f.name, f.size, f.ramp, f.end) ==
+    def _kept(self, fault: Fault, i: int) -> Fault:
+        """An entry equal to a fault in force on actuator i but for the start it was given by
+        default."""
+        return next((f for f in self.faults[i] if (f.name, f.size, f.ramp, f.end) ==
                      (fault.name, fault.size, fault.ramp, fault.end) and fault.start_by_default),
                     fault)
 
     def _publish_truth(self, stamp_ns: int) -> None:
-        """The faults in force, stamped with the tick they act from (real time: now, on the
-        ROS clock the states are stamped with)."""
+        """The faults in force on each actuator, stamped with the tick they act from (real
+        time: now, on the ROS clock the states are stamped with)."""
         if self._clock_pub is None:
             stamp_ns = self.get_clock().now().nanoseconds
-        for pub in self._truth_pubs:
-            pub.publish(contract.faults_message(stamp_ns, self.faults))
+        for pub, faults in zip(self._truth_pubs, self.faults, strict=True):
+            pub.publish(contract.faults_message(stamp_ns, faults))
 
     def describe(self) -> str:
         """One line on what it does: mode, rate, topics, what it waits for."""
@@ -211,15 +217,16 @@ class PlantNode(Node):
             level, message = ERROR, (
                 f"{clocks} publishers of /clock: one simulated clock per graph (host several "
                 "actuators in one plant node: actuators:=[...])")
-        if self.faults and level == OK:
-            level, message = WARN, f"running; faults injected: {', '.join(f.name for f in self.faults)}"
+        faults = self.faults[a.index]
+        if faults and level == OK:
+            level, message = WARN, f"running; faults injected: {', '.join(f.name for f in faults)}"
         if a.watchdog:
             level, message = ERROR, "watchdog: no voltage command; safe state (0 V, motor braked)"
         if self.failed:
             level, message = ERROR, "stopped: integration failed"
         values = {"clock_mode": self.cfg["clock_mode"], "sim_time_s": f"{a.plant.time:.6f}",
                   "sensors": a.sensors.describe(),
-                  "faults": "; ".join(f.text() for f in self.faults) or "none",
+                  "faults": "; ".join(f.text() for f in faults) or "none",
                   "watchdog": "active" if a.watchdog else "ok", "joints": ",".join(a.joints),
                   "state_topic": a.pubs[0].topic_name,
                   "ticks": self.tick, "conditions": ",".join(conditions) or "none",
@@ -233,6 +240,25 @@ class PlantNode(Node):
     def destroy_node(self) -> None:
         self.mode.stop()
         super().destroy_node()
+
+
+def faults_per_actuator(texts, names: list[str], default_start: float = 0.0) -> list[list[Fault]]:
+    """The `faults` entries of each hosted actuator (by `names`): `NAME ...` acts on every one,
+    `ACTUATOR/NAME ...` on that one (FaultError for another name or a fault twice on one)."""
+    per: dict[str, list[str]] = {n: [] for n in names}
+    for text in texts:
+        head, _, rest = text.strip().partition(" ")
+        actuator, slash, fault = head.rpartition("/")
+        if not slash:
+            for entries in per.values():
+                entries.append(text)
+        elif actuator in per and actuator:
+            per[actuator].append(f"{fault} {rest}")
+        else:
+            raise FaultError(f"fault {text!r}: no actuator {actuator!r} here; " + (
+                f"this plant hosts {[n for n in names]}" if any(names) else
+                "this plant hosts one actuator: leave the prefix out"))
+    return [parse_faults(per[n], default_start) for n in names]
 
 
 def main(args=None) -> int:

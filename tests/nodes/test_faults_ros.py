@@ -19,7 +19,7 @@ from eha_sim.experiments.closed_loop import run_closed_loop
 from eha_sim.experiments.profiles import Profile
 from eha_sim.experiments.scenarios import controller_config
 from eha_sim.model.faults import FaultState, parse_faults
-from eha_sim.model.params import P, load_params
+from eha_sim.model.params import ParamIndex, load_params
 from eha_sim.model.sensors import Sensors
 from eha_sim.nodes.load_node import LoadNode
 from eha_sim.nodes.plant_node import PlantNode
@@ -138,12 +138,12 @@ def test_a_fault_set_while_running_acts_from_the_next_tick_and_bad_ones_are_refu
     with running_loop(truths, dict(use_sim_time=True, setpoint__value=0.01),
                       dict(start_subscribers=1, real_time_factor=1.0)) as (ex, plant, user):
         a = plant.actuators[0]
-        healthy = a.faults.p[P.KIP]
+        healthy = a.faults.p[ParamIndex.KIP]
         result = set_faults(ex, user, ["pump_internal_leakage size=4"])
         assert result.successful, result.reason
-        start = plant.faults[0].start
+        start = plant.faults[0][0].start
         spin_until(ex, lambda: a.plant.time >= start + 0.01, 10)
-        assert a.faults.p[P.KIP] == 4 * healthy
+        assert a.faults.p[ParamIndex.KIP] == 4 * healthy
         spin_until(ex, lambda: truths and truths[-1].status, 10)
         stamp = truths[-1].header.stamp
         assert round(start * 1e9) == stamp.sec * 10**9 + stamp.nanosec  # the tick it acts from
@@ -153,12 +153,12 @@ def test_a_fault_set_while_running_acts_from_the_next_tick_and_bad_ones_are_refu
                              (["friction size=-1"], "must be >= 0")):
             result = set_faults(ex, user, texts)
             assert not result.successful and words in result.reason, result.reason
-        assert plant.faults[0].name == "pump_internal_leakage"
+        assert plant.faults[0][0].name == "pump_internal_leakage"
         res = plant.set_parameters([Parameter("rate", value=500.0)])[0]
         assert not res.successful and "read-only" in res.reason
         # healed: no fault (`ros2 param set /eha_plant faults "['']"`: the CLI cannot send [])
         assert set_faults(ex, user, [""]).successful
-        spin_until(ex, lambda: a.faults.p[P.KIP] == healthy, 10)
+        spin_until(ex, lambda: a.faults.p[ParamIndex.KIP] == healthy, 10)
         assert not truths[-1].status  # the ground truth says: none
 
 
@@ -170,12 +170,45 @@ def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
     with running_loop(truths, dict(setpoint__value=0.005),
                       dict(clock_mode="realtime")) as (ex, plant, user):
         a = plant.actuators[0]
-        healthy = a.faults.p[P.R]
+        healthy = a.faults.p[ParamIndex.R]
         assert set_faults(ex, user, ["winding_resistance size=2"]).successful
-        spin_until(ex, lambda: a.faults.p[P.R] == 2 * healthy, 5)
+        spin_until(ex, lambda: a.faults.p[ParamIndex.R] == 2 * healthy, 5)
         spin_until(ex, lambda: truths and truths[-1].status, 5)
         stamp = truths[-1].header.stamp.sec + truths[-1].header.stamp.nanosec * 1e-9
         assert abs(stamp - user.get_clock().now().nanoseconds * 1e-9) < 5.0  # the ROS clock
         assert set_faults(ex, user, [""]).successful
-        spin_until(ex, lambda: a.faults.p[P.R] == healthy, 5)
+        spin_until(ex, lambda: a.faults.p[ParamIndex.R] == healthy, 5)
         assert not plant.failed
+
+
+def test_a_plant_hosting_two_actuators_takes_faults_for_one_or_for_both():
+    truths = {"left": [], "right": []}
+    with ros_context() as (ctx, ex):
+        user = Node("user", context=ctx)
+        for name, got in truths.items():
+            user.create_subscription(contract.TYPES[contract.INJECTED_FAULTS],
+                                     contract.relative(contract.INJECTED_FAULTS, name),
+                                     got.append, contract.QOS_LATCHED)
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(
+            actuators=["left", "right"], wait_for_load=False,
+            faults=["left/pump_internal_leakage size=3", "friction size=2"]))
+        ex.add_node(user)
+        spin_until(ex, lambda: truths["left"] and truths["right"], 10)
+        left, right = (a.faults.p for a in plant.actuators)
+        healthy = load_params()
+        assert left[ParamIndex.KIP] == 3 * healthy.pump_internal_leakage
+        assert right[ParamIndex.KIP] == healthy.pump_internal_leakage
+        assert left[ParamIndex.FC] == right[ParamIndex.FC] == 2 * healthy.coulomb_friction
+        assert [s.name for s in truths["left"][-1].status] == ["pump_internal_leakage", "friction"]
+        assert [s.name for s in truths["right"][-1].status] == ["friction"]
+        statuses = plant.statuses()
+        assert [v[2]["faults"].split(" ")[0] for v in statuses.values()] == [
+            "pump_internal_leakage", "friction"]
+        # another actuator's name, or one fault twice on one actuator: refused, nothing changes
+        assert "no actuator 'middle'" in plant._set_faults(["middle/friction size=2"])
+        assert "given twice" in plant._set_faults(["right/friction size=3", "friction size=2"])
+        assert plant._set_faults(["right/friction size=3"]) == ""
+        spin_until(ex, lambda: len(truths["left"]) == len(truths["right"]) == 2, 10)
+        assert not truths["left"][-1].status  # healed
+        assert [s.message for s in truths["right"][-1].status] == ["friction size=3 start=0.001 ramp=0"]
+        plant.destroy_node()

@@ -53,9 +53,9 @@ def test_a_ramped_fault_grows_along_its_ramp():
     assert [f.effect(t) for t in (0.5, 1.0, 2.0, 3.0, 9.0)] == [1.0, 1.0, 3.0, 5.0, 5.0]
     p, table = np.ones(40), np.ones((2, 2, 4))
     state = FaultState(p, table, None, [f])
-    from eha_sim.model.params import P
+    from eha_sim.model.params import ParamIndex
     state.apply(2.0)
-    assert p[P.KIP] == 3.0 and p[P.KEP] == 1.0
+    assert p[ParamIndex.KIP] == 3.0 and p[ParamIndex.KEP] == 1.0
 
 
 def test_precharge_loss_lowers_the_accumulator_by_eq_5_and_the_chambers_drain_to_it(params):

@@ -46,7 +46,7 @@ def test_the_jacobian_is_the_models_slope(params, regime):
     """The hand-written Jacobian equals central differences of the right-hand side, entry by
     entry, in every regime (a term of the model left out of it would fail here)."""
     from eha_sim.model import assembled as model
-    from eha_sim.model.assembled import N_STATES, S
+    from eha_sim.model.assembled import N_STATES, StateIndex
     from eha_sim.model.jacobian import jacobian
     from eha_sim.model.params import pack
 
@@ -57,27 +57,28 @@ def test_the_jacobian_is_the_models_slope(params, regime):
     y = model.initial_state(p)
     u = np.array([5.0, 2000.0])
     if regime != "rest":
-        y[[S.CURRENT, S.SPEED, S.VELOCITY, S.ACC_OIL]] = [12.0, 300.0, 0.05, 1e-6]
-        y[[S.POSITION, S.P1, S.P2]] = [0.01, 3e6, 1.2e6]
+        y[[StateIndex.CURRENT, StateIndex.SPEED, StateIndex.VELOCITY, StateIndex.ACC_OIL]] = [
+            12.0, 300.0, 0.05, 1e-6]
+        y[[StateIndex.POSITION, StateIndex.P1, StateIndex.P2]] = [0.01, 3e6, 1.2e6]
     if regime == "current_limited":
         u[0] = 250.0
     if regime == "end_stop":
-        y[S.POSITION] = params.stroke / 2 + 1e-4
+        y[StateIndex.POSITION] = params.stroke / 2 + 1e-4
     if regime == "relief_open":
-        y[S.P1] = params.relief_pressure + 2e5
+        y[StateIndex.P1] = params.relief_pressure + 2e5
     if regime == "cavitating":
-        y[S.P2] = 0.5 * params.cavitation_pressure
+        y[StateIndex.P2] = 0.5 * params.cavitation_pressure
     if regime == "check_valve_open":
         # both lines under the accumulator, P_ac - P_line between two breakpoints
-        y[[S.P1, S.P2]] = model.initial_state(p)[S.P1] - [3e5, 2e5]
+        y[[StateIndex.P1, StateIndex.P2]] = model.initial_state(p)[StateIndex.P1] - [3e5, 2e5]
     if regime == "sign_stuck":
-        y[S.VELOCITY] = 2e-6
+        y[StateIndex.VELOCITY] = 2e-6
     typical = np.array([1.0, 10.0, 1.0, 1e-3, 1e-3, 1e5, 1e5, 1e-4])
     central = np.empty((N_STATES, N_STATES))
     up, down = np.empty(N_STATES), np.empty(N_STATES)
     for j in range(N_STATES):
         dy = 1e-6 * max(abs(y[j]), typical[j])
-        if regime == "sign_stuck" and j == S.VELOCITY:
+        if regime == "sign_stuck" and j == StateIndex.VELOCITY:
             dy = 1e-9  # inside the stick band
         yj = y.copy()
         yj[j] = y[j] + dy
