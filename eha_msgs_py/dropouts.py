@@ -37,6 +37,18 @@ def frames_out(dropped) -> tuple[bool, bool]:
     return tuple(any(c in dropped for c in chans) for chans in FRAMES.values())
 
 
+def unsent_values(dropped) -> set[str]:
+    """The values a tick with these channels dropped does not carry: the channels, the other
+    value of a joint left out, and `voltage` (no command answers a state without the piston)."""
+    out = set(dropped)
+    for out_, chans in zip(frames_out(dropped), FRAMES.values(), strict=True):
+        if out_:
+            out.update(chans)
+    if frames_out(dropped)[0]:
+        out.add("voltage")
+    return out
+
+
 def silent_topics(dropped) -> set[str]:
     """The contract topics a tick with these channels dropped does not send."""
     out = {t for t, c in _OWN_TOPIC.items() if c in dropped}

@@ -8,7 +8,7 @@ import numpy as np
 import yaml
 
 from eha_msgs_py import topics
-from eha_msgs_py.dropouts import FRAMES, Silences, faults_of, frames_out
+from eha_msgs_py.dropouts import FRAMES, Silences, faults_of, unsent_values
 from eha_sim.bags.io import BagError, check_grid, check_recorded, read_messages
 from eha_sim.experiments.closed_loop import Trajectory
 from eha_sim.experiments.scenarios import Scenario, load_scenarios
@@ -90,7 +90,7 @@ def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Traje
     for run, by_t in rows.items():
         stamps = sorted(t for t, r in by_t.items() if "motor_angle" in r)
         sil = silences.get(run, Silences())
-        have = [set(by_t[t]) | _silent_columns(sil.dropped(t)) for t in stamps]
+        have = [set(by_t[t]) | unsent_values(sil.dropped(t)) for t in stamps]
         cols = set.intersection(*have) if have else set()
         data = {"t": np.array(stamps, dtype=float) * 1e-9}
         data.update({c: np.array([by_t[t].get(c, np.nan) for t in stamps]) for c in cols})
@@ -114,13 +114,4 @@ def _joints(msg) -> dict[str, float]:
     return out
 
 
-def _silent_columns(dropped: set[str]) -> set[str]:
-    """The columns the plant did not send with these channels dropped."""
-    out = {c for c in dropped if c in _COLUMNS}
-    if frames_out(dropped)[0]:
-        out.add("voltage")
-    return out
-
-
 _JOINT_COLUMNS = [c for pair in FRAMES.values() for c in pair]  # the channels are the columns
-_COLUMNS = {*_JOINT_COLUMNS, *_PRESSURES.values()}

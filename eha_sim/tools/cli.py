@@ -100,7 +100,7 @@ def cmd_ros(args: argparse.Namespace) -> int:
             metrics[run.name] = MEASURES[s.kind](s, tr)
             ref = headless[run.name]
             k = np.rint(tr["t"] / s.control_period).astype(int)  # tick of each received sample
-            diff = float(np.abs(tr["position"] - ref["position"][k]).max())
+            diff = float(np.nanmax(np.abs(tr["position"] - ref["position"][k])))  # NaN: dropped
             print(f"  {run.name}: " + "; ".join(_fmt(k, v) for k, v in metrics[run.name].items()))
             print(f"  {run.name}: {len(k)} of {len(ref['t'])} ticks received, {rtf:.2f}x real time; "
                   f"max |x_ros - x_headless| = {diff:.3g} m")

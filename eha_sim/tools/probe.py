@@ -12,7 +12,7 @@ from rclpy.node import Node
 
 from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import LEVEL_NAMES
-from eha_msgs_py.dropouts import Silences, faults_of
+from eha_msgs_py.dropouts import Silences, faults_of, unsent_values
 from eha_msgs_py.receipt import GONE_NS, Receipt
 from eha_sim.experiments.closed_loop import Trajectory
 
@@ -102,11 +102,12 @@ class StateProbe(Node):
 
     def trajectory(self) -> Trajectory:
         """The complete samples (see `complete`) in stamp order as a Trajectory, with the
-        columns every one of them has."""
+        columns every one of them has or did not get for a sensor dropout (NaN there)."""
         keys = sorted(k for k in self.samples if self.wanted <= set(self.samples[k]))
-        cols = set.intersection(*(set(self.samples[k]) for k in keys)) if keys else set()
+        have = [set(self.samples[k]) | unsent_values(self.silences.dropped(k)) for k in keys]
+        cols = set.intersection(*have) if keys else set()
         data = {"t": np.array(keys, dtype=float) * 1e-9}
-        data.update({col: np.array([self.samples[k][col] for k in keys]) for col in cols})
+        data.update({col: np.array([self.samples[k].get(col, np.nan) for k in keys]) for col in cols})
         return Trajectory(data)
 
 

@@ -184,7 +184,8 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
             deadline = time.monotonic() + timeout
             while time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.05)
-                if probe.complete(last_ns):
+                # the last tick in, or known not sent (a dropout to the end: receipt.py)
+                if probe.complete(last_ns) or probe.receipt.holds_before() > last_ns:
                     break
                 dead = [p.args[0] for p in procs if p.poll() is not None]
                 if dead:

@@ -1,9 +1,14 @@
 """Faults set on a running plant process from another process, as `ros2 param set /eha_plant
 faults "[...]"` does (its SetParameters service over DDS): a sensor dropout and its healing act
 from the tick the ground truth names, nothing else is disturbed, a bad request is refused with
-its reason and changes nothing."""
+its reason and changes nothing. And `eha ros` on a scenario with dropouts, one to the end."""
 
-from process_helpers import DOMAIN, output, start, stop
+import os
+import subprocess
+
+import numpy as np
+import yaml
+from process_helpers import DOMAIN, EHA, output, start, stop
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -11,6 +16,8 @@ from ros_helpers import ros_context, spin_until
 
 from eha_msgs_py import contract
 from eha_msgs_py.cdr import stamp_ns
+from eha_sim.bags.reference import trajectories
+from eha_sim.model.params import config_dir
 
 MS = 1_000_000
 
@@ -66,3 +73,27 @@ def test_a_dropout_set_and_healed_from_another_process_acts_from_the_ticks_its_t
     last = min(js[-1], p1[-1])  # the run was left with states and pressures in flight
     assert [t for t in range(js[0], last + 1, MS) if t not in set(p1)] == list(
         range(t_on, t_off, MS))
+
+
+def test_eha_ros_on_a_scenario_with_dropouts_counts_them_as_not_sent(tmp_path):
+    """The refeeding scenario with an accumulator-pressure dropout to the end, a P2 and a
+    position dropout: the run ends, nothing is missing, the claims hold, and the recorded bag
+    reads back with NaN exactly where the truth says nothing was sent."""
+    scenario = yaml.safe_load((config_dir() / "scenarios.yaml").read_text())["refeeding"]
+    scenario["runs"]["with_refeeding"] = {"plant": {"faults": [
+        "p_acc_dropout size=1 start=3.0", "p2_dropout size=1 start=1.0 end=1.2",
+        "position_dropout size=1 start=0.5 end=0.51"]}}
+    path = tmp_path / "scenarios.yaml"
+    path.write_text(yaml.safe_dump({"dropped": scenario}))
+    run = subprocess.run([EHA, "ros", "dropped", "--scenarios", str(path), "--record",
+                          str(tmp_path / "rec")], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "ROS_DOMAIN_ID": str(DOMAIN)})
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert run.stdout.count("missing: none") == 2 and run.stdout.count(": holds") == 3, run.stdout
+    assert "chamber2_pressure 3301, accumulator_pressure 3000" in run.stdout, run.stdout
+    tr = trajectories(tmp_path / "rec" / "dropped__with_refeeding")[""]
+    k = np.round(tr["t"] / 1e-3).astype(int)
+    assert list(k) == list(range(3501))
+    for col, ticks in (("position", range(500, 510)), ("voltage", range(500, 510)),
+                       ("p2", range(1000, 1200)), ("p_acc", range(3000, 3501))):
+        assert list(k[np.isnan(tr[col])]) == list(ticks), col
