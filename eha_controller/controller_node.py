@@ -115,11 +115,13 @@ class ControllerNode(Node):
             self.counts["rejected"] += 1
             self.warn_once("state", f"joint state refused: {exc}")
             return
+        if math.isnan(x):  # the plant's sensors dropped the piston: nothing to act on, and
+            self.counts["dropouts"] += 1  # its stamp moves nothing (a stray one cannot either)
+            return
         last = self.timeline.last
-        verdict = self.timeline.judge(ns)  # a dropped frame keeps the timeline too
-        dropped = math.isnan(x)  # the plant's sensors dropped this frame: nothing to act on
+        verdict = self.timeline.judge(ns)
         if verdict == "repeat":  # a tick sent again: the same answer again
-            if self._last_msg is not None and not dropped:
+            if self._last_msg is not None:
                 self.counts["repeated"] += 1
                 self._pub.publish(self._last_msg)
             return
@@ -134,9 +136,6 @@ class ControllerNode(Node):
                                    f"{ns * 1e-9:.3f} s and went on: a new run")
             self.controller.reset()
             self._acted = None
-        if dropped:
-            self.counts["dropouts"] += 1
-            return
         if verdict == "new" or self._acted is None:
             self.shaper.reset(x)
         # the step since the state last acted on (over a dropped frame: both ticks)

@@ -166,8 +166,9 @@ def joint_state_message(s: PlantStateLike, stamp_ns: int, area: float, torque_co
 def optional_messages(s: PlantStateLike, stamp_ns: int, wanted, dropped=()) -> list:
     """P1, P2, P_ac (FluidPressure) and the current (Float64), serialized; None where not
     wanted or dropped out."""
-    wanted = [w and c not in dropped for w, c in zip(wanted, ("p1", "p2", "p_acc", "current"),
-                                                       strict=True)]
+    if dropped:
+        wanted = [w and c not in dropped for w, c in zip(wanted, ("p1", "p2", "p_acc", "current"),
+                                                           strict=True)]
     out = [cdr.fluid_pressure(stamp_ns, p, FRAME_ID) if w else None
            for p, w in zip((s.p1, s.p2, s.p_acc), wanted[:3], strict=True)]
     out.append(cdr.float64(s.current) if wanted[3] else None)
@@ -187,7 +188,7 @@ def piston_measurement(data, joints: tuple[str, str] = JOINTS) -> tuple[int, flo
     dropouts.py) or where a position is NaN (REP 117: no valid measurement); MessageError if
     unusable."""
     t, names, pos, vel, _ = _joint_state(data)
-    if joints[0] not in names and names == [joints[1]] and len(pos) == len(vel) == 1:
+    if names == [joints[1]] and len(pos) == len(vel) == 1:
         return t, math.nan, math.nan
     try:
         i = names.index(joints[0])

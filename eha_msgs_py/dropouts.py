@@ -3,7 +3,8 @@
 A sensor that drops out sends no message, as a transducer whose frame stops arriving on its
 bus: its pressure or current topic skips those ticks; /eha/joint_states leaves out a joint
 whose position or velocity dropped (the piston or the motor: a JointState may carry a subset of
-joints) and its efforts where a pressure or the current they come from dropped; with both
+joints), and all efforts where a pressure or the current one comes from dropped (a JointState
+has efforts for all its joints or none); with both
 joints out the tick has no joint state, and with the piston out the controller has nothing to
 answer (no voltage command: the plant holds the last one). Recorders, bag readers and probes
 take the ground truth of /eha/injected_faults to tell these silences from losses (`Silences`).
@@ -64,7 +65,19 @@ def faults_of(msg) -> tuple[int, list[tuple[str, dict[str, float]]]]:
     """(stamp ns, [(fault name, its values)]) of a ground-truth DiagnosticArray (an rclpy or a
     rosbags message: contract.faults_message writes them)."""
     stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-    return stamp, [(st.name, {kv.key: float(kv.value) for kv in st.values}) for st in msg.status]
+    return stamp, [(st.name, {kv.key: v for kv in st.values if kv.key in _TIMES
+                              and (v := _number(kv.value)) is not None}) for st in msg.status]
+
+
+_TIMES = ("size", "start", "ramp", "end")
+
+
+def _number(text: str) -> float | None:
+    """A value of the truth, None if it is not a number (a stray message: ignored)."""
+    try:
+        return float(text)
+    except ValueError:
+        return None
 
 
 class Silences:

@@ -16,6 +16,7 @@ publisher: the only way to see a lost message of an unstamped topic, or of a rea
 
 from __future__ import annotations
 
+import math
 import time
 
 from .dropouts import Silences
@@ -56,17 +57,20 @@ class Receipt:
     def holds_before(self) -> int:
         """Every tick stamped before this (ns) is held on every tick topic (the latest of
         each topic, that is: a tick lost on the way is not waited for; a topic whose next
-        tick the plant does not send for a dropout holds up to the dropout's end); 0 = none
-        yet."""
+        tick the plant does not send for a dropout holds up to the dropout's end, one silent
+        for good as far as the latest topic); 0 = none yet."""
         if not self.held:
             return GONE_NS
-        return int(min(min(self._held(t, h) for t, h in self.held.items()) + 1, GONE_NS - 1))
+        latest = max(self.held.values())
+        return int(min(min(max(h, latest) if e == math.inf else e for h, e in (
+            (h, self._held(t, h)) for t, h in self.held.items())) + 1, GONE_NS - 1))
 
     def _held(self, topic: str, held: int) -> float:
-        if self.silences is None or self.tick_ns is None or held < 0:
+        if self.silences is None or not self.silences.spans:
             return held
-        end = self.silences.silent_until(topic, held + self.tick_ns)
-        return held if end == held + self.tick_ns else end - 1
+        due = 0 if held < 0 else held + (self.tick_ns or 1)  # its next tick (tick 0: at 0)
+        end = self.silences.silent_until(topic, due)
+        return held if end == due else end - 1
 
 
 class Sequence:

@@ -99,7 +99,9 @@ class Fault:
         """0 before the start and from the end, 1 from the end of the ramp on (t in s)."""
         if t + 1e-9 < self.start or t + 1e-9 >= self.end:
             return 0.0
-        return 1.0 if self.ramp == 0 else min((t - self.start) / self.ramp, 1.0)
+        if t + 1e-9 >= self.start + self.ramp:  # a step, or the end of the ramp
+            return 1.0
+        return (t - self.start) / self.ramp
 
     def effect(self, t: float) -> float:
         """The size in effect at time t: healthy before the start, then along the ramp."""

@@ -225,8 +225,9 @@ def make_reference_bags(out: Path | None = None, log=print) -> dict[str, Path]:
             for run_name in spec["runs"]:
                 recorded[run_name] = Path(tmp) / run_name
                 _, rtf, held = run_over_ros(s, runs[run_name], record=recorded[run_name])
-                if missing(held, held.pop("silent")):
-                    raise RuntimeError(f"{name}: {s.name}/{run_name} misses {missing(held)}")
+                lacking = missing(held, held.pop("silent"))
+                if lacking:
+                    raise RuntimeError(f"{name}: {s.name}/{run_name} misses {lacking}")
                 log(f"{name}: recorded {s.name}/{run_name} at {rtf:.2f}x real time")
             dest = out / name
             if dest.exists():

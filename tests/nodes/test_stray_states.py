@@ -1,6 +1,7 @@
 """A stray or hostile joint state cannot disturb the loop: a wrong joint name, a stamp back in
-time and one far ahead, sent into a lockstep run under load, leave it equal to the headless
-loop to the bit (before, each reset the controller's integral: the piston dipped)."""
+time, one far ahead and one with only the motor a little ahead, sent into a lockstep run under
+load, leave it equal to the headless loop to the bit (before, each reset the controller's
+integral: the piston dipped)."""
 
 import dataclasses
 
@@ -22,7 +23,10 @@ def stray(kind: str) -> JointState:
     m = JointState(name=["piston", "motor"], position=[0.03, 0.0], velocity=[0.0, 0.0])
     if kind == "name":
         m.name = ["ram", "motor"]
-    m.header.stamp = contract.to_stamp({"name": 1.0, "back": 0.0005, "ahead": 99999.0}[kind])
+    if kind == "motor":  # as a state whose piston the sensors dropped, a little ahead, off the grid
+        m = JointState(name=["motor"], position=[0.0], velocity=[0.0])
+    m.header.stamp = contract.to_stamp(
+        {"name": 1.0, "back": 0.0005, "ahead": 99999.0, "motor": 1.2000005}[kind])
     return m
 
 
@@ -33,7 +37,7 @@ def test_stray_states_leave_the_lockstep_run_equal_to_the_headless_loop():
             setpoint__kind="step", setpoint__value=0.01))
         load = LoadNode(context=ctx, parameter_overrides=overrides(profile__start=1.0))
         pub = probe.create_publisher(JointState, contract.JOINT_STATES, contract.QOS)
-        kinds = iter(["name", "back", "ahead"] * 4)
+        kinds = iter(["name", "back", "ahead", "motor"] * 3)
         sent = []
 
         def inject():
@@ -52,6 +56,7 @@ def test_stray_states_leave_the_lockstep_run_equal_to_the_headless_loop():
         tr = probe.trajectory()
     assert len(sent) >= 6, sent
     assert ctrl.counts["rejected"] >= 2 and ctrl.counts["held"] >= 4, ctrl.counts
+    assert ctrl.counts["dropouts"] >= 1, ctrl.counts  # taken as a dropout, and moved nothing
     base = load_scenarios()["step_load"]
     ref = run_scenario(dataclasses.replace(base, duration=DURATION, load=dataclasses.replace(
         base.load, start=1.0)))["nonlinear"]

@@ -70,3 +70,34 @@ def test_the_grid_check_takes_the_silent_ticks_and_no_others():
     check_grid("bag", "/eha/p", stamps, MS, silent=lambda t: 5 * MS <= t < 8 * MS)
     with pytest.raises(BagError, match="gap from 0.004 s to 0.008 s"):
         check_grid("bag", "/eha/p", stamps, MS, silent=lambda t: 5 * MS <= t < 7 * MS)
+
+
+def test_a_dropout_from_tick_0_is_not_waited_for_and_one_for_good_only_as_far_as_the_rest():
+    s = Silences()
+    s.truth(0, truth(("p2_dropout", {"start": 0.0})))
+    r = Receipt([topics.JOINT_STATES, topics.CHAMBER2_PRESSURE], s)
+    r.hold(topics.JOINT_STATES, 0)
+    assert r.holds_before() == 1  # tick 0 held (the plant sends it again until then)
+    for k in range(1, 100):
+        r.hold(topics.JOINT_STATES, k * MS)
+    assert r.holds_before() == 99 * MS + 1  # P2 for good: as far as the states, not "gone"
+
+
+def test_a_stray_truth_with_words_for_numbers_is_read_without_them():
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    msg = DiagnosticArray(status=[DiagnosticStatus(name="p1_dropout", values=[
+        KeyValue(key="size", value="1.0"), KeyValue(key="start", value="soon"),
+        KeyValue(key="colour", value="red")])])
+    assert dropouts.faults_of(msg) == (0, [("p1_dropout", {"size": 1.0})])
+
+
+@pytest.mark.parametrize("start, ramp", [(0.1, 0.2), (1.1, 0.2), (2.2, 0.013), (1.1, 0.0)])
+def test_the_silences_start_on_the_tick_the_sensor_drops_out(start, ramp):
+    from eha_sim.model.faults import Fault
+
+    fault, s = Fault("p1_dropout", 1.0, start=start, ramp=ramp), Silences()
+    s.truth(0, truth(("p1_dropout", {"start": start, "ramp": ramp})))
+    ticks = range(round((start + ramp) * 1000) - 3, round((start + ramp) * 1000) + 3)
+    assert [fault.progress(k * MS * 1e-9) >= 1.0 for k in ticks] == [
+        s.silent(topics.CHAMBER1_PRESSURE, k * MS) for k in ticks]
