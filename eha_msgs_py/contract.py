@@ -167,7 +167,7 @@ def optional_messages(s: PlantStateLike, stamp_ns: int, wanted, dropped=()) -> l
     """P1, P2, P_ac (FluidPressure) and the current (Float64), serialized; None where not
     wanted or dropped out."""
     if dropped:
-        wanted = [w and c not in dropped for w, c in zip(wanted, ("p1", "p2", "p_acc", "current"),
+        wanted = [w and c not in dropped for w, c in zip(wanted, dropouts.TOPIC_CHANNEL.values(),
                                                            strict=True)]
     out = [cdr.fluid_pressure(stamp_ns, p, FRAME_ID) if w else None
            for p, w in zip((s.p1, s.p2, s.p_acc), wanted[:3], strict=True)]

@@ -28,8 +28,9 @@ from .topics import (
 CHANNELS = ("position", "velocity", "motor_angle", "motor_speed", "p1", "p2", "p_acc", "current")
 FRAMES = {"piston": ("position", "velocity"), "motor": ("motor_angle", "motor_speed")}
 EFFORT_SOURCES = ("p1", "p2", "current")  # piston A (P1 - P2), motor K_i i
-_OWN_TOPIC = {CHAMBER1_PRESSURE: "p1", CHAMBER2_PRESSURE: "p2", ACCUMULATOR_PRESSURE: "p_acc",
-              MOTOR_CURRENT: "current"}
+# the topics that carry one signal each, in the order of the plant's state topics
+TOPIC_CHANNEL = {CHAMBER1_PRESSURE: "p1", CHAMBER2_PRESSURE: "p2", ACCUMULATOR_PRESSURE: "p_acc",
+                 MOTOR_CURRENT: "current"}
 SUFFIX = "_dropout"
 
 
@@ -52,7 +53,7 @@ def unsent_values(dropped) -> set[str]:
 
 def silent_topics(dropped) -> set[str]:
     """The contract topics a tick with these channels dropped does not send."""
-    out = {t for t, c in _OWN_TOPIC.items() if c in dropped}
+    out = {t for t, c in TOPIC_CHANNEL.items() if c in dropped}
     piston, motor = frames_out(dropped)
     if piston:
         out.add(VOLTAGE_COMMAND)

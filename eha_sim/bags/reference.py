@@ -8,14 +8,13 @@ import numpy as np
 import yaml
 
 from eha_msgs_py import topics
-from eha_msgs_py.dropouts import FRAMES, Silences, faults_of, unsent_values
+from eha_msgs_py.dropouts import FRAMES, TOPIC_CHANNEL, Silences, faults_of, unsent_values
 from eha_sim.bags.io import BagError, check_grid, check_recorded, read_messages
 from eha_sim.experiments.closed_loop import Trajectory
 from eha_sim.experiments.scenarios import Scenario, load_scenarios
 from eha_sim.model.params import config_dir
 
-_PRESSURES = {topics.CHAMBER1_PRESSURE: "p1", topics.CHAMBER2_PRESSURE: "p2",
-              topics.ACCUMULATOR_PRESSURE: "p_acc"}
+_PRESSURES = {t: c for t, c in TOPIC_CHANNEL.items() if t != topics.MOTOR_CURRENT}
 
 
 def bag_specs(path: Path | str | None = None) -> dict[str, dict]:

@@ -56,6 +56,12 @@ class StateProbe(Node):
         self.wanted = {"position"} | ({"p_acc"} if pressures else set()) | (
             {"voltage"} if voltage else set())
 
+    def unsent(self, ns: int) -> bool:
+        """The state stamped ns cannot be complete: a dropout left out a topic it wants."""
+        return any(self.silences.silent(t, ns) for t in (
+            contract.JOINT_STATES, *[contract.ACCUMULATOR_PRESSURE] * ("p_acc" in self.wanted),
+            *[contract.VOLTAGE_COMMAND] * ("voltage" in self.wanted)))
+
     def complete(self, ns: int) -> bool:
         """All wanted samples of the state stamped ns have arrived."""
         return self.wanted <= set(self.samples.get(ns, {}))

@@ -25,7 +25,6 @@ import numpy as np
 import yaml
 
 from eha_msgs_py import topics
-from eha_msgs_py.dropouts import Silences
 from eha_sim.bags.io import bag_index, merge_bags, recorded_losses
 from eha_sim.bags.reference import bag_specs, bags_dir
 from eha_sim.experiments.closed_loop import Trajectory
@@ -144,13 +143,12 @@ def missing(held: dict[str, int], silent: dict[str, int] | None = None) -> dict[
     return out
 
 
-def silent_counts(silences: Silences, ticks: int, dt_ns: int, pressures: bool) -> dict[str, int]:
-    """The ticks of each recorded topic, and of the probe's complete samples (a joint state,
-    and the accumulator pressure if it takes pressures), that a dropout left unsent."""
+def silent_counts(probe, ticks: int, dt_ns: int) -> dict[str, int]:
+    """The ticks of each recorded topic, and of the probe's complete samples, that a sensor
+    dropout left unsent."""
     stamps = [k * dt_ns for k in range(ticks)]
-    out = {t: sum(silences.silent(t, ns) for ns in stamps) for t in TICK_RECORDED}
-    out["probe"] = sum(silences.silent(topics.JOINT_STATES, ns) or pressures and silences.silent(
-        topics.ACCUMULATOR_PRESSURE, ns) for ns in stamps)
+    out = {t: sum(probe.silences.silent(t, ns) for ns in stamps) for t in TICK_RECORDED}
+    out["probe"] = sum(map(probe.unsent, stamps))
     return out
 
 
@@ -206,8 +204,7 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
             rclpy.try_shutdown(context=ctx)
         tr = probe.trajectory()
         held = held_counts((Path(tmp) / "plant_node.log").read_text(), len(tr["t"]), record)
-        held["silent"] = silent_counts(probe.silences, held["plant"], round(s.control_period * 1e9),
-                                       "p_acc" in probe.wanted)
+        held["silent"] = silent_counts(probe, held["plant"], round(s.control_period * 1e9))
     tr.data["setpoint"] = np.array([s.setpoint(t) for t in tr["t"]])
     return tr, rtf, held
 
