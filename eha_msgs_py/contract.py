@@ -231,17 +231,20 @@ def voltage_of(data, joints: tuple[str, str] = JOINTS) -> tuple[int, float]:
     return t, u
 
 
-def faults_message(stamp_ns: int, faults) -> DiagnosticArray:
+def faults_message(stamp_ns: int, faults, offset_ns: int = 0) -> DiagnosticArray:
     """The injected faults (eha_sim.model.faults.Fault: name, size, start, ramp, end) as the
-    ground truth: one status per fault, level WARN, its values as strings (no end: none)."""
+    ground truth: one status per fault, level WARN, its values as strings (no end: none); a
+    real-time plant adds `clock_offset` (s), the stamp of simulated time 0, so that start +
+    clock_offset is the start on the states' clock."""
     arr = DiagnosticArray()
     arr.header.stamp = Time(sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000)
     arr.header.frame_id = FRAME_ID
+    offset = [KeyValue(key="clock_offset", value=repr(offset_ns * 1e-9))] if offset_ns else []
     arr.status = [DiagnosticStatus(level=DiagnosticStatus.WARN, name=f.name, message=f.text(),
                                    hardware_id=FRAME_ID, values=[
                                        KeyValue(key=k, value=repr(float(getattr(f, k))))
                                        for k in ("size", "start", "ramp", "end")
-                                       if math.isfinite(getattr(f, k))])
+                                       if math.isfinite(getattr(f, k))] + offset)
                   for f in faults]
     return arr
 

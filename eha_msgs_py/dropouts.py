@@ -70,7 +70,7 @@ def faults_of(msg) -> tuple[int, list[tuple[str, dict[str, float]]]]:
                               and (v := _number(kv.value)) is not None}) for st in msg.status]
 
 
-_TIMES = ("size", "start", "ramp", "end")
+_TIMES = ("size", "start", "ramp", "end", "clock_offset")
 
 
 def _number(text: str) -> float | None:
@@ -101,8 +101,9 @@ class Silences:
             channel = name[:-len(SUFFIX)]
             if not name.endswith(SUFFIX) or channel not in CHANNELS or values.get("size") != 1.0:
                 continue
-            start = (values.get("start", 0.0) + values.get("ramp", 0.0)) * 1e9
-            end = values.get("end", math.inf) * 1e9
+            offset = values.get("clock_offset", 0.0)  # real time: the stamp of t = 0
+            start = (values.get("start", 0.0) + values.get("ramp", 0.0) + offset) * 1e9
+            end = (values.get("end", math.inf) + offset) * 1e9
             spans.setdefault(channel, []).append((max(start, stamp_ns) - 1, end - 1))  # 1 ns:
             self._open.append((channel, len(spans[channel]) - 1))  # the model's tolerance
         self.spans = spans

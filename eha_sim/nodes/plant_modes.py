@@ -202,6 +202,9 @@ class RealtimeMode:
         self.node = node
         self.ticker = Ticker(node.dt)
         self.ticks = 0
+        # the stamp (ns, the node's clock) of simulated time 0, as of the latest tick: what
+        # the ground truth's fault times are shifted by (lockstep stamps are simulated time)
+        self.offset_ns: int | None = None
         node.create_timer(node.cfg["republish_period"], node.check_subscribers)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
@@ -252,7 +255,12 @@ class RealtimeMode:
                 self._check_watchdog(a, now)
             if not node.step():
                 break
-            node.publish_state(node.get_clock().now().nanoseconds)
+            stamp = node.get_clock().now().nanoseconds
+            node.publish_state(stamp)
+            first = self.offset_ns is None
+            self.offset_ns = stamp - round(node.tick_time(node.tick) * 1e9)
+            if first:  # the truth sent at start guessed it
+                node.publish_truth()
 
     def _check_watchdog(self, a, now: float) -> None:
         """No command for command_timeout (a few ticks, as a drive's command timeout) -> the

@@ -71,7 +71,7 @@ class PlantNode(Node):
         self._truth_pubs = [contract.publisher(self, contract.INJECTED_FAULTS, contract.QOS_LATCHED,
                                                actuator=a.name) for a in self.actuators]
         self._clock_pub = contract.publisher(self, contract.CLOCK) if lockstep else None
-        self._publish_truth(0)
+        self.publish_truth(0)
         self.recorders = RecorderTable(self.cfg["recorder_timeout"])
         self.counts = {"overruns": 0}
         self.stopped = self.failed = False
@@ -98,7 +98,7 @@ class PlantNode(Node):
         for a, fs in zip(self.actuators, faults, strict=True):
             a.set_faults(fs)
         self.faults = faults
-        self._publish_truth(round(t_next * 1e9))
+        self.publish_truth(round(t_next * 1e9))
         said = [f"{a.name}/{f.text()}" if a.name else f.text()
                 for a, fs in zip(self.actuators, faults, strict=True) for f in fs]
         self.get_logger().info("faults injected: " + ("; ".join(said) or "none (healed)"))
@@ -111,13 +111,18 @@ class PlantNode(Node):
                      (fault.name, fault.size, fault.ramp, fault.end) and fault.start_by_default),
                     fault)
 
-    def _publish_truth(self, stamp_ns: int) -> None:
+    def publish_truth(self, stamp_ns: int = 0) -> None:
         """The faults in force on each actuator, stamped with the tick they act from (real
-        time: now, on the ROS clock the states are stamped with)."""
+        time: now, on the ROS clock the states are stamped with, and the fault times with
+        the stamp of simulated time 0: `clock_offset`)."""
+        offset = 0
         if self._clock_pub is None:
             stamp_ns = self.get_clock().now().nanoseconds
+            mode = getattr(self, "mode", None)  # none yet: the start's truth
+            offset = mode.offset_ns if mode is not None and mode.offset_ns is not None else (
+                stamp_ns - round(self.tick_time(self.tick) * 1e9) if mode is not None else stamp_ns)
         for pub, faults in zip(self._truth_pubs, self.faults, strict=True):
-            pub.publish(contract.faults_message(stamp_ns, faults))
+            pub.publish(contract.faults_message(stamp_ns, faults, offset))
 
     def describe(self) -> str:
         """One line on what it does: mode, rate, topics, what it waits for."""

@@ -13,7 +13,9 @@ from ros_helpers import overrides, ros_context, spin_until
 from eha_controller import PositionController
 from eha_controller.controller_node import ControllerNode
 from eha_msgs_py import contract
+from eha_msgs_py.cdr import stamp_ns
 from eha_msgs_py.diagnostics import WARN
+from eha_msgs_py.dropouts import Silences, faults_of
 from eha_sim.bags.reference import trajectories
 from eha_sim.experiments.closed_loop import run_closed_loop
 from eha_sim.experiments.profiles import Profile
@@ -179,6 +181,27 @@ def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
         assert set_faults(ex, user, [""]).successful
         spin_until(ex, lambda: a.faults.p[ParamIndex.R] == healthy, 5)
         assert not plant.failed
+        # a dropout: the truth's times with its clock_offset are on the states' clock, so
+        # what it says was not sent is what was not sent (to a few ticks: real time slips)
+        stamps = {contract.JOINT_STATES: [], contract.CHAMBER1_PRESSURE: []}
+        for topic, got in stamps.items():
+            contract.subscription(user, topic, lambda d, g=got: g.append(stamp_ns(d)),
+                                  contract.QOS_KEEP, raw=True)
+        spin_until(ex, lambda: stamps[contract.CHAMBER1_PRESSURE], 5)  # (sent once seen)
+        t = plant.tick_time(plant.tick)  # a window of 150 ticks from 0.1 s on
+        assert set_faults(ex, user, [f"p1_dropout size=1 start={t + 0.1:.3f} end={t + 0.25:.3f}"
+                                     ]).successful
+        first = stamps[contract.CHAMBER1_PRESSURE][-1]  # then every state and P1 to 0.6 s on
+        spin_until(ex, lambda: min(stamps[contract.JOINT_STATES][-1],
+                                   stamps[contract.CHAMBER1_PRESSURE][-1]) > first + 0.6e9, 10)
+    silences = Silences()
+    for m in truths:
+        silences.truth(*faults_of(m))
+    js, p1 = stamps[contract.JOINT_STATES], set(stamps[contract.CHAMBER1_PRESSURE])
+    js = [t for t in js if min(p1) <= t <= max(p1)]
+    unsent = [t not in p1 for t in js]
+    said = [silences.silent(contract.CHAMBER1_PRESSURE, t) for t in js]
+    assert 140 <= sum(unsent) <= 160 and sum(u != s for u, s in zip(unsent, said, strict=True)) <= 10
 
 
 def test_a_plant_hosting_two_actuators_takes_faults_for_one_or_for_both():
