@@ -118,9 +118,8 @@ class PlantNode(Node):
         offset = 0
         if self._clock_pub is None:
             stamp_ns = self.get_clock().now().nanoseconds
-            mode = getattr(self, "mode", None)  # none yet: the start's truth
-            offset = mode.offset_ns if mode is not None and mode.offset_ns is not None else (
-                stamp_ns - round(self.tick_time(self.tick) * 1e9) if mode is not None else stamp_ns)
+            # before the first tick (no mode yet, or no offset): simulated time 0 is now
+            offset = getattr(getattr(self, "mode", None), "offset_ns", None) or stamp_ns
         for pub, faults in zip(self._truth_pubs, self.faults, strict=True):
             pub.publish(contract.faults_message(stamp_ns, faults, offset))
 
