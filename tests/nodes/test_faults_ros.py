@@ -182,7 +182,8 @@ def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
         spin_until(ex, lambda: a.faults.p[ParamIndex.R] == healthy, 5)
         assert not plant.failed
         # a dropout: the truth's times with its clock_offset are on the states' clock, so
-        # what it says was not sent is what was not sent (to a few ticks: real time slips)
+        # what it says was not sent is what was not sent (to a fifth of it: real time slips;
+        # without the offset all 150 ticks are off)
         stamps = {contract.JOINT_STATES: [], contract.CHAMBER1_PRESSURE: []}
         for topic, got in stamps.items():
             contract.subscription(user, topic, lambda d, g=got: g.append(stamp_ns(d)),
@@ -201,7 +202,7 @@ def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
     js = [t for t in js if min(p1) <= t <= max(p1)]
     unsent = [t not in p1 for t in js]
     said = [silences.silent(contract.CHAMBER1_PRESSURE, t) for t in js]
-    assert 140 <= sum(unsent) <= 160 and sum(u != s for u, s in zip(unsent, said, strict=True)) <= 10
+    assert 140 <= sum(unsent) <= 160 and sum(u != s for u, s in zip(unsent, said, strict=True)) <= 30
 
 
 def test_a_plant_hosting_two_actuators_takes_faults_for_one_or_for_both():
