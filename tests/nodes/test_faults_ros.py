@@ -202,7 +202,10 @@ def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
     js = [t for t in js if min(p1) <= t <= max(p1)]
     unsent = [t not in p1 for t in js]
     said = [silences.silent(contract.CHAMBER1_PRESSURE, t) for t in js]
-    assert 140 <= sum(unsent) <= 160 and sum(u != s for u, s in zip(unsent, said, strict=True)) <= 75
+    gone = [t for t, u in zip(js, unsent, strict=True) if u]  # P1 stamps not sent
+    told = [t for t, x in zip(js, said, strict=True) if x]  # the truth's window on the stamps
+    assert len(gone) == 150 and js.index(gone[-1]) - js.index(gone[0]) == 149  # one window
+    assert told and abs(told[0] - gone[0]) < 75e6 and abs(told[-1] - gone[-1]) < 75e6
 
 
 def test_a_plant_hosting_two_actuators_takes_faults_for_one_or_for_both():
