@@ -88,11 +88,7 @@ def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Traje
     out = {}
     for run, by_t in rows.items():
         stamps = sorted(t for t, r in by_t.items() if "motor_angle" in r)
-        sil = silences.get(run, Silences())
-        have = [set(by_t[t]) | unsent_values(sil.dropped(t)) for t in stamps]
-        cols = set.intersection(*have) if have else set()
-        data = {"t": np.array(stamps, dtype=float) * 1e-9}
-        data.update({c: np.array([by_t[t].get(c, np.nan) for t in stamps]) for c in cols})
+        data = columns(by_t, stamps, silences.get(run, Silences()))
         announced = sorted(forces.get(run, []))
         if announced:
             at = np.searchsorted([a for a, _ in announced], stamps, side="right") - 1
@@ -101,6 +97,17 @@ def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Traje
             data["setpoint"] = np.array([s.setpoint(t) for t in data["t"]])
         out[run] = Trajectory(data)
     return out
+
+
+def columns(by_t: dict[int, dict[str, float]], stamps: list[int], silences: Silences
+            ) -> dict[str, np.ndarray]:
+    """t (s) and the columns every row at `stamps` (ns) has, or did not get for a sensor
+    dropout (NaN there)."""
+    have = [set(by_t[t]) | unsent_values(silences.dropped(t)) for t in stamps]
+    cols = set.intersection(*have) if have else set()
+    data = {"t": np.array(stamps, dtype=float) * 1e-9}
+    data.update({c: np.array([by_t[t].get(c, np.nan) for t in stamps]) for c in cols})
+    return data
 
 
 def _joints(msg) -> dict[str, float]:

@@ -260,7 +260,7 @@ def faults_per_actuator(texts, names: list[str], default_start: float = 0.0) -> 
             per[actuator].append(f"{fault} {rest}")
         else:
             raise FaultError(f"fault {text!r}: no actuator {actuator!r} here; " + (
-                f"this plant hosts {[n for n in names]}" if any(names) else
+                f"this plant hosts {names}" if any(names) else
                 "this plant hosts one actuator: leave the prefix out"))
     return [parse_faults(per[n], default_start) for n in names]
 

@@ -107,7 +107,7 @@ def cmd_ros(args: argparse.Namespace) -> int:
             print(f"  {run.name}: held of the plant's {held['plant']} ticks: " + ", ".join(
                 f"{t.removeprefix('/eha/')} {n}" for t, n in held.items() if t != "plant")
                   + f"; missing: {lacking or 'none'}")
-            failed += bool(lacking) or len(k) != len(ref["t"]) - silent["probe"]
+            failed += bool(lacking) or len(k) != len(ref["t"]) - silent.get("probe", 0)
         for text, ok in claims(s, metrics):
             failed += not ok
             print(f"  {_source(s)}: {text}: {'holds' if ok else 'DOES NOT HOLD'}")

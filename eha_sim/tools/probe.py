@@ -7,13 +7,13 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 from rclpy.node import Node
 
 from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import LEVEL_NAMES
-from eha_msgs_py.dropouts import Silences, faults_of, unsent_values
+from eha_msgs_py.dropouts import Silences, faults_of
 from eha_msgs_py.receipt import GONE_NS, Receipt
+from eha_sim.bags.reference import columns
 from eha_sim.experiments.closed_loop import Trajectory
 
 
@@ -110,11 +110,7 @@ class StateProbe(Node):
         """The complete samples (see `complete`) in stamp order as a Trajectory, with the
         columns every one of them has or did not get for a sensor dropout (NaN there)."""
         keys = sorted(k for k in self.samples if self.wanted <= set(self.samples[k]))
-        have = [set(self.samples[k]) | unsent_values(self.silences.dropped(k)) for k in keys]
-        cols = set.intersection(*have) if keys else set()
-        data = {"t": np.array(keys, dtype=float) * 1e-9}
-        data.update({col: np.array([self.samples[k].get(col, np.nan) for k in keys]) for col in cols})
-        return Trajectory(data)
+        return Trajectory(columns(self.samples, keys, self.silences))
 
 
 class DiagnosticsProbe(Node):

@@ -146,6 +146,8 @@ def missing(held: dict[str, int], silent: dict[str, int] | None = None) -> dict[
 def silent_counts(probe, ticks: int, dt_ns: int) -> dict[str, int]:
     """The ticks of each recorded topic, and of the probe's complete samples, that a sensor
     dropout left unsent."""
+    if not probe.silences.spans:  # no dropout: nothing to count
+        return {}
     stamps = [k * dt_ns for k in range(ticks)]
     out = {t: sum(probe.silences.silent(t, ns) for ns in stamps) for t in TICK_RECORDED}
     out["probe"] = sum(map(probe.unsent, stamps))
