@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import gc
 import time
 from contextlib import contextmanager
 
 import rclpy
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from eha_msgs_py.node_main import make_executor
@@ -19,18 +22,37 @@ def overrides(**values) -> list[Parameter]:
 
 @contextmanager
 def ros_context(domain_id: int | None = None, events: bool = False):
-    """A context of its own (optionally on another DDS domain) and an executor for it."""
+    """A context of its own (optionally on another DDS domain) and an executor for it. Every
+    node made on the context is destroyed with it, in the executor or not: a node left alive
+    keeps its DDS participant and its latched topics (a plant's ground truth of no faults),
+    which a later test's recorder would then receive."""
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     ex = make_executor(ctx) if events else SingleThreadedExecutor(context=ctx)
     try:
         yield ctx, ex
     finally:
-        nodes = list(ex.get_nodes())  # before shutdown, which forgets them
         ex.shutdown()
-        for node in nodes:
-            node.destroy_node()
+        for node in live_nodes(ctx):
+            try:
+                node.destroy_node()
+            except AttributeError:  # its constructor refused to start: the rcl node only
+                Node.destroy_node(node)
         rclpy.try_shutdown(context=ctx)
+
+
+def live_nodes(ctx: Context) -> list[Node]:
+    """The nodes on `ctx` still in memory and not destroyed yet."""
+    gc.collect()
+    return [o for o in gc.get_objects() if isinstance(o, Node) and o.context is ctx and _alive(o)]
+
+
+def _alive(node: Node) -> bool:
+    try:
+        with node.handle:
+            return True
+    except InvalidHandle:
+        return False
 
 
 def spin_for(ex, seconds: float, done=lambda: False) -> bool:
