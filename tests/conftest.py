@@ -1,11 +1,14 @@
-"""Shared fixtures. DDS traffic stays on this host, on a domain of the tests' own."""
+"""Shared fixtures. DDS traffic stays on this host, on domains of the tests' own: each pytest-xdist
+worker N takes ROS_DOMAIN_ID + 2 N for its in-process nodes and the next one for the node
+processes it starts (process_helpers.DOMAIN), so two workers' graphs never meet."""
 
 import importlib.util
 import os
 import sys
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", "57")
+_WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:])
+os.environ["ROS_DOMAIN_ID"] = str(int(os.environ.get("ROS_DOMAIN_ID", "57")) + 2 * _WORKER)
 os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 import pytest  # noqa: E402

@@ -1,7 +1,8 @@
 """`eha study` on real Dask clusters, started as a user starts them: a scheduler and two workers
 (`dask scheduler`, `dask worker`, on 127.0.0.1 only) give the rows of the default LocalCluster
 bit for bit; a worker SIGKILLed mid-study costs no row and doubles none; an interrupted study
-resumed runs only what is missing."""
+resumed runs only what is missing. The workers pause after a known number of runs (a worker
+plugin), so the kill and the Ctrl-C come at a point the test controls."""
 
 import os
 import signal
@@ -11,9 +12,12 @@ import sys
 import time
 from pathlib import Path
 
+import cloudpickle
 import pyarrow.parquet as pq
 import pytest
 import yaml
+from distributed import Client, WorkerPlugin
+from distributed.core import Status
 
 from eha_sim.tools.study import stored_rows
 
@@ -50,9 +54,8 @@ def cluster(tmp_path):
     for log, name in zip(logs[1:], ("w1", "w2"), strict=True):
         procs.append(subprocess.Popen(
             [DASK, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
+             "--memory-limit", "0",  # no memory monitor: it would undo a pause
              "--host", "127.0.0.1", "--name", name], stdout=log, stderr=subprocess.STDOUT))
-    from distributed import Client
-
     try:
         with Client(address, timeout="60s") as c:
             c.wait_for_workers(2, timeout=60)
@@ -75,24 +78,68 @@ def rows_of(out) -> list[dict]:
     return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
 
 
-def wait_for_a_part(out, proc, timeout=120.0):
+class PauseAfter(WorkerPlugin):
+    """Pauses its worker once it has finished `runs` runs (one it started meanwhile still
+    finishes): the study stands still at a point the test knows, whatever the machine's speed."""
+
+    name = "pause-after"
+
+    def __init__(self, runs: int) -> None:
+        self.runs = runs
+
+    def setup(self, worker) -> None:
+        self.worker, self.done = worker, 0
+
+    def transition(self, key, start, finish, **kwargs) -> None:
+        if start == "executing" and finish == "memory":
+            self.done += 1
+            if self.done == self.runs:  # not inside the state machine's own transition
+                self.worker.loop.add_callback(setattr, self.worker, "status", Status.paused)
+
+
+cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers cannot import tests
+
+
+def paused_study(client, timeout=120.0) -> dict[str, int]:
+    """Wait until every worker paused with nothing running and the study's client has taken
+    every result (the scheduler holds none); the runs each worker finished, by name."""
     deadline = time.monotonic() + timeout
-    while not list((Path(out) / "runs").glob("part-*.parquet")):
-        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+    while True:
+        state = client.run(lambda dask_worker: (dask_worker.name, dask_worker.status.name,
+                                                dask_worker.state.executing_count,
+                                                dask_worker.plugins["pause-after"].done))
+        held = client.run_on_scheduler(lambda dask_scheduler: sum(
+            ts.state == "memory" for ts in dask_scheduler.tasks.values()))
+        if all(s == "paused" and running == 0 for _, s, running, _ in state.values()) and not held:
+            return {name: done for name, _, _, done in state.values()}
+        assert time.monotonic() < deadline, (state, held)
         time.sleep(0.05)
 
 
-def test_an_external_cluster_gives_the_local_rows_bit_for_bit_and_survives_a_killed_worker(
-        tmp_path, study_file, cluster):
+@pytest.fixture
+def pausing(cluster):
+    """The cluster with PauseAfter(5) on each worker: (address, workers, client)."""
     address, workers = cluster
+    with Client(address, timeout="60s") as client:
+        client.register_plugin(PauseAfter(5))
+        yield address, workers, client
+
+
+def test_an_external_cluster_gives_the_local_rows_bit_for_bit_and_survives_a_killed_worker(
+        tmp_path, study_file, pausing):
+    address, workers, client = pausing
     local = eha_study(study_file, "--out", tmp_path / "local")
     out, err = local.communicate(timeout=300)
     assert local.returncode == 0, err
     assert f"{RUNS} runs ({RUNS} run now" in out
     remote = eha_study(study_file, "--out", tmp_path / "remote", "--scheduler", address)
-    wait_for_a_part(tmp_path / "remote", remote)
+    done = paused_study(client)
+    assert done["w1"] >= 5 and done["w2"] >= 5  # each has run some; the rest is to come
     workers[0].send_signal(signal.SIGKILL)  # mid-study: its runs go to the other worker
-    assert len(stored_rows(tmp_path / "remote")) < RUNS
+    workers[0].wait()
+    client.run(lambda dask_worker: setattr(dask_worker, "status", Status.running),
+               workers=[w for w, info in client.scheduler_info()["workers"].items()
+                        if info["name"] == "w2"])
     out, err = remote.communicate(timeout=300)
     assert remote.returncode == 0, err
     assert f"({RUNS} run now" in out
@@ -102,15 +149,16 @@ def test_an_external_cluster_gives_the_local_rows_bit_for_bit_and_survives_a_kil
     assert rows == rows_of(tmp_path / "local")  # the same inputs, the same metrics, to the bit
 
 
-def test_an_interrupted_study_resumes_with_only_the_missing_runs(tmp_path, study_file):
+def test_an_interrupted_study_resumes_with_only_the_missing_runs(tmp_path, study_file, pausing):
+    address, _, client = pausing
     out = tmp_path / "mc"
-    first = eha_study(study_file, "--out", out, "--workers", "2")
-    wait_for_a_part(out, first)
-    first.send_signal(signal.SIGINT)  # Ctrl-C
+    first = eha_study(study_file, "--out", out, "--scheduler", address)
+    done = sum(paused_study(client).values())
+    first.send_signal(signal.SIGINT)  # Ctrl-C while the cluster stands still
     first.communicate(timeout=60)
     stored = len(stored_rows(out))
-    assert 0 < stored < RUNS
-    again = eha_study(study_file, "--out", out, "--workers", "2")
+    assert stored == done and 10 <= done < RUNS  # every run that finished, none more
+    again = eha_study(study_file, "--out", out, "--workers", "2")  # on a cluster of its own
     text, err = again.communicate(timeout=300)
     assert again.returncode == 0, err
     assert f"{stored} stored, {RUNS - stored} to run" in text
