@@ -28,10 +28,12 @@ collect_ignore_glob = [] if importlib.util.find_spec("rclpy") else ["nodes/*", "
 
 def pytest_collection_modifyitems(config, items):
     """Markers by room: tests/nodes and tests/system need rclpy (`ros`); tests/system starts
-    processes (`system`). `pytest -m "not ros"` runs the pure tests alone."""
+    processes (`system`). `pytest -m "not ros"` runs the pure tests alone. The tests marked
+    `slow` run first, so that the pytest-xdist workers finish together."""
     for item in items:
         room = item.path.parent.name
         if room in ("nodes", "system"):
             item.add_marker(pytest.mark.ros)
         if room == "system":
             item.add_marker(pytest.mark.system)
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable

@@ -5,7 +5,10 @@ import signal
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
+
+from rclpy.node import Node
 
 from eha_sim.model.params import config_dir
 from eha_sim.tools.ros_run import executable
@@ -37,7 +40,8 @@ def start(name, *overrides, log=None, preexec=None, ns=None, params=True):
 
 def stop(*procs, sig=signal.SIGINT, timeout=20.0) -> list[int | None]:
     """Stop the processes with `sig` (Ctrl-C by default) and return their exit codes; one that
-    has not ended within `timeout` is killed and its code is None."""
+    has not ended within `timeout` is killed and its code is None. What a process that did
+    not exit with 0 printed goes to stdout, whole."""
     for p in procs:
         if p.poll() is None:
             p.send_signal(sig)
@@ -49,6 +53,8 @@ def stop(*procs, sig=signal.SIGINT, timeout=20.0) -> list[int | None]:
             p.kill()
             p.wait()
             codes.append(None)
+        if codes[-1] != 0:  # all it printed, in the test's captured output (shown on a failure)
+            print(f"--- {' '.join(p.args)} exited with {codes[-1]}:\n{output(p, tail=100_000)}")
     return codes
 
 
@@ -57,3 +63,25 @@ def output(p, tail=3000) -> str:
     p.log.flush()
     p.log.seek(0)
     return p.log.read()[-tail:]
+
+
+def wait_for_tick(tick: int, procs=(), timeout: float = 120.0, topic: str | None = None) -> None:
+    """Wait until the plant on DOMAIN has published the state of `tick` (a subscriber of the
+    test's own, on `topic`: the joint states by default), the processes `procs` still running."""
+    from ros_helpers import ros_context, spin_for
+
+    from eha_msgs_py import contract
+    from eha_msgs_py.cdr import stamp_ns
+
+    latest = [-1]
+    with ros_context(DOMAIN) as (ctx, ex):
+        node = Node("tick_watch", context=ctx)
+        node.create_subscription(contract.TYPES[contract.JOINT_STATES], topic or contract.JOINT_STATES,
+                                 lambda data: latest.__setitem__(0, max(latest[0], stamp_ns(data))),
+                                 contract.QOS, raw=True)
+        ex.add_node(node)
+        deadline = time.monotonic() + timeout
+        while latest[0] < tick * 1_000_000:
+            assert all(p.poll() is None for p in procs), [output(p) for p in procs]
+            assert time.monotonic() < deadline, f"tick {tick} not reached: {latest[0]} ns"
+            spin_for(ex, 0.1)

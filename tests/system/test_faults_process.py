@@ -7,6 +7,7 @@ import os
 import subprocess
 
 import numpy as np
+import pytest
 import yaml
 from process_helpers import DOMAIN, EHA, output, start, stop
 from rcl_interfaces.srv import SetParameters
@@ -75,6 +76,7 @@ def test_a_dropout_set_and_healed_from_another_process_acts_from_the_ticks_its_t
         range(t_on, t_off, MS))
 
 
+@pytest.mark.slow("eha ros on a scenario: node processes, discovery, the whole run")
 def test_eha_ros_on_a_scenario_with_dropouts_counts_them_as_not_sent(tmp_path):
     """The refeeding scenario with an accumulator-pressure dropout to the end, a P2 and a
     position dropout: the run ends, nothing is missing, the claims hold, and the recorded bag

@@ -7,6 +7,7 @@ import re
 import subprocess
 import time
 
+import pytest
 from bag_helpers import noisy_copy
 from process_helpers import DOMAIN, EHA, output, start, stop
 from ros_helpers import ros_context, spin_for, spin_until
@@ -20,6 +21,7 @@ from eha_sim.tools.bench import FIT_CHANGES, FIT_NOISE
 DURATION = 3.0
 
 
+@pytest.mark.slow("a run recorded over ROS, then the fit's least squares on it")
 def test_a_fit_of_a_recorded_plant_recovers_its_changed_parameters(tmp_path):
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock

@@ -5,6 +5,7 @@ import subprocess
 import sys
 import time
 
+import pytest
 from process_helpers import DOMAIN, start, stop
 from ros_helpers import ros_context, spin_for
 
@@ -30,6 +31,7 @@ print(sent / (time.perf_counter() - t0))
 """
 
 
+@pytest.mark.slow("seconds of real time under a 10 kHz flood")
 def test_setpoint_flood_at_10khz():
     plant = start("plant_node", "clock_mode:=realtime")
     ctrl = start("controller_node")

@@ -4,6 +4,7 @@ held at the last setpoint."""
 
 import signal
 
+import pytest
 from process_helpers import DOMAIN, output, start, stop
 from ros_helpers import overrides, ros_context, spin_for, spin_until
 from std_msgs.msg import Float64
@@ -14,6 +15,7 @@ from eha_sim.nodes.plant_node import PlantNode
 from eha_sim.tools.probe import DiagnosticsProbe, StateProbe
 
 
+@pytest.mark.slow("a load node killed and another started: two discoveries")
 def test_a_lost_load_node_stops_lockstep_time_until_one_is_back():
     with ros_context(DOMAIN) as (ctx, ex):
         # positions only: the probe may see the controller's publisher later than the plant does

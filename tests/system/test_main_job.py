@@ -3,31 +3,25 @@ recorded by bag_recorder, then the paper's figures drawn from those recordings."
 
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from bag_helpers import check_metadata
 from matplotlib.image import imread
 from process_helpers import EHA
 
 from eha_sim.tools.report import make_figures
 
-BURN = "while True: pass"
 
-
+@pytest.mark.slow("the main job: nine runs over ROS, three node processes each")
 def test_the_scenarios_over_ros_recorded_and_plotted(tmp_path):
-    """While two CPU-bound processes compete for the cores: a stalled recorder or probe makes
-    simulated time wait, so every tick is still in every bag and the probe."""
+    """Slow by nature (about 90 s on 2 cores: nine runs, each three node processes, DDS
+    discovery and the lockstep handshake): it is the README's main job. A stalled recorder or
+    probe making simulated time wait is test_nothing_lost's (stopped with SIGSTOP)."""
     bags, figures = tmp_path / "bags", tmp_path / "figures"
-    burners = [subprocess.Popen([sys.executable, "-c", BURN]) for _ in range(2)]
-    try:
-        run = subprocess.run([EHA, "ros", "all", "--record", str(bags)], capture_output=True,
-                             text=True, timeout=900)
-    finally:
-        for b in burners:
-            b.kill()
-            b.wait()
+    run = subprocess.run([EHA, "ros", "all", "--record", str(bags)], capture_output=True,
+                         text=True, timeout=900)
     assert run.returncode == 0, run.stdout + run.stderr
     claims = re.findall(r"paper: .*: (holds|DOES NOT HOLD)", run.stdout)
     assert claims == ["holds"] * 8, run.stdout

@@ -13,7 +13,7 @@ import time
 
 import pytest
 import yaml
-from process_helpers import DOMAIN, EHA, output, start, stop
+from process_helpers import DOMAIN, EHA, output, start, stop, wait_for_tick
 from ros_helpers import overrides, ros_context, spin_until
 
 from eha_sim.bags.io import BagWriter, read_raw
@@ -190,6 +190,7 @@ def test_a_blocked_bag_writer_makes_lockstep_wait(tmp_path, monkeypatch):
     assert_every_tick_once(bag)
 
 
+@pytest.mark.slow("waits out the plant's recorder_timeout")
 def test_a_recorder_gone_for_good_is_dropped_and_its_loss_counted(tmp_path):
     bag = tmp_path / "bag"
     rec = start("bag_recorder", f"output:={bag}", "use_sim_time:=true")
@@ -262,7 +263,7 @@ def test_eha_ros_waits_for_its_stopped_probe(tmp_path):
                                **os.environ, "ROS_DOMAIN_ID": str(DOMAIN), "PYTHONUNBUFFERED": "1"})
     try:
         assert "== step_load" in run.stdout.readline()  # the nodes start now
-        time.sleep(7.0)  # their start, the plant's discovery_time (3.5 s), into the run
+        wait_for_tick(2000, [run])  # into the run (the probe is in the handshake)
         run.send_signal(signal.SIGSTOP)
         time.sleep(2.0)
         run.send_signal(signal.SIGCONT)

@@ -2,6 +2,7 @@
 
 import time
 
+import pytest
 from process_helpers import DOMAIN, output, start, stop
 from ros_helpers import ros_context
 
@@ -11,6 +12,7 @@ from eha_sim.tools.probe import DiagnosticsProbe
 RUN_S = 10.0
 
 
+@pytest.mark.slow("10 s of real time")
 def test_plant_holds_1khz_for_10s_with_the_controller():
     procs = [start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.005"),
              start("plant_node", "clock_mode:=realtime")]

@@ -9,7 +9,7 @@ import time
 import pytest
 import yaml
 from bag_helpers import check_metadata
-from process_helpers import output, start, stop
+from process_helpers import output, start, stop, wait_for_tick
 
 from eha_sim.bags.io import BagError, read_messages
 from eha_sim.bags.recovery import CutMcap, recover
@@ -126,7 +126,7 @@ def test_a_stop_mid_run_leaves_a_readable_bag(tmp_path, sig, storage):
              start("plant_node", "wait_for_load:=false", "start_subscribers:=2",
                    "real_time_factor:=1.0")]
     try:
-        time.sleep(8.0)  # start-up, the plant's discovery_time (3.5 s), then about 2 s of a run
+        wait_for_tick(1000, [rec, *nodes])  # the recorder in the handshake holds tick 950 or more
         assert stop(rec, sig=sig) == [0], output(rec)
     finally:
         stop(rec, *nodes)

@@ -96,6 +96,7 @@ def _moving_for(x: list[float]) -> int:
     return len(x) - moved[0] if moved.size else 0
 
 
+@pytest.mark.slow("3 s of real time on each of two plants after their discovery")
 def test_two_realtime_plants_under_two_namespaces_each_follow_their_setpoint():
     nodes = []
     for name in SIDES:

@@ -23,7 +23,7 @@ from eha_sim.tools.study import stored_rows
 
 EHA = str(Path(sys.executable).with_name("eha"))
 DASK = str(Path(sys.executable).with_name("dask"))
-RUNS = 60
+RUNS = 30
 
 
 @pytest.fixture

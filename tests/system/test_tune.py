@@ -17,6 +17,7 @@ from eha_sim.experiments.scenarios import controller_config
 EHA = str(Path(sys.executable).with_name("eha"))
 
 
+@pytest.mark.slow("an optimisation over closed-loop runs")
 def test_tuning_the_step_and_load_lowers_its_objective_and_keeps_the_claims(tmp_path):
     spec = tmp_path / "tune.yaml"
     spec.write_text(yaml.safe_dump({
