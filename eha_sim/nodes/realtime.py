@@ -14,6 +14,7 @@ PERIOD_WINDOW = 10_000  # tick periods kept for the statistics
 LATE_WINDOW = 1_000  # the plant is late while more than LATE_SHARE of these last ticks were
 LATE_SHARE = 0.01  # (a 2-vCPU VM's bare 1 kHz loop overruns 0.02-0.6 % of its ticks)
 RT_PRIORITY = 50  # SCHED_FIFO priority of the tick thread, where allowed
+RESYNC_TICKS = 10  # a tick this far behind its deadline resynchronises instead of bursting
 
 
 def realtime_priority(tid: int, priority: int = RT_PRIORITY) -> bool:
@@ -35,8 +36,8 @@ class Ticker:
         self._last: float | None = None
 
     def wait(self) -> None:
-        """Return at the next tick's deadline; a tick hopelessly behind (10 dt) resynchronises
-        instead of bursting."""
+        """Return at the next tick's deadline; a tick hopelessly behind (RESYNC_TICKS dt)
+        resynchronises instead of bursting."""
         if self._next is None:
             self._next = self._clock()
         self._next += self.dt
@@ -51,7 +52,7 @@ class Ticker:
             self._n += 1
             self.overruns += now - self._last > 2 * self.dt
         self._last = now
-        if now - self._next > 10 * self.dt:
+        if now - self._next > RESYNC_TICKS * self.dt:
             self._next = now
 
     def late(self) -> bool:

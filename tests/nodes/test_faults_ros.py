@@ -25,6 +25,7 @@ from eha_sim.model.params import ParamIndex, load_params
 from eha_sim.model.sensors import Sensors
 from eha_sim.nodes.load_node import LoadNode
 from eha_sim.nodes.plant_node import PlantNode
+from eha_sim.nodes.realtime import RESYNC_TICKS
 from eha_sim.nodes.recorder_node import RecorderNode
 from eha_sim.solvers.plant import EhaPlant
 from eha_sim.tools.probe import StateProbe
@@ -182,8 +183,8 @@ def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
         spin_until(ex, lambda: a.faults.p[ParamIndex.R] == healthy, 5)
         assert not plant.failed
         # a dropout: the truth's times with its clock_offset are on the states' clock, so
-        # what it says was not sent is what was not sent, to the plant's lag behind the wall
-        # clock (2 ticks off at each edge alone, 28 in the whole suite; all 150 without it)
+        # what it says was not sent is what was not sent, but for what the plant's lag behind
+        # the wall clock moved since the truth was sent (all 150 ticks off without the offset)
         stamps = {contract.JOINT_STATES: [], contract.CHAMBER1_PRESSURE: []}
         for topic, got in stamps.items():
             contract.subscription(user, topic, lambda d, g=got: g.append(stamp_ns(d)),
@@ -193,8 +194,13 @@ def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
         assert set_faults(ex, user, [f"p1_dropout size=1 start={t + 0.1:.3f} end={t + 0.25:.3f}"
                                      ]).successful
         first = stamps[contract.CHAMBER1_PRESSURE][-1]  # then every state and P1 to 0.6 s on
-        spin_until(ex, lambda: min(stamps[contract.JOINT_STATES][-1],
-                                   stamps[contract.CHAMBER1_PRESSURE][-1]) > first + 0.6e9, 10)
+        offsets = []  # the stamp of simulated time 0 as the plant's lag moves it
+
+        def through() -> bool:
+            offsets.append(plant.mode.offset_ns)
+            return min(stamps[contract.JOINT_STATES][-1],
+                       stamps[contract.CHAMBER1_PRESSURE][-1]) > first + 0.6e9
+        spin_until(ex, through, 10)
     silences = Silences()
     for m in truths:
         silences.truth(*faults_of(m))
@@ -205,7 +211,12 @@ def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
     gone = [t for t, u in zip(js, unsent, strict=True) if u]  # P1 stamps not sent
     told = [t for t, x in zip(js, said, strict=True) if x]  # the truth's window on the stamps
     assert len(gone) == 150 and js.index(gone[-1]) - js.index(gone[0]) == 149  # one window
-    assert told and abs(told[0] - gone[0]) < 75e6 and abs(told[-1] - gone[-1]) < 75e6
+    # the bound: how far the offset moved from the truth's, sampled as the test spun, and a
+    # lag the tick thread has not caught up yet when sampled (under RESYNC_TICKS ticks)
+    truth_offset = next(v["clock_offset"] for m in reversed(truths) for name, v in faults_of(m)[1]
+                        if name == "p1_dropout") * 1e9
+    bound = max(abs(o - truth_offset) for o in offsets) + (RESYNC_TICKS + 1) * 1e6
+    assert told and abs(told[0] - gone[0]) <= bound and abs(told[-1] - gone[-1]) <= bound, bound
 
 
 def test_a_plant_hosting_two_actuators_takes_faults_for_one_or_for_both():
