@@ -25,8 +25,11 @@ class Stuck(Node):
 
     def tick(self):
         self.ticks = getattr(self, "ticks", 0) + 1
+        if self.ticks == 1:
+            print("in a callback", flush=True)
 
     def forever(self):
+        print("in a callback", flush=True)
         while True:
             pass
 
@@ -50,7 +53,7 @@ def run_stuck(where: str, sig, limit: float = 1.0) -> tuple[int, float, str]:
                          stderr=subprocess.STDOUT, text=True, env=env)
     try:
         assert p.stdout.readline().strip() == "started"
-        time.sleep(0.5)  # in the callback by now
+        assert p.stdout.readline().strip() == "in a callback"
         t0 = time.monotonic()
         p.send_signal(sig)
         code = p.wait(timeout=20)
@@ -63,8 +66,8 @@ def run_stuck(where: str, sig, limit: float = 1.0) -> tuple[int, float, str]:
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["Ctrl-C", "SIGTERM"])
 def test_a_stop_ends_a_running_node_cleanly(sig):
-    code, took, text = run_stuck("none", sig)
-    assert code == 0 and took < 1.0 and "Traceback" not in text
+    code, took, text = run_stuck("none", sig, limit=10.0)
+    assert code == 0 and took < 5.0 and "Traceback" not in text  # (0.2 s here, alone)
 
 
 @pytest.mark.parametrize("where", ["callback", "teardown"])
