@@ -185,10 +185,14 @@ def cmd_datasheet(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from eha_sim.tools.study import run_study
+    from eha_sim.tools.study import StudyInterrupted, run_study
 
     out = Path(args.out or Path("studies") / Path(args.file).stem)
-    r = run_study(args.file, out, args.scheduler, args.workers, args.params, args.scenarios)
+    try:
+        r = run_study(args.file, out, args.scheduler, args.workers, args.params, args.scenarios)
+    except StudyInterrupted as exc:
+        print(exc, file=sys.stderr)
+        return 130  # as a shell reports a Ctrl-C
     print(f"study {r['study']}: {r['runs']} runs ({r['ran']} run now, {r['stored_before']} "
           f"stored before, {r['failed']} failed); yield {r['yield']:.1%}; {out / 'summary.md'}")
     return 0

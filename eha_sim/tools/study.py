@@ -4,7 +4,8 @@ By default a LocalCluster on this machine (one single-threaded worker process pe
 127.0.0.1, nothing to start); with `scheduler` an existing cluster (`tcp://host:8786`) whose
 workers have this package installed. The rows go into `OUT/runs/part-NNNNN.parquet` as they
 finish (each part written whole, then renamed into place), so an interrupted study loses at
-most the rows of the last second, and a rerun skips the runs already stored (keyed by their
+most the rows of the last second (Ctrl-C or SIGTERM: the finished runs are written, the
+command exits 130 saying so), and a rerun skips the runs already stored (keyed by their
 inputs); once every run is done the parts become one `OUT/runs/all.parquet`. After the runs:
 `summary.md`, `summary.json` and a histogram per metric.
 """
@@ -14,6 +15,8 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -35,6 +38,7 @@ from eha_sim.experiments.study import (  # noqa: E402
 from eha_sim.tools.jsonfile import write_json  # noqa: E402
 
 FLUSH_S = 1.0  # rows are written at least this often while runs finish
+POLL_S = 0.05  # s between looks at the finished runs (and at a Ctrl-C)
 RUNS = "runs"
 
 
@@ -107,23 +111,52 @@ def run_rows(study: Study, out: Path, scheduler: str | None = None, workers: int
          f"{before} stored, {len(todo)} to run", flush=True)
     if not todo:
         return before, 0
-    with dask_client(scheduler, workers) as client:
+    with dask_client(scheduler, workers) as client, interruptible() as stop:
         futures = [client.submit(run_one, study, i, x, pure=False) for i, x in todo]
-        buffer, flushed = [], time.monotonic()
+        done = as_completed(futures)
+        buffer, flushed, ran = [], time.monotonic(), 0
         try:
             with tqdm(total=len(inputs), initial=before, unit="run", desc=study.name) as bar:
-                for fut in as_completed(futures):
-                    buffer.append(fut.result())
-                    fut.release()
-                    bar.update()
-                    if time.monotonic() - flushed >= FLUSH_S:
+                while not done.is_empty() and not stop.is_set():
+                    for fut in done.next_batch(block=False):
+                        buffer.append(fut.result())
+                        fut.release()
+                        ran += 1
+                        bar.update()
+                    if buffer and time.monotonic() - flushed >= FLUSH_S:
                         _write_part(out, buffer)
                         buffer, flushed = [], time.monotonic()
-        finally:  # also on Ctrl-C or a lost cluster: what finished is kept
+                    stop.wait(POLL_S)
+        finally:  # also on a lost cluster: what finished is kept
             if buffer:
                 _write_part(out, buffer)
-        del futures
+        del futures, done
+    if stop.is_set():
+        raise StudyInterrupted(f"study {study.name}: interrupted, {before + ran} of "
+                               f"{len(inputs)} runs stored in {out / RUNS}; the same command "
+                               "runs the rest")
     return before, len(todo)
+
+
+class StudyInterrupted(Exception):
+    """Ctrl-C or SIGTERM: the runs that finished are stored, the rest is for a rerun."""
+
+
+@contextlib.contextmanager
+def interruptible():
+    """An event that Ctrl-C and SIGTERM set while the block runs (in the main thread), instead
+    of raising KeyboardInterrupt inside the Dask client, whose state an exception thrown into
+    it at any bytecode can leave unable to close."""
+    stop = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    before = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
 
 
 def histogram(path: Path, study: Study, metric: str, rows: list[dict]) -> None:

@@ -42,8 +42,11 @@ def test_replayed_states_give_the_recorded_commands_back(frozen_heap):
             setpoint__kind="step", setpoint__value=0.01))
         for n in (probe, ctrl):
             ex.add_node(n)
+        # at the recording's own rate: a real-time replay into reliable readers of depth 100
+        # loses nothing while the executor is never 100 ticks (here 100 ms) behind; at 4x
+        # (25 ms) a loaded 2-core machine lost answers
         player = PlayerNode(context=ctx, parameter_overrides=overrides(
-            bag=str(bag), topics=[contract.JOINT_STATES], rate=4.0, wait_for_subscribers=2))
+            bag=str(bag), topics=[contract.JOINT_STATES], wait_for_subscribers=2))
         ex.add_node(player)
         spin_until(ex, lambda: player.finished, 60)
         spin_until(ex, lambda: len([s for s in probe.samples.values() if "voltage" in s]) >= 5001, 10)

@@ -70,7 +70,19 @@ def cluster(tmp_path):
 
 def eha_study(*args, **kw):
     return subprocess.Popen([EHA, "study", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONFAULTHANDLER": "1"}, **kw)
+
+
+def ended(proc, timeout: float) -> tuple[str, str]:
+    """(stdout, stderr) of `proc` once it has ended; one still running after `timeout` is
+    made to print every thread's stack (SIGABRT, faulthandler) and the test fails with it."""
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)
+        out, err = proc.communicate(timeout=30)
+        raise AssertionError(f"still running after {timeout} s:\n{out}\n{err}") from None
 
 
 def rows_of(out) -> list[dict]:
@@ -129,7 +141,7 @@ def test_an_external_cluster_gives_the_local_rows_bit_for_bit_and_survives_a_kil
         tmp_path, study_file, pausing):
     address, workers, client = pausing
     local = eha_study(study_file, "--out", tmp_path / "local")
-    out, err = local.communicate(timeout=300)
+    out, err = ended(local, 300)
     assert local.returncode == 0, err
     assert f"{RUNS} runs ({RUNS} run now" in out
     remote = eha_study(study_file, "--out", tmp_path / "remote", "--scheduler", address)
@@ -140,7 +152,7 @@ def test_an_external_cluster_gives_the_local_rows_bit_for_bit_and_survives_a_kil
     client.run(lambda dask_worker: setattr(dask_worker, "status", Status.running),
                workers=[w for w, info in client.scheduler_info()["workers"].items()
                         if info["name"] == "w2"])
-    out, err = remote.communicate(timeout=300)
+    out, err = ended(remote, 300)
     assert remote.returncode == 0, err
     assert f"({RUNS} run now" in out
     rows = rows_of(tmp_path / "remote")
@@ -155,11 +167,13 @@ def test_an_interrupted_study_resumes_with_only_the_missing_runs(tmp_path, study
     first = eha_study(study_file, "--out", out, "--scheduler", address)
     done = sum(paused_study(client).values())
     first.send_signal(signal.SIGINT)  # Ctrl-C while the cluster stands still
-    first.communicate(timeout=60)
+    _, err = ended(first, 60)
     stored = len(stored_rows(out))
     assert stored == done and 10 <= done < RUNS  # every run that finished, none more
+    assert first.returncode == 130 and "Traceback" not in err, err
+    assert f"interrupted, {done} of {RUNS} runs stored" in err and "runs the rest" in err, err
     again = eha_study(study_file, "--out", out, "--workers", "2")  # on a cluster of its own
-    text, err = again.communicate(timeout=300)
+    text, err = ended(again, 300)
     assert again.returncode == 0, err
     assert f"{stored} stored, {RUNS - stored} to run" in text
     assert f"({RUNS - stored} run now, {stored} stored before" in text
