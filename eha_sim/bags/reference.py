@@ -12,9 +12,11 @@ from eha_msgs_py.dropouts import FRAMES, TOPIC_CHANNEL, Silences, faults_of, uns
 from eha_sim.bags.io import BagError, check_grid, check_recorded, read_messages
 from eha_sim.experiments.closed_loop import Trajectory
 from eha_sim.experiments.scenarios import Scenario, load_scenarios
+from eha_sim.experiments.ticks import GridError, place, tick_period
 from eha_sim.model.params import config_dir
 
 _PRESSURES = {t: c for t, c in TOPIC_CHANNEL.items() if t != topics.MOTOR_CURRENT}
+_READ = {topics.JOINT_STATES, *_PRESSURES, topics.VOLTAGE_COMMAND, topics.EXTERNAL_FORCE}
 
 
 def bag_specs(path: Path | str | None = None) -> dict[str, dict]:
@@ -48,55 +50,88 @@ def load_run(folder: Path | str, scenario: str, run: str) -> Trajectory:
 def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Trajectory]:
     """The runs of a bag as Trajectories (by run name; "" for a bag of one run).
 
-    Columns: t, position, velocity, motor_angle, motor_speed from /eha/joint_states, the
-    pressures, voltage (the command answering each state), force (the load in force at each
-    tick) and, given the scenario, its setpoint. What the plant did not send for a sensor
-    dropout (its ground truth in the bag says when, eha_msgs_py/dropouts.py) is NaN; a tick
-    without any joint state is not a row."""
+    Columns: t (s) and t_ns (the stamps as they are, integer ns), position, velocity,
+    motor_angle, motor_speed from /eha/joint_states, the pressures, voltage (the command
+    answering each state), force (the load in force at each tick) and, given the scenario, its
+    setpoint. Every message is taken at its header stamp, whatever the bag's timestamps (`ros2
+    bag record` files each by its receive time); the unstamped ones at their bag time. The
+    joint states' stamps define the tick grid (`experiments.ticks`: the scenario's period, or
+    the stamps' own, and JITTER), and each message joins the tick its stamp lies on. What the
+    plant did not send for a sensor dropout (its ground truth in the bag says when,
+    eha_msgs_py/dropouts.py) is NaN, as is a velocity the drive does not send; a tick without
+    any joint state is not a row."""
     check_recorded(path)
-    rows: dict[str, dict[int, dict[str, float]]] = {}
-    forces: dict[str, list[tuple[int, float]]] = {}
-    stamps_of: dict[str, list[int]] = {}  # per topic with one message a tick
+    samples: dict[str, list[tuple[str, str, int, object]]] = {}  # run -> (topic, base, ns, msg)
     silences: dict[str, Silences] = {}
-    for topic, t_ns, msg in read_messages(path):
+    for topic, bag_ns, msg in read_messages(path):
         # a merged bag has /RUN/eha/..., one recorded in a namespace /NS/eha/...
         run, base = topics.namespace_of(topic).strip("/"), topics.contract_name(topic)
-        if base in topics.TICK_TOPICS:
-            stamps_of.setdefault(topic, []).append(t_ns)
         if base == topics.INJECTED_FAULTS:
             silences.setdefault(run, Silences()).truth(*faults_of(msg))
-            continue
-        row = rows.setdefault(run, {}).setdefault(t_ns, {})
-        if base == topics.JOINT_STATES:
-            row.update(_joints(msg))
-        elif base in _PRESSURES:
-            row[_PRESSURES[base]] = msg.fluid_pressure
-        elif base == topics.VOLTAGE_COMMAND:
-            row["voltage"] = msg.effort[0]
-        elif base == topics.EXTERNAL_FORCE:
-            forces.setdefault(run, []).append((t_ns, msg.wrench.force.x))
-    if not rows:
-        raise BagError(f"{path}: no EHA topics in this bag")
-    for topic, stamps in stamps_of.items():
-        if len(stamps) < 2:
-            continue
-        period = round(s.control_period * 1e9) if s is not None else int(np.median(np.diff(stamps)))
-        sil = silences.get(topics.namespace_of(topic).strip("/"))
-        base = topics.contract_name(topic)
-        check_grid(path, topic, stamps, period, None if sil is None else (
-            lambda t, b=base, sil=sil: sil.silent(b, t)))
-    out = {}
-    for run, by_t in rows.items():
-        stamps = sorted(t for t, r in by_t.items() if "motor_angle" in r)
-        data = columns(by_t, stamps, silences.get(run, Silences()))
-        announced = sorted(forces.get(run, []))
-        if announced:
-            at = np.searchsorted([a for a, _ in announced], stamps, side="right") - 1
-            data["force"] = np.where(at >= 0, np.array([f for _, f in announced])[np.maximum(at, 0)], 0.0)
-        if s is not None:
-            data["setpoint"] = np.array([s.setpoint(t) for t in data["t"]])
-        out[run] = Trajectory(data)
-    return out
+        elif base in _READ:
+            samples.setdefault(run, []).append((topic, base, _stamp_ns(msg, bag_ns), msg))
+    runs = {run: got for run, got in samples.items()
+            if any(base == topics.JOINT_STATES for _, base, _, _ in got)}
+    if not runs:
+        raise BagError(f"{path}: no EHA joint states (/eha/joint_states) in this bag")
+    period = None if s is None else round(s.control_period * 1e9)
+    return {run: _trajectory(path, got, silences.get(run, Silences()), period, s)
+            for run, got in runs.items()}
+
+
+def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario | None
+                ) -> Trajectory:
+    """One run's samples (topic, base, stamp ns, message) on the joint states' tick grid."""
+    states = sorted({ns for _, base, ns, _ in got if base == topics.JOINT_STATES})
+    by_topic: dict[str, list[tuple[str, int, object]]] = {}
+    for topic, base, ns, msg in got:
+        by_topic.setdefault(topic, []).append((base, ns, msg))
+    rows: dict[int, dict[str, float]] = {}
+    stamp_of: dict[int, int] = {}  # tick -> its joint state's stamp
+    ticks_of: dict[str, list[int]] = {}  # per topic with one message a tick
+    forces: list[tuple[int, float]] = []
+    try:
+        period = period or (tick_period(states) if len(states) > 1 else 1)
+        t0 = states[0]
+        for topic, msgs in by_topic.items():
+            if msgs[0][0] == topics.EXTERNAL_FORCE:  # announced ahead: held from its stamp on
+                forces += [(ns, msg.wrench.force.x) for _, ns, msg in msgs]
+                continue
+            ticks = place([ns for _, ns, _ in msgs], t0, period, f"{topic}: a stamp")
+            ticks_of[topic] = ticks.tolist()
+            for k, (base, ns, msg) in zip(ticks_of[topic], msgs, strict=True):
+                row = rows.setdefault(k, {})
+                if base == topics.JOINT_STATES:
+                    row.update(_joints(msg))
+                    stamp_of[k] = ns
+                elif base in _PRESSURES:
+                    row[_PRESSURES[base]] = msg.fluid_pressure
+                else:
+                    row["voltage"] = msg.effort[0]
+    except GridError as exc:
+        raise BagError(f"{path}: {exc}") from None
+    for topic, ticks in ticks_of.items():
+        if len(ticks) > 1:
+            base = topics.contract_name(topic)
+            check_grid(path, topic, sorted(t0 + k * period for k in set(ticks)), period,
+                       lambda t, b=base: silences.silent(b, t))
+    ticks = sorted(k for k, r in rows.items() if "motor_angle" in r)
+    stamps = [stamp_of[k] for k in ticks]
+    data = columns({stamp_of[k]: rows[k] for k in ticks}, stamps, silences)
+    data["t_ns"] = np.array(stamps, dtype=np.int64)
+    if forces:
+        forces.sort()
+        at = np.searchsorted([a for a, _ in forces], stamps, side="right") - 1
+        data["force"] = np.where(at >= 0, np.array([f for _, f in forces])[np.maximum(at, 0)], 0.0)
+    if s is not None:
+        data["setpoint"] = np.array([s.setpoint(t) for t in data["t"]])
+    return Trajectory(data)
+
+
+def _stamp_ns(msg, bag_ns: int) -> int:
+    """A message's header stamp (the contract's time of it), else its bag timestamp."""
+    header = getattr(msg, "header", None)
+    return bag_ns if header is None else header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
 def columns(by_t: dict[int, dict[str, float]], stamps: list[int], silences: Silences
@@ -111,12 +146,14 @@ def columns(by_t: dict[int, dict[str, float]], stamps: list[int], silences: Sile
 
 
 def _joints(msg) -> dict[str, float]:
-    """The piston's and the motor's values of a joint state (NaN for a joint left out)."""
+    """The piston's and the motor's values of a joint state (NaN for a joint left out, and for
+    a value the drive does not send: JointState's arrays may be empty)."""
     out = dict.fromkeys(_JOINT_COLUMNS, np.nan)
     for i, name in enumerate(msg.name):
         for joint, (pos, vel) in FRAMES.items():
             if name.endswith(joint):
-                out[pos], out[vel] = msg.position[i], msg.velocity[i]
+                out[pos] = msg.position[i] if i < len(msg.position) else np.nan
+                out[vel] = msg.velocity[i] if i < len(msg.velocity) else np.nan
     return out
 
 

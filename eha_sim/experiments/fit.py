@@ -29,6 +29,7 @@ from scipy.signal import savgol_filter
 from scipy.sparse import lil_matrix
 from scipy.stats import t as student_t
 
+from eha_sim.experiments.ticks import GridError, gaps, place, tick_period
 from eha_sim.model.assembled import N_STATES, StateIndex
 from eha_sim.model.motor import protected_voltage
 from eha_sim.model.params import EhaParams, ParameterError, pack
@@ -71,12 +72,17 @@ class Record:
 
     @classmethod
     def from_columns(cls, data: dict[str, np.ndarray]) -> Record:
-        """From the columns of a Trajectory or of a bag (`bags.reference.trajectories`)."""
+        """From the columns of a Trajectory or of a bag (`bags.reference.trajectories`). With
+        `t_ns` (the stamps as integers, from any epoch) the ticks are placed on their grid
+        (`experiments.ticks`) and t counts from the first; a signal with no value at any tick
+        (a drive without a velocity sensor) is not recorded."""
+        data = {k: v for k, v in data.items() if k in ("t", "t_ns") or not np.isnan(
+            np.asarray(v, dtype=float)).all()}
         missing = [k for k in NEEDED if k not in data]
         if missing:
             raise FitError(f"the record has no {', '.join(missing)}: a fit needs the tick times, "
                            "the voltage commands and the measured position")
-        t = np.asarray(data["t"], dtype=float)
+        t = _tick_times(data["t_ns"]) if "t_ns" in data else np.asarray(data["t"], dtype=float)
         if len(t) < 3:
             raise FitError(f"the record has {len(t)} ticks: too short to fit")
         for k in ("voltage", *SIGMA):
@@ -98,6 +104,26 @@ class Record:
     @property
     def dt(self) -> float:
         return float(self.t[1] - self.t[0])
+
+
+def _tick_times(stamps_ns) -> np.ndarray:
+    """The times (s from the first stamp) of stamps on their tick grid; FitError for jitter
+    beyond JITTER of a tick, or a hole in the ticks, saying where and how large."""
+    stamps = np.asarray(stamps_ns, dtype=np.int64)
+    if len(stamps) < 2:
+        return np.zeros(len(stamps))
+    try:
+        period = tick_period(stamps)
+        ticks = place(stamps, stamps[0], period, "a state's stamp")
+    except GridError as exc:
+        raise FitError(f"the record's ticks: {exc}") from None
+    holes = gaps(ticks)
+    if holes:
+        before, after = holes[0]
+        raise FitError(f"the record's ticks have a gap: {after - before - 1} ticks missing after "
+                       f"{before * period * 1e-9:.6f} s into the record (not jitter: no state "
+                       "was recorded there); a fit needs every tick")
+    return ticks * period * 1e-9
 
 
 @dataclass(frozen=True)
