@@ -2,9 +2,12 @@
 worker N takes ROS_DOMAIN_ID + 2 N for its in-process nodes and the next one for the node
 processes it starts (process_helpers.DOMAIN), so two workers' graphs never meet."""
 
+import fcntl
 import importlib.util
 import os
 import sys
+import tempfile
+from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 _WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0")[2:])
@@ -37,3 +40,28 @@ def pytest_collection_modifyitems(config, items):
         if room == "system":
             item.add_marker(pytest.mark.system)
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """Under pytest-xdist a test marked `realtime` runs with no other test beside it (its
+    fixtures' set-up included): what real time can promise on a 2-core machine is what it
+    promises beside an idle core, or beside busy loops of the tests' own making, not beside
+    another test's node processes. The others share the machine. A readers-writer lock on
+    files of this run, with a turnstile so that a waiting real-time test is not starved."""
+    uid = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+    if uid is None:  # one process: nothing runs beside it
+        return (yield)
+    base = Path(tempfile.gettempdir()) / f"eha-pytest-{uid}"
+    alone = item.get_closest_marker("realtime") is not None
+    with open(f"{base}.turn", "a") as turn, open(f"{base}.room", "a") as room:
+        fcntl.flock(turn, fcntl.LOCK_EX)
+        if not alone:
+            fcntl.flock(turn, fcntl.LOCK_UN)
+        fcntl.flock(room, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+        if alone:
+            fcntl.flock(turn, fcntl.LOCK_UN)
+        try:
+            return (yield)
+        finally:
+            fcntl.flock(room, fcntl.LOCK_UN)

@@ -5,6 +5,7 @@ the lockstep loop with faults equal to the headless loop with the same faults.""
 from contextlib import contextmanager
 
 import numpy as np
+import pytest
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -165,6 +166,7 @@ def test_a_fault_set_while_running_acts_from_the_next_tick_and_bad_ones_are_refu
         assert not truths[-1].status  # the ground truth says: none
 
 
+@pytest.mark.realtime("a real-time plant at 1 kHz of wall time")
 def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
     """In real time the ticks run on a thread of their own: a fault set over the parameter
     service is taken at the start of a tick, a heal too, and the ground truth is stamped on

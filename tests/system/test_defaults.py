@@ -51,6 +51,7 @@ def test_the_three_nodes_with_their_defaults_run_the_loop_with_the_load(params, 
     assert "lockstep at 1000 Hz" in text  # the one line saying what it does
 
 
+@pytest.mark.realtime("a real-time plant at 1 kHz of wall time")
 def test_a_realtime_plant_gets_the_load_with_the_readmes_sim_time_flags():
     nodes = [start("controller_node", "use_sim_time:=true"),
              start("load_node", "use_sim_time:=true", "profile.start:=1.0"),

@@ -12,11 +12,14 @@ from ros_helpers import ros_context, spin_for
 from eha_sim.tools.probe import DiagnosticsProbe
 from eha_sim.tools.ros_run import rss_mb
 
+pytestmark = pytest.mark.realtime("a 10 kHz flood of wall time")
+
 FLOOD_S = 6.0
 FLOODER = f"""
 import os, time, rclpy
 from std_msgs.msg import Float64
 from eha_msgs_py import contract
+
 rclpy.init(domain_id={DOMAIN})
 n = rclpy.create_node("flooder")
 pub = n.create_publisher(Float64, contract.POSITION_COMMAND, contract.QOS)

@@ -191,6 +191,7 @@ def test_a_blocked_bag_writer_makes_lockstep_wait(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow("waits out the plant's recorder_timeout")
+@pytest.mark.realtime("the plant's 1 s recorder_timeout of wall time")
 def test_a_recorder_gone_for_good_is_dropped_and_its_loss_counted(tmp_path):
     bag = tmp_path / "bag"
     rec = start("bag_recorder", f"output:={bag}", "use_sim_time:=true")
@@ -220,6 +221,7 @@ def test_a_recorder_gone_for_good_is_dropped_and_its_loss_counted(tmp_path):
     assert "[WARN]" in output(rec) and "; lost {'/eha/joint_states'" in output(rec)
 
 
+@pytest.mark.realtime("a real-time plant at 1 kHz of wall time")
 def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     bag, log = tmp_path / "bag", tmp_path / "plant.log"
     rec = start("bag_recorder", f"output:={bag}")

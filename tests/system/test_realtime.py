@@ -9,6 +9,8 @@ from ros_helpers import ros_context
 from eha_msgs_py import contract
 from eha_sim.tools.probe import DiagnosticsProbe
 
+pytestmark = pytest.mark.realtime("a real-time plant at 1 kHz of wall time")
+
 RUN_S = 10.0
 
 

@@ -97,6 +97,7 @@ def _moving_for(x: list[float]) -> int:
 
 
 @pytest.mark.slow("3 s of real time on each of two plants after their discovery")
+@pytest.mark.realtime("a real-time plant at 1 kHz of wall time")
 def test_two_realtime_plants_under_two_namespaces_each_follow_their_setpoint():
     nodes = []
     for name in SIDES:

@@ -4,11 +4,14 @@ goes on to the setpoint once a controller is started again."""
 import signal
 import time
 
+import pytest
 from process_helpers import DOMAIN, output, start, stop
 from ros_helpers import ros_context, spin_for
 
 from eha_msgs_py import contract
 from eha_sim.tools.probe import DiagnosticsProbe
+
+pytestmark = pytest.mark.realtime("the watchdog's reaction in ticks of wall time")
 
 
 def test_realtime_plant_survives_a_killed_controller():
