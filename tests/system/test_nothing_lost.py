@@ -235,6 +235,7 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
         rec.send_signal(signal.SIGCONT)
         wait_for(log, "stop_time", nodes[-1], timeout=30)
         ticks = int(re.search(r"reached after (\d+) ticks", log.read_text())[1])  # states published
+        wall = float(re.search(r"ticks in ([\d.]+) s wall", log.read_text())[1])
         # what the publisher held back comes with its repair of the gap, at its next heartbeats
         # (Fast DDS: every 3 s, longer on a loaded machine): stopped once it has all arrived
         recorder_status(lambda s: sum(json.loads(s.get(k, "{}")).get("/eha/joint_states", 0)
@@ -247,8 +248,11 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     recorded = len(bag_messages(bag)["/eha/joint_states"])
     lost = data["eha.lost_messages"].get("/eha/joint_states", 0)
     before = data["eha.joined_after"].get("/eha/joint_states", 0)
-    assert lost > 100, (lost, recorded, before, ticks)  # the stop cost messages ...
-    assert recorded + lost + before == ticks  # ... and the count is exact
+    # the stop cost messages, or held the plant itself: a reliable writer whose stopped
+    # reader's shared-memory port is full blocks (Fast DDS), and the real-time plant's ticks
+    # wait with it (then its 9 s took 2 s more); either way the count is exact
+    assert lost > 100 or wall > 9.0 + 1.5, (lost, recorded, before, ticks, wall)
+    assert recorded + lost + before == ticks
     spans = [s for s in data["eha.lost_spans"] if s[0] == "/eha/joint_states"]
     assert sum(s[1] for s in spans) == lost and all(s[2] < s[3] for s in spans)
 
