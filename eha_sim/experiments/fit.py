@@ -457,25 +457,29 @@ def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,
     steps = np.concatenate([np.full(len(free), 1e-3), np.full(shooting, _SHOOTING_STEP)])
     z = replay.fit_offsets(np.concatenate([rough.x, np.zeros(shooting)]))
     warnings = []
+
+    def solve(z):
+        return least_squares(replay.residuals, z, bounds=bounds, jac_sparsity=replay.sparsity(),
+                             diff_step=steps, x_scale=1.0, xtol=1e-8, ftol=1e-8,
+                             max_nfev=JOINT_NFEV)
+
+    sol = solve(z)
     for _ in range(2):
         # A segment through a stick-slip event the model reproduces only at the exact values
-        # (the piston sticks or slips on a hair's breadth) is a cliff in the misfit: it would
-        # stop the solver, so it is left out, and said.
-        misfit = replay.misfits(z)
+        # (the piston sticks or slips on a hair's breadth) is a cliff in the misfit: judged at
+        # the joint optimum (not at the scout's: there a segment can be far off that fits at
+        # the optimum), it is left out, said, and the rest solved again.
+        misfit = replay.misfits(sol.x)
         outliers = [i for i, m in enumerate(misfit)
                     if m > max(OUTLIER * np.nanmedian(misfit), OUTLIER)]
-        if outliers and len(replay.excluded) + len(outliers) <= MAX_EXCLUDED * len(replay.segments):
-            replay.exclude(outliers)
-            warnings += [f"segment {replay.record.t[replay.segments[i][0]]:.3f}-"
-                         f"{replay.record.t[replay.segments[i][1]]:.3f} s left out: its "
-                         f"misfit is {misfit[i]:.1f} noise scales (a stick-slip event?)"
-                         for i in outliers]
-        sol = least_squares(replay.residuals, z, bounds=bounds, jac_sparsity=replay.sparsity(),
-                            diff_step=steps, x_scale=1.0, xtol=1e-8, ftol=1e-8,
-                            max_nfev=JOINT_NFEV)
-        z = sol.x
-        if not outliers:
+        if not outliers or len(replay.excluded) + len(outliers) > MAX_EXCLUDED * len(replay.segments):
             break
+        replay.exclude(outliers)
+        warnings += [f"segment {replay.record.t[replay.segments[i][0]]:.3f}-"
+                     f"{replay.record.t[replay.segments[i][1]]:.3f} s left out: its "
+                     f"misfit is {misfit[i]:.1f} noise scales (a stick-slip event?)"
+                     for i in outliers]
+        sol = solve(sol.x)
     fitted = replay.params(sol.x)
     estimates, corr, noted = _intervals(sol, start, free, replay.clusters(),
                                         replay.start_noise(sol.x))
