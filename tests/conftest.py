@@ -31,26 +31,45 @@ collect_ignore_glob = [] if importlib.util.find_spec("rclpy") else ["nodes/*", "
 
 def pytest_collection_modifyitems(config, items):
     """Markers by room: tests/nodes and tests/system need rclpy (`ros`); tests/system starts
-    processes (`system`). `pytest -m "not ros"` runs the pure tests alone. The tests marked
-    `slow` run first, so that the pytest-xdist workers finish together."""
+    processes (`system`). `pytest -m "not ros"` runs the pure tests alone. The order is for
+    pytest-xdist (`_ordered`)."""
     for item in items:
         room = item.path.parent.name
         if room in ("nodes", "system"):
             item.add_marker(pytest.mark.ros)
         if room == "system":
             item.add_marker(pytest.mark.system)
-    items.sort(key=lambda item: item.get_closest_marker("slow") is None)  # stable
+    items[:] = _ordered(items, int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0")))
+
+
+def _ordered(items, workers):
+    """Within each kind the tests marked `slow` first, so that the workers end together. Under
+    pytest-xdist's worksteal, which gives each worker a run of the list at the start, the first
+    worker starts with the `realtime` tests and the second with the pure ones (tests/unit,
+    which take no lock: `pytest_runtest_protocol`), so that the two run side by side."""
+    def slow_first(group):
+        return sorted(group, key=lambda item: item.get_closest_marker("slow") is None)  # stable
+
+    realtime = slow_first(i for i in items if i.get_closest_marker("realtime"))
+    pure = slow_first(i for i in items if not i.get_closest_marker("ros"))
+    ros = slow_first(i for i in items if i.get_closest_marker("ros")
+                     and not i.get_closest_marker("realtime"))
+    if not workers:
+        return realtime + ros + pure
+    first = max(0, len(items) // workers - len(realtime))
+    return realtime + ros[:first] + pure + ros[first:]
 
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item, nextitem):
-    """Under pytest-xdist a test marked `realtime` runs with no other test beside it (its
-    fixtures' set-up included): what real time can promise on a 2-core machine is what it
-    promises beside an idle core, or beside busy loops of the tests' own making, not beside
-    another test's node processes. The others share the machine. A readers-writer lock on
-    files of this run, with a turnstile so that a waiting real-time test is not starved."""
+    """Under pytest-xdist a test marked `realtime` runs with no test of tests/nodes or
+    tests/system beside it (its fixtures' set-up included): what real time can promise on a
+    2-core machine is what it promises beside a CPU-bound process (a pure test, or busy loops
+    of the tests' own making), not beside another test's node processes and DDS traffic. A
+    readers-writer lock on files of this run, with a turnstile so that a waiting real-time
+    test is not starved; the pure tests take no part in it."""
     uid = os.environ.get("PYTEST_XDIST_TESTRUNUID")
-    if uid is None:  # one process: nothing runs beside it
+    if uid is None or not item.get_closest_marker("ros"):  # nothing beside it, or pure
         return (yield)
     base = Path(tempfile.gettempdir()) / f"eha-pytest-{uid}"
     alone = item.get_closest_marker("realtime") is not None
