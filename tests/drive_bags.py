@@ -50,18 +50,25 @@ def _header(ns: int) -> Header:
 
 def write_drive_bag(path: Path, run: dict, epoch_ns: int = 0, latency_ns: int = 0,
                     jitter_ns: int = 0, seed: int = 0, velocity: bool = True,
+                    piston_velocity: bool = True,
                     pressures: bool = True, force_every: int = 1, missing=(),
+                    no_command=(), no_pressure=(), late: dict[int, int] | None = None,
                     storage: StoragePlugin = StoragePlugin.MCAP) -> Path:
     """The run as a drive's bag: tick k stamped epoch + k ms + a uniform jitter of up to
     +/-jitter_ns (the state, its pressures and the command answering it carry that stamp);
     each message filed at its stamp + latency_ns (the command a further latency_ns later, as
-    the controller answers); without the velocity values or the pressure topics as asked; the
-    force stamped at every `force_every`-th tick; nothing at the ticks `missing`."""
+    the controller answers); without the velocity values (or the piston's alone: NaN, as a drive
+without a piston velocity sensor fills it) or the pressure topics as asked; the
+    force stamped at every `force_every`-th tick; nothing at the ticks `missing`, no command
+    at the ticks `no_command`, no pressures at the ticks `no_pressure` (a sensor dropout), and
+    the ticks of `late` stamped that many ns late (a real-time loop's overrun)."""
     rng = np.random.default_rng(seed)
     n = len(run["t"])
     stamps = epoch_ns + np.arange(n, dtype=np.int64) * 1_000_000
     if jitter_ns:
         stamps = stamps + rng.integers(-jitter_ns, jitter_ns + 1, n)
+    for k, ns in (late or {}).items():
+        stamps[k] += ns
     with Writer(path, version=9, storage_plugin=storage) as w:
         def conn(topic, cls):
             return w.add_connection(topic, cls.__msgtype__, typestore=TS)
@@ -77,12 +84,13 @@ def write_drive_bag(path: Path, run: dict, epoch_ns: int = 0, latency_ns: int = 
 
         for k in sorted(set(range(n)) - set(missing)):
             ns = int(stamps[k])
-            vel = [run["velocity"][k], run["motor_speed"][k]] if velocity else []
+            vel = [run["velocity"][k] if piston_velocity else np.nan, run["motor_speed"][k]] \
+                if velocity else []
             put(c_js, JointState(header=_header(ns), name=["piston", "motor"],
                                  position=np.array([run["position"][k], run["motor_angle"][k]]),
                                  velocity=np.array(vel, dtype=float), effort=np.array([], dtype=float)),
                 ns + latency_ns)
-            for key, c in c_p.items():
+            for key, c in (c_p.items() if k not in no_pressure else ()):
                 put(c, FluidPressure(header=_header(ns), fluid_pressure=float(run[key][k]),
                                      variance=0.0), ns + latency_ns)
             put(c_i, Float64(data=float(run["current"][k])), ns + latency_ns)
@@ -90,6 +98,8 @@ def write_drive_bag(path: Path, run: dict, epoch_ns: int = 0, latency_ns: int = 
                 put(c_f, WrenchStamped(header=_header(ns), wrench=Wrench(
                     force=Vector3(x=float(run["force"][k]), y=0.0, z=0.0),
                     torque=Vector3(x=0.0, y=0.0, z=0.0))), ns + latency_ns)
+            if k in no_command:
+                continue
             put(c_u, JointState(header=_header(ns), name=["motor"], position=np.array([], dtype=float),
                                 velocity=np.array([], dtype=float),
                                 effort=np.array([run["voltage"][k]])), ns + 2 * latency_ns)

@@ -12,11 +12,12 @@ from eha_msgs_py.dropouts import FRAMES, TOPIC_CHANNEL, Silences, faults_of, uns
 from eha_sim.bags.io import BagError, check_grid, check_recorded, read_messages
 from eha_sim.experiments.closed_loop import Trajectory
 from eha_sim.experiments.scenarios import Scenario, load_scenarios
-from eha_sim.experiments.ticks import GridError, place, tick_period
+from eha_sim.experiments.ticks import JITTER, GridError, on_grid, place, tick_period
 from eha_sim.model.params import config_dir
 
 _PRESSURES = {t: c for t, c in TOPIC_CHANNEL.items() if t != topics.MOTOR_CURRENT}
 _READ = {topics.JOINT_STATES, *_PRESSURES, topics.VOLTAGE_COMMAND, topics.EXTERNAL_FORCE}
+OFF_GRID = 0.05  # of a topic's stamps, at most, off their ticks where holes are read (late)
 
 
 def bag_specs(path: Path | str | None = None) -> dict[str, dict]:
@@ -47,7 +48,8 @@ def load_run(folder: Path | str, scenario: str, run: str) -> Trajectory:
     raise BagError(f"{folder}: no bag of {scenario}/{run}")
 
 
-def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Trajectory]:
+def trajectories(path: Path | str, s: Scenario | None = None, holes: bool = False
+                 ) -> dict[str, Trajectory]:
     """The runs of a bag as Trajectories (by run name; "" for a bag of one run).
 
     Columns: t (s) and t_ns (the stamps as they are, integer ns), position, velocity,
@@ -59,7 +61,12 @@ def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Traje
     the stamps' own, and JITTER), and each message joins the tick its stamp lies on. What the
     plant did not send for a sensor dropout (its ground truth in the bag says when,
     eha_msgs_py/dropouts.py) is NaN, as is a velocity the drive does not send; a tick without
-    any joint state is not a row."""
+    any joint state is not a row.
+
+    A tick topic with a hole, or a stamp off its tick, is a BagError; with `holes` (the fit's
+    reading: it leaves such ticks out), a message stamped off its tick or on a tick taken is
+    left out, the values a row lacks are NaN, and only stamps off the grid for more than
+    OFF_GRID of a topic's messages are an error (jitter beyond JITTER)."""
     check_recorded(path)
     samples: dict[str, list[tuple[str, str, int, object]]] = {}  # run -> (topic, base, ns, msg)
     silences: dict[str, Silences] = {}
@@ -75,12 +82,12 @@ def trajectories(path: Path | str, s: Scenario | None = None) -> dict[str, Traje
     if not runs:
         raise BagError(f"{path}: no EHA joint states (/eha/joint_states) in this bag")
     period = None if s is None else round(s.control_period * 1e9)
-    return {run: _trajectory(path, got, silences.get(run, Silences()), period, s)
+    return {run: _trajectory(path, got, silences.get(run, Silences()), period, s, holes)
             for run, got in runs.items()}
 
 
-def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario | None
-                ) -> Trajectory:
+def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario | None,
+                holes: bool = False) -> Trajectory:
     """One run's samples (topic, base, stamp ns, message) on the joint states' tick grid."""
     states = sorted({ns for _, base, ns, _ in got if base == topics.JOINT_STATES})
     by_topic: dict[str, list[tuple[str, int, object]]] = {}
@@ -97,9 +104,15 @@ def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario |
             if msgs[0][0] == topics.EXTERNAL_FORCE:  # announced ahead: held from its stamp on
                 forces += [(ns, msg.wrench.force.x) for _, ns, msg in msgs]
                 continue
-            ticks = place([ns for _, ns, _ in msgs], t0, period, f"{topic}: a stamp")
+            stamps = [ns for _, ns, _ in msgs]
+            if holes:
+                ticks = _on_grid_only(stamps, t0, period, topic)
+            else:
+                ticks = place(stamps, t0, period, f"{topic}: a stamp")
             ticks_of[topic] = ticks.tolist()
             for k, (base, ns, msg) in zip(ticks_of[topic], msgs, strict=True):
+                if k < 0:  # off its tick, or on a tick taken (holes)
+                    continue
                 row = rows.setdefault(k, {})
                 if base == topics.JOINT_STATES:
                     row.update(_joints(msg))
@@ -111,13 +124,13 @@ def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario |
     except GridError as exc:
         raise BagError(f"{path}: {exc}") from None
     for topic, ticks in ticks_of.items():
-        if len(ticks) > 1:
+        if len(ticks) > 1 and not holes:
             base = topics.contract_name(topic)
             check_grid(path, topic, sorted(t0 + k * period for k in set(ticks)), period,
                        lambda t, b=base: silences.silent(b, t))
     ticks = sorted(k for k, r in rows.items() if "motor_angle" in r)
     stamps = [stamp_of[k] for k in ticks]
-    data = columns({stamp_of[k]: rows[k] for k in ticks}, stamps, silences)
+    data = columns({stamp_of[k]: rows[k] for k in ticks}, stamps, silences, holes)
     data["t_ns"] = np.array(stamps, dtype=np.int64)
     if forces:
         forces.sort()
@@ -128,18 +141,30 @@ def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario |
     return Trajectory(data)
 
 
+def _on_grid_only(stamps: list[int], t0: int, period: int, topic: str) -> np.ndarray:
+    """The tick of each stamp, -1 for one off its tick (beyond JITTER) or on a tick another
+    stamp of the topic is on; GridError (as `place`) if more than OFF_GRID of them are off."""
+    ticks, off = on_grid(stamps, t0, period)
+    late = np.abs(off) > JITTER * period
+    if late.mean() > OFF_GRID:
+        place(stamps, t0, period, f"{topic}: a stamp")  # raises, saying where and how far
+    ticks = np.where(late, -1, ticks)
+    values, counts = np.unique(ticks, return_counts=True)
+    return np.where(np.isin(ticks, values[counts > 1]), -1, ticks)
+
+
 def _stamp_ns(msg, bag_ns: int) -> int:
     """A message's header stamp (the contract's time of it), else its bag timestamp."""
     header = getattr(msg, "header", None)
     return bag_ns if header is None else header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
-def columns(by_t: dict[int, dict[str, float]], stamps: list[int], silences: Silences
-            ) -> dict[str, np.ndarray]:
+def columns(by_t: dict[int, dict[str, float]], stamps: list[int], silences: Silences,
+            partial: bool = False) -> dict[str, np.ndarray]:
     """t (s) and the columns every row at `stamps` (ns) has, or did not get for a sensor
-    dropout (NaN there)."""
+    dropout (NaN there); `partial`: every column any row has (NaN where a row lacks it)."""
     have = [set(by_t[t]) | unsent_values(silences.dropped(t)) for t in stamps]
-    cols = set.intersection(*have) if have else set()
+    cols = (set.union if partial else set.intersection)(*have) if have else set()
     data = {"t": np.array(stamps, dtype=float) * 1e-9}
     data.update({c: np.array([by_t[t].get(c, np.nan) for t in stamps]) for c in cols})
     return data

@@ -29,7 +29,7 @@ from scipy.signal import savgol_filter
 from scipy.sparse import lil_matrix
 from scipy.stats import t as student_t
 
-from eha_sim.experiments.ticks import GridError, gaps, place, tick_period
+from eha_sim.experiments.ticks import GridError, place, tick_period
 from eha_sim.model.assembled import N_STATES, StateIndex
 from eha_sim.model.motor import protected_voltage
 from eha_sim.model.params import EhaParams, ParameterError, pack
@@ -47,6 +47,7 @@ SCOUT_S = 0.03  # s, the segments of the scout pass
 SCOUT_SETTLE_S = 0.01  # s not compared of each (no more: a third of its segment)
 OUTLIER = 4.0  # a segment's misfit this many times the median's (and noise scales) is left out
 MAX_EXCLUDED = 0.25  # of the segments, at most
+MIN_SEGMENTS = 2  # with fewer a record is refused (the intervals' clusters are its segments)
 # Evaluations of the joint solve at most: from the scout's parameters and each segment's own
 # offsets it has, on the bench's three noise seeds, the uncapped solve's estimates to 0.01 %
 # within them; past them it creeps along stick-slip cliffs of the offsets (one seed: 250
@@ -73,57 +74,73 @@ class Record:
     @classmethod
     def from_columns(cls, data: dict[str, np.ndarray]) -> Record:
         """From the columns of a Trajectory or of a bag (`bags.reference.trajectories`). With
-        `t_ns` (the stamps as integers, from any epoch) the ticks are placed on their grid
-        (`experiments.ticks`) and t counts from the first; a signal with no value at any tick
-        (a drive without a velocity sensor) is not recorded."""
+        `t_ns` (the stamps as integers, from any epoch) the rows are placed on their tick grid
+        (`experiments.ticks`), t counts from the first, and a tick without a row (no state
+        recorded there) is NaN in every column but the force, which is held. NaN marks what
+        a tick lacks (a measurement, a command): the fit leaves it out (`Replay`). A signal
+        with no value at any tick (a drive without a velocity sensor) is not recorded."""
         data = {k: v for k, v in data.items() if k in ("t", "t_ns") or not np.isnan(
             np.asarray(v, dtype=float)).all()}
         missing = [k for k in NEEDED if k not in data]
         if missing:
             raise FitError(f"the record has no {', '.join(missing)}: a fit needs the tick times, "
                            "the voltage commands and the measured position")
-        t = _tick_times(data["t_ns"]) if "t_ns" in data else np.asarray(data["t"], dtype=float)
-        if len(t) < 3:
-            raise FitError(f"the record has {len(t)} ticks: too short to fit")
-        for k in ("voltage", *SIGMA):
-            bad = ~np.isfinite(np.asarray(data.get(k, t), dtype=float))
-            if bad.any():  # a sensor dropout of the bag (bags/reference.py: NaN) or worse
-                raise FitError(f"the record has no valid {k} at {int(bad.sum())} ticks from "
-                               f"t={t[np.argmax(bad)]:.6g} s (a sensor dropout?): a fit needs "
-                               "every tick; fit a record without them")
-        dt = np.diff(t)
-        if not np.allclose(dt, dt[0], rtol=1e-6, atol=1e-9) or not dt[0] > 0:
-            gap = int(np.argmax(np.abs(dt - np.median(dt))))
-            raise FitError(f"the record's ticks are not evenly spaced: {dt[gap]:.6g} s after "
-                           f"t={t[gap]:.6g} s (a gap); a fit needs every tick")
-        force = np.asarray(data.get("force", np.zeros_like(t)), dtype=float)
-        measured = {k: np.asarray(data[k], dtype=float) for k in SIGMA if k in data}
-        return cls(t, np.asarray(data["voltage"], dtype=float), force, measured,
-                   data.get("p_acc"), data.get("current"))
+        if "t_ns" in data:
+            ticks, dt = _ticks(data["t_ns"])
+        else:
+            t = np.asarray(data["t"], dtype=float)
+            dt = float(t[1] - t[0]) if len(t) > 1 else 1.0
+            if len(t) > 1 and (not dt > 0 or not np.allclose(np.diff(t), dt, rtol=1e-6, atol=1e-9)):
+                gap = int(np.argmax(np.abs(np.diff(t) - np.median(np.diff(t)))))
+                raise FitError(f"the record's ticks are not evenly spaced: {np.diff(t)[gap]:.6g} s "
+                               f"after t={t[gap]:.6g} s; give the stamps (t_ns) to place them")
+            ticks = np.arange(len(t))
+        n = int(ticks[-1]) + 1 if len(ticks) else 0
+        if n < 3:
+            raise FitError(f"the record has {n} ticks: too short to fit")
+
+        def grid(key):
+            out = np.full(n, np.nan)
+            out[ticks] = np.asarray(data[key], dtype=float)
+            return out
+
+        force = grid("force") if "force" in data else np.zeros(n)
+        held = np.maximum.accumulate(np.where(np.isfinite(force), np.arange(n), 0))
+        force = np.nan_to_num(force[held])  # held over the ticks without a row
+        measured = {k: grid(k) for k in SIGMA if k in data}
+        return cls(np.arange(n) * dt, grid("voltage"), force, measured,
+                   grid("p_acc") if "p_acc" in data else None,
+                   grid("current") if "current" in data else None)
 
     @property
     def dt(self) -> float:
         return float(self.t[1] - self.t[0])
 
+    def lacking(self) -> dict[str, int]:
+        """Ticks without a state, ticks without a command, and samples lost to a dropout."""
+        state = np.isfinite(self.measured["position"])
+        lost = sum(int(np.count_nonzero(state & ~np.isfinite(v))) for v in self.measured.values())
+        return {"state": int(np.count_nonzero(~state)),
+                "command": int(np.count_nonzero(state & ~np.isfinite(self.voltage))),
+                "dropout": lost}
 
-def _tick_times(stamps_ns) -> np.ndarray:
-    """The times (s from the first stamp) of stamps on their tick grid; FitError for jitter
-    beyond JITTER of a tick, or a hole in the ticks, saying where and how large."""
+
+def _ticks(stamps_ns) -> tuple[np.ndarray, float]:
+    """(the tick of each stamp counted from the first, the tick period in s); FitError for
+    jitter beyond JITTER of a tick, saying where and how large (a hole in the ticks is no
+    error: the fit leaves those ticks out)."""
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     if len(stamps) < 2:
-        return np.zeros(len(stamps))
+        return np.arange(len(stamps)), 1.0
     try:
         period = tick_period(stamps)
         ticks = place(stamps, stamps[0], period, "a state's stamp")
     except GridError as exc:
         raise FitError(f"the record's ticks: {exc}") from None
-    holes = gaps(ticks)
-    if holes:
-        before, after = holes[0]
-        raise FitError(f"the record's ticks have a gap: {after - before - 1} ticks missing after "
-                       f"{before * period * 1e-9:.6f} s into the record (not jitter: no state "
-                       "was recorded there); a fit needs every tick")
-    return ticks * period * 1e-9
+    if np.any(np.diff(ticks) < 1):
+        raise FitError("the record's ticks: two states on one tick (stamps not in order, or "
+                       "twice the same)")
+    return ticks, period * 1e-9
 
 
 @dataclass(frozen=True)
@@ -186,6 +203,10 @@ def _numeric(rule: str) -> bool:
 # and slips within the smoothing window.
 # (state, unit: m, rad/s, A)
 SHOOTING = ((StateIndex.POSITION, 1e-6), (StateIndex.SPEED, 0.3), (StateIndex.CURRENT, 1.0))
+# The piston's start velocity is one too: measured, in units of its noise scale (a 2-sigma
+# draw taken as exact can start a stuck piston slipping); else from the smoothed position's
+# rate, in units of DERIVED_VELOCITY (m/s, how far that rate is off in a transient).
+DERIVED_VELOCITY = 1e-3
 _SHOOTING_STEP = 0.01  # forward-difference step of the offsets, in their units
 
 
@@ -193,21 +214,19 @@ class Replay:
     """The record's inputs replayed through the plant in segments started from its states.
 
     The unknowns z are the free parameters as ratios to their start values, then per segment
-    the offsets of its SHOOTING states from the measured start."""
+    the offsets of its shooting states (SHOOTING and the velocity) from the measured start."""
 
     def __init__(self, record: Record, start: EhaParams, free: list[str], segment: float,
                  settle: float, sigma: dict[str, float] | None = None) -> None:
         self.record, self.start, self.free = record, start, free
-        n = len(record.t) - 1  # ticks to step
-        length = max(1, round(segment / record.dt))
-        self.segments = [(k, min(k + length, n)) for k in range(0, n, length)]
         self.skip = max(1, round(settle / record.dt))  # ticks of each segment not compared
-        if all(b - a <= self.skip for a, b in self.segments):
-            raise FitError(f"segments of {segment} s leave nothing to compare after {settle} s "
-                           "of settling each")
-        self.smooth = _smoothed(record)
         scales = {**SIGMA, **(sigma or {})}
         self.signals = {k: scales[k] for k in record.measured}
+        self.smooth = _smoothed(record)
+        self.segments = _segments(record, max(1, round(segment / record.dt)), self.skip)
+        self.valid = {k: np.isfinite(v) for k, v in record.measured.items()}
+        self.shooting = SHOOTING[:1] + ((StateIndex.VELOCITY, self.signals.get(
+            "velocity", DERIVED_VELOCITY)),) + SHOOTING[1:]
         self.excluded: list[int] = []  # segments no longer compared (see `exclude`)
         self.compared = np.zeros(len(record.t), dtype=bool)  # after each segment's settling
         self.segment_of = np.full(len(record.t), -1)  # the segment that writes each tick
@@ -216,9 +235,15 @@ class Replay:
             self.segment_of[a + 1:b + 1] = i
         self.evaluations = 0
 
+    def rows(self, only: int | None = None) -> dict[str, np.ndarray]:
+        """The ticks each signal is compared at (of segment `only`): after each segment's
+        settling, where it was measured."""
+        mask = self.compared if only is None else self.compared & (self.segment_of == only)
+        return {k: np.nonzero(mask & self.valid[k])[0] for k in self.signals}
+
     @property
     def n_unknowns(self) -> int:
-        return len(self.free) + len(SHOOTING) * len(self.segments)
+        return len(self.free) + len(self.shooting) * len(self.segments)
 
     def params(self, z: np.ndarray) -> EhaParams:
         return self.start.with_(**{k: float(getattr(self.start, k) * r)
@@ -236,7 +261,7 @@ class Replay:
             if only is not None and i != only:
                 continue
             y0 = self.initial_state(params, a) + (0.0 if shift is None else shift)
-            for (state, unit), d in zip(SHOOTING, offset, strict=True):
+            for (state, unit), d in zip(self.shooting, offset, strict=True):
                 y0[state] += d * unit
             try:
                 states = EhaPlant(params, y0).replay(rec.dt, rec.voltage[a:b], rec.force[a:b])
@@ -250,8 +275,8 @@ class Replay:
     def offsets(self, z: np.ndarray | None) -> np.ndarray:
         """The segments' offsets (rows) in z."""
         if z is None:
-            return np.zeros((len(self.segments), len(SHOOTING)))
-        return z[len(self.free):].reshape(len(self.segments), len(SHOOTING))
+            return np.zeros((len(self.segments), len(self.shooting)))
+        return z[len(self.free):].reshape(len(self.segments), len(self.shooting))
 
     def initial_state(self, params: EhaParams, k: int) -> np.ndarray:
         """The measured state at tick k; what is not measured from the plant's own balance."""
@@ -263,11 +288,11 @@ class Replay:
         y[StateIndex.P1] = m["p1"][k] if "p1" in m else rest
         y[StateIndex.P2] = m["p2"][k] if "p2" in m else rest
         y[StateIndex.SPEED] = smooth["motor_speed"][k] if "motor_speed" in m else 0.0
-        if rec.p_acc is not None and params.refeeding:
+        if rec.p_acc is not None and params.refeeding and np.isfinite(rec.p_acc[k]):
             ratio = params.accumulator_initial_pressure / max(rec.p_acc[k], 1.0)
             y[StateIndex.ACC_OIL] = params.accumulator_initial_gas_volume * (
                 1.0 - ratio ** (1.0 / params.polytropic_exponent))
-        if rec.current is not None:
+        if rec.current is not None and np.isfinite(rec.current[k]):
             y[StateIndex.CURRENT] = rec.current[k]
         elif "motor_speed" in m:
             y[StateIndex.CURRENT] = self.observed_current(params, k)
@@ -281,7 +306,10 @@ class Replay:
         rec, speed, m = self.record, self.smooth["motor_speed"], self.record.measured
         p = pack(params)[0]
         first = max(0, k - round(OBSERVER_S / rec.dt))
+        unknown = np.nonzero(~np.isfinite(rec.voltage[first:k]))[0]
+        first += int(unknown[-1]) + 1 if len(unknown) else 0  # from the last unknown input on
         load = m["p1"][first] - m["p2"][first] if "p1" in m and "p2" in m else 0.0
+        load = load if np.isfinite(load) else 0.0
         i = (params.motor_viscous_friction * speed[first] + params.pump_displacement * load
              ) / params.torque_constant
         decay = math.exp(-rec.dt * params.winding_resistance / params.winding_inductance)
@@ -299,8 +327,8 @@ class Replay:
             sim = self.simulate(self.params(z), z, only, shift)
         except ParameterError:
             sim = {k: np.full(len(self.record.t), np.nan) for k in self.signals}
-        mask = self.compared if only is None else self.compared & (self.segment_of == only)
-        r = np.concatenate([((sim[k] - self.record.measured[k]) / sigma)[mask]
+        rows = self.rows(only)
+        r = np.concatenate([((sim[k] - self.record.measured[k]) / sigma)[rows[k]]
                             for k, sigma in self.signals.items()])
         prior = self.offsets(z) if only is None else self.offsets(z)[only]
         return np.concatenate([np.where(np.isfinite(r), r, 1e6), prior.ravel()])
@@ -317,7 +345,7 @@ class Replay:
         out = np.full(len(self.segments), np.nan)
         for i in range(len(self.segments)):
             if i not in self.excluded:
-                r = self.residuals(z, only=i)[:-len(SHOOTING)]
+                r = self.residuals(z, only=i)[:-len(self.shooting)]
                 out[i] = float(np.sqrt(np.mean(r ** 2))) if len(r) else np.nan
         return out
 
@@ -330,7 +358,7 @@ class Replay:
     def fit_offsets(self, z: np.ndarray) -> np.ndarray:
         """z with each segment's offsets fitted alone, the parameters held (small problems)."""
         z = z.copy()
-        width = len(SHOOTING)
+        width = len(self.shooting)
         for i in range(len(self.segments)):
             at = len(self.free) + i * width
 
@@ -345,12 +373,12 @@ class Replay:
     def sparsity(self):
         """Which unknowns each residual depends on: every parameter, and its own segment's
         offsets (so the forward differences perturb all segments' offsets at once)."""
-        rows = np.tile(self.segment_of[self.compared], len(self.signals))
+        rows = np.concatenate([self.segment_of[at] for at in self.rows().values()])
         shooting = self.n_unknowns - len(self.free)
         pattern = lil_matrix((len(rows) + shooting, self.n_unknowns), dtype=np.int8)
         pattern[:len(rows), :len(self.free)] = 1
-        for j in range(len(SHOOTING)):
-            pattern[np.arange(len(rows)), len(self.free) + rows * len(SHOOTING) + j] = 1
+        for j in range(len(self.shooting)):
+            pattern[np.arange(len(rows)), len(self.free) + rows * len(self.shooting) + j] = 1
         pattern[len(rows) + np.arange(shooting), len(self.free) + np.arange(shooting)] = 1
         return pattern
 
@@ -374,23 +402,46 @@ class Replay:
 
     def clusters(self) -> np.ndarray:
         """Per residual row: the segment it belongs to (a prior row: its offset's segment)."""
-        seg = self.segment_of[self.compared]
-        shooting = np.repeat(np.arange(len(self.segments)), len(SHOOTING))
-        return np.concatenate([np.tile(seg, len(self.signals)), shooting])
+        shooting = np.repeat(np.arange(len(self.segments)), len(self.shooting))
+        return np.concatenate([*(self.segment_of[at] for at in self.rows().values()), shooting])
 
     def rms(self, params: EhaParams, z: np.ndarray | None = None) -> dict[str, float]:
         sim = self.simulate(params, z)
-        return {k: float(np.sqrt(np.nanmean((sim[k] - self.record.measured[k])[self.compared] ** 2)))
-                for k in self.signals}
+        return {k: float(np.sqrt(np.nanmean((sim[k] - self.record.measured[k])[at] ** 2)))
+                for k, at in self.rows().items()}
+
+
+def _segments(record: Record, length: int, skip: int) -> list[tuple[int, int]]:
+    """(first, last tick) of each segment: of `length` ticks at most, each started at a tick
+    with every signal measured, through ticks whose inputs are known (a tick without a command
+    ends one: what the plant got over it is unknown); one with nothing to compare after `skip`
+    ticks is left out."""
+    n = len(record.t) - 1  # ticks to step
+    known = np.isfinite(record.voltage) & np.isfinite(record.force)
+    start = known & np.logical_and.reduce([np.isfinite(v) for v in record.measured.values()])
+    out, k = [], 0
+    while k < n:
+        if not start[k]:
+            k += 1
+            continue
+        stop = min(k + length, n)
+        unknown = np.nonzero(~known[k:stop])[0]
+        b = k + int(unknown[0]) if len(unknown) else stop
+        if b - k > skip:
+            out.append((k, b))
+        k = b
+    return out
 
 
 def _smoothed(record: Record) -> dict[str, np.ndarray]:
     """The motor speed the segments start from, smoothed (a local quadratic over SMOOTH_S,
     Savitzky-Golay; as it is in a record shorter than that), and the position's rate (the
     start velocity where it is not measured): the noise of a start speed is carried through
-    the whole segment (0.5 rad/s of motor speed is 0.1 mm/s of piston speed)."""
+    the whole segment (0.5 rad/s of motor speed is 0.1 mm/s of piston speed). A tick a signal
+    lacks is interpolated from its neighbours for the smoothing."""
     window = max(5, 2 * round(SMOOTH_S / record.dt / 2) + 1)
-    m, smooth = record.measured, len(record.t) > window
+    m = {k: _filled(v) for k, v in record.measured.items()}
+    smooth = len(record.t) > window
     out = {name: savgol_filter(m[name], window, 2) if smooth else m[name]
            for name in ("motor_speed",) if name in m}
     out["position_rate"] = (savgol_filter(m["position"], window, 2, deriv=1, delta=record.dt)
@@ -398,9 +449,18 @@ def _smoothed(record: Record) -> dict[str, np.ndarray]:
     return out
 
 
+def _filled(v: np.ndarray) -> np.ndarray:
+    """v with its NaN (ticks it lacks) interpolated from its neighbours, for the smoothing."""
+    ok = np.isfinite(v)
+    if ok.all() or not ok.any():
+        return v
+    at = np.arange(len(v))
+    return np.interp(at, at[ok], v[ok])
+
+
 # The start states taken from the measurement as they are (their noise is propagated into the
 # intervals, `Replay.start_noise`), with the signal that measures each.
-_MEASURED_STARTS = ((StateIndex.VELOCITY, "velocity"), (StateIndex.P1, "p1"), (StateIndex.P2, "p2"))
+_MEASURED_STARTS = ((StateIndex.P1, "p1"), (StateIndex.P2, "p2"))
 _STATE = {"position": StateIndex.POSITION, "velocity": StateIndex.VELOCITY, "p1": StateIndex.P1,
           "p2": StateIndex.P2, "motor_speed": StateIndex.SPEED}
 
@@ -446,17 +506,17 @@ def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,
         raise FitError(f"--free {','.join(free)}: a key is named twice")
     low, high = free_bounds(start, free)
     x0 = np.clip(np.ones(len(free)), low * (1 + 1e-9), high * (1 - 1e-9))
+    replay = Replay(record, start, free, segment, settle, sigma)
+    warnings = _left_out(replay)
     scout = Replay(record, start, free, min(SCOUT_S, segment), min(settle, SCOUT_SETTLE_S), sigma)
     rough = least_squares(scout.measured_start_residuals, x0, bounds=(low, high),
                           diff_step=1e-3, x_scale=1.0, loss="soft_l1", f_scale=ROBUST_SCALE,
                           xtol=1e-6, ftol=1e-6)
-    replay = Replay(record, start, free, segment, settle, sigma)
     shooting = replay.n_unknowns - len(free)
     bounds = (np.concatenate([low, np.full(shooting, -np.inf)]),
               np.concatenate([high, np.full(shooting, np.inf)]))
     steps = np.concatenate([np.full(len(free), 1e-3), np.full(shooting, _SHOOTING_STEP)])
     z = replay.fit_offsets(np.concatenate([rough.x, np.zeros(shooting)]))
-    warnings = []
 
     def solve(z):
         return least_squares(replay.residuals, z, bounds=bounds, jac_sparsity=replay.sparsity(),
@@ -486,6 +546,25 @@ def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,
     warnings += noted
     return FitResult(estimates, corr, replay.rms(start), replay.rms(fitted, sol.x), fitted,
                      warnings, scout.evaluations + replay.evaluations)
+
+
+def _left_out(replay: Replay) -> list[str]:
+    """What of the record the fit leaves out, as a warning (none if nothing); FitError if
+    fewer than MIN_SEGMENTS segments remain."""
+    rec, lack = replay.record, replay.record.lacking()
+    if len(replay.segments) < MIN_SEGMENTS:
+        raise FitError(f"too little of the record remains to fit: {len(replay.segments)} "
+                       f"segment(s) of its {len(rec.t)} ticks ({lack['state']} ticks without a "
+                       f"state, {lack['command']} without a command, {lack['dropout']} samples "
+                       f"of a sensor dropout); a fit needs {MIN_SEGMENTS}, each with more than "
+                       f"the {replay.skip} ticks of settling")
+    if not any(lack.values()):
+        return []
+    share = 1.0 - np.count_nonzero(replay.segment_of >= 0) / max(len(rec.t) - 1, 1)
+    return [f"left out: {lack['state']} ticks without a recorded state (a gap, or stamped off "
+            f"its tick), {lack['command']} without a command (segments end there: the input "
+            f"over them is unknown), {lack['dropout']} samples of a sensor dropout; "
+            f"{share:.1%} of the ticks in no segment"]
 
 
 def _intervals(sol, start: EhaParams, free: list[str], clusters: np.ndarray,

@@ -36,16 +36,22 @@ def tick_period(stamps_ns) -> int:
     return step
 
 
+def on_grid(stamps_ns, t0_ns: int, period_ns: int) -> tuple[np.ndarray, np.ndarray]:
+    """(the nearest tick from t0_ns of each stamp, its offset from that tick's time in ns)."""
+    rel = np.asarray(stamps_ns, dtype=np.int64) - np.int64(t0_ns)
+    ticks = np.round(rel / period_ns).astype(np.int64)
+    return ticks, rel - ticks * np.int64(period_ns)
+
+
 def place(stamps_ns, t0_ns: int, period_ns: int, what: str = "a stamp") -> np.ndarray:
     """The tick (from t0_ns) of each stamp; GridError for one farther than JITTER of a tick
     from its tick's time, saying which, where and how far."""
-    rel = np.asarray(stamps_ns, dtype=np.int64) - np.int64(t0_ns)
-    ticks = np.round(rel / period_ns).astype(np.int64)
-    off = rel - ticks * np.int64(period_ns)
+    ticks, off = on_grid(stamps_ns, t0_ns, period_ns)
     bad = np.abs(off) > JITTER * period_ns
     if bad.any():
         i = int(np.argmax(bad))
-        raise GridError(f"{what} {off[i] * 1e-3:+.0f} us off its tick at {rel[i] * 1e-9:.6f} s "
+        rel = ticks[i] * period_ns + off[i]
+        raise GridError(f"{what} {off[i] * 1e-3:+.0f} us off its tick at {rel * 1e-9:.6f} s "
                         f"into the record: jitter beyond the {JITTER:.0%} of a "
                         f"{period_ns * 1e-6:g} ms tick that is placed on the grid "
                         f"({int(bad.sum())} such stamps)")

@@ -26,7 +26,7 @@ _UNITS = {"position": ("mm", 1e3), "velocity": ("mm/s", 1e3), "p1": ("MPa", 1e-6
 
 def read_record(bag: Path | str, actuator: str | None = None) -> Record:
     """The run of one actuator of a bag as a Record (FitError naming what is missing)."""
-    runs = trajectories(bag)
+    runs = trajectories(bag, holes=True)
     name = (actuator or "").strip("/")
     if name not in runs:
         if actuator is None and len(runs) > 1:

@@ -95,9 +95,10 @@ def test_fit_refuses_a_bag_without_what_it_needs_with_exit_2(tmp_path):
                           lambda topic, t: topic != "/eha/voltage_command")
     r = run("fit", str(no_voltage), "--free", "viscous_friction")
     assert r.returncode == 2 and "no voltage commands" in r.stderr, r.stderr
-    gap = copy_bag(BAGS / "step_load", tmp_path / "gap",
-                   lambda topic, t: not (topic == "/eha/joint_states" and 1.0e9 < t < 1.1e9))
-    r = run("fit", str(gap), "--free", "viscous_friction")
-    assert r.returncode == 2 and "gap" in r.stderr and "/eha/joint_states" in r.stderr, r.stderr
+    short = copy_bag(BAGS / "step_load", tmp_path / "short",  # the states of 0.15 s only
+                     lambda topic, t: not (topic == "/eha/joint_states" and t > 0.15e9))
+    r = run("fit", str(short), "--free", "viscous_friction")
+    assert r.returncode == 2 and "too little of the record remains to fit: 1 segment" in r.stderr, \
+        r.stderr
     r = run("fit", str(BAGS / "step_load"), "--free", "no_such_key")
     assert r.returncode == 2 and "not a plant parameter" in r.stderr, r.stderr

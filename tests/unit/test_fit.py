@@ -4,7 +4,7 @@ measurements, and the fit started from the default file."""
 import numpy as np
 import pytest
 
-from eha_sim.experiments.fit import FitError, Record, excitation, fit, synthetic_record
+from eha_sim.experiments.fit import FitError, Record, Replay, excitation, fit, synthetic_record
 from eha_sim.experiments.profiles import Profile
 from eha_sim.tools.bench import FIT_CHANGES, FIT_NOISE
 
@@ -34,7 +34,7 @@ def test_the_changed_parameters_are_recovered_within_3_percent_and_their_interva
     result = fitted
     for e in result.estimates:
         true = getattr(truth, e.key)
-        assert e.value == pytest.approx(true, rel=0.03), e
+        assert e.value == pytest.approx(true, rel=0.03, abs=0), e
         assert e.low <= true <= e.high, e
         assert e.identifiable and e.high - e.low < 0.02 * true, e
     assert not result.warnings
@@ -70,13 +70,20 @@ def test_a_gap_in_the_ticks_is_refused_with_its_time():
         Record.from_columns({"t": t, "voltage": np.zeros(19), "position": np.zeros(19)})
 
 
-def test_a_sensor_dropout_is_refused_with_its_signal_and_time():
-    """A bag read back with a dropout has NaN where the plant sent nothing (bags/reference.py)."""
-    p1 = np.full(20, 1e6)
-    p1[12:15] = np.nan
-    with pytest.raises(FitError, match=r"no valid p1 at 3 ticks from t=0.012 s \(a sensor dropout"):
-        Record.from_columns({"t": np.arange(20) * 1e-3, "voltage": np.zeros(20),
-                             "position": np.zeros(20), "p1": p1})
+def test_a_sensor_dropout_is_left_out_of_that_signal_only(params):
+    """A bag read back with a dropout has NaN where the plant sent nothing (bags/reference.py):
+    those ticks are not compared for that signal, the others are, and no segment starts there."""
+    p1 = np.full(300, 1e6)
+    p1[120:150] = np.nan
+    record = Record.from_columns({"t": np.arange(300) * 1e-3, "voltage": np.zeros(300),
+                                  "position": np.zeros(300), "p1": p1})
+    assert record.lacking() == {"state": 0, "command": 0, "dropout": 30}
+    replay = Replay(record, params, ["viscous_friction"], segment=0.1, settle=0.01)
+    rows = replay.rows()
+    out = set(range(120, 150))
+    assert not out & set(rows["p1"]) and out <= set(rows["position"])
+    assert len(rows["p1"]) == len(rows["position"]) - 30
+    assert all(np.isfinite(p1[a]) for a, _ in replay.segments)
 
 
 @pytest.mark.parametrize("free, words", [(["no_such_key"], "not a plant parameter"),
