@@ -39,6 +39,6 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
     assert codes == [0, 0], [output(p) for p in procs]
     ticks = int(status["ticks"])
     assert ticks >= RUN_S * 1000 * 0.98               # the rate held for 10 s of wall time
-    assert abs(float(status["period_mean_ms"]) - 1.0) < 0.02
+    assert abs(float(status["period_mean_ms"]) - 1.0) < 0.02, str(status)
     assert int(status["voltage_count"]) > 0.9 * ticks  # the controller answered the ticks
     assert abs(states[-1] - 0.005) < 2e-4            # and moved the piston to its setpoint
