@@ -12,12 +12,11 @@ from eha_msgs_py.dropouts import FRAMES, TOPIC_CHANNEL, Silences, faults_of, uns
 from eha_sim.bags.io import BagError, check_grid, check_recorded, read_messages
 from eha_sim.experiments.closed_loop import Trajectory
 from eha_sim.experiments.scenarios import Scenario, load_scenarios
-from eha_sim.experiments.ticks import JITTER, GridError, on_grid, place, tick_period
+from eha_sim.experiments.ticks import GridError, place, place_holes, tick_period
 from eha_sim.model.params import config_dir
 
 _PRESSURES = {t: c for t, c in TOPIC_CHANNEL.items() if t != topics.MOTOR_CURRENT}
 _READ = {topics.JOINT_STATES, *_PRESSURES, topics.VOLTAGE_COMMAND, topics.EXTERNAL_FORCE}
-OFF_GRID = 0.05  # of a topic's stamps, at most, off their ticks where holes are read (late)
 
 
 def bag_specs(path: Path | str | None = None) -> dict[str, dict]:
@@ -64,9 +63,9 @@ def trajectories(path: Path | str, s: Scenario | None = None, holes: bool = Fals
     any joint state is not a row.
 
     A tick topic with a hole, or a stamp off its tick, is a BagError; with `holes` (the fit's
-    reading: it leaves such ticks out), a message stamped off its tick or on a tick taken is
-    left out, the values a row lacks are NaN, and only stamps off the grid for more than
-    OFF_GRID of a topic's messages are an error (jitter beyond JITTER)."""
+    reading: it leaves such ticks out) stamps are placed by `ticks.place_holes` (a late one on
+    the tick it is late for, if free), one on a tick taken is left out, and the values a row
+    lacks are NaN."""
     check_recorded(path)
     samples: dict[str, list[tuple[str, str, int, object]]] = {}  # run -> (topic, base, ns, msg)
     silences: dict[str, Silences] = {}
@@ -106,7 +105,7 @@ def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario |
                 continue
             stamps = [ns for _, ns, _ in msgs]
             if holes:
-                ticks = _on_grid_only(stamps, t0, period, topic)
+                ticks = place_holes(stamps, t0, period, f"{topic}: a stamp")
             else:
                 ticks = place(stamps, t0, period, f"{topic}: a stamp")
             ticks_of[topic] = ticks.tolist()
@@ -139,18 +138,6 @@ def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario |
     if s is not None:
         data["setpoint"] = np.array([s.setpoint(t) for t in data["t"]])
     return Trajectory(data)
-
-
-def _on_grid_only(stamps: list[int], t0: int, period: int, topic: str) -> np.ndarray:
-    """The tick of each stamp, -1 for one off its tick (beyond JITTER) or on a tick another
-    stamp of the topic is on; GridError (as `place`) if more than OFF_GRID of them are off."""
-    ticks, off = on_grid(stamps, t0, period)
-    late = np.abs(off) > JITTER * period
-    if late.mean() > OFF_GRID:
-        place(stamps, t0, period, f"{topic}: a stamp")  # raises, saying where and how far
-    ticks = np.where(late, -1, ticks)
-    values, counts = np.unique(ticks, return_counts=True)
-    return np.where(np.isin(ticks, values[counts > 1]), -1, ticks)
 
 
 def _stamp_ns(msg, bag_ns: int) -> int:

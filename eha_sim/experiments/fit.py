@@ -29,7 +29,7 @@ from scipy.signal import savgol_filter
 from scipy.sparse import lil_matrix
 from scipy.stats import t as student_t
 
-from eha_sim.experiments.ticks import GridError, place, tick_period
+from eha_sim.experiments.ticks import GridError, place_holes, tick_period
 from eha_sim.model.assembled import N_STATES, StateIndex
 from eha_sim.model.motor import protected_voltage
 from eha_sim.model.params import EhaParams, ParameterError, pack
@@ -40,6 +40,7 @@ from eha_sim.solvers.plant import EhaPlant, IntegrationError
 SIGMA = {"position": 5e-6, "velocity": 1e-3, "p1": 2e4, "p2": 2e4, "motor_speed": 1.0}
 NEEDED = ("t", "voltage", "position")  # a record without these cannot be fitted
 SMOOTH_S = 0.011  # s, the window the segments' starting states are smoothed over
+QUIET = 3.0  # no segment starts where the smoothing misses by more (`_smoothed`)
 OBSERVER_S = 0.03  # s of recorded voltage and speed each segment's start current comes from
 CORRELATED = 0.95  # |correlation| above which two estimates are flagged as not separable
 ROBUST_SCALE = 3.0  # residuals (in noise scales) beyond which the scout counts them less
@@ -95,13 +96,13 @@ class Record:
                 raise FitError(f"the record's ticks are not evenly spaced: {np.diff(t)[gap]:.6g} s "
                                f"after t={t[gap]:.6g} s; give the stamps (t_ns) to place them")
             ticks = np.arange(len(t))
-        n = int(ticks[-1]) + 1 if len(ticks) else 0
+        n = int(ticks.max()) + 1 if len(ticks) else 0
         if n < 3:
             raise FitError(f"the record has {n} ticks: too short to fit")
 
         def grid(key):
             out = np.full(n, np.nan)
-            out[ticks] = np.asarray(data[key], dtype=float)
+            out[ticks[ticks >= 0]] = np.asarray(data[key], dtype=float)[ticks >= 0]
             return out
 
         force = grid("force") if "force" in data else np.zeros(n)
@@ -126,20 +127,20 @@ class Record:
 
 
 def _ticks(stamps_ns) -> tuple[np.ndarray, float]:
-    """(the tick of each stamp counted from the first, the tick period in s); FitError for
-    jitter beyond JITTER of a tick, saying where and how large (a hole in the ticks is no
-    error: the fit leaves those ticks out)."""
+    """(the tick of each stamp counted from the first, -1 for one left out; the tick period in
+    s), as `ticks.place_holes` places them; FitError for jitter, saying where and how large (a
+    hole in the ticks is no error: the fit leaves those ticks out)."""
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     if len(stamps) < 2:
         return np.arange(len(stamps)), 1.0
     try:
         period = tick_period(stamps)
-        ticks = place(stamps, stamps[0], period, "a state's stamp")
+        ticks = place_holes(stamps, stamps[0], period, "a state's stamp")
     except GridError as exc:
         raise FitError(f"the record's ticks: {exc}") from None
-    if np.any(np.diff(ticks) < 1):
-        raise FitError("the record's ticks: two states on one tick (stamps not in order, or "
-                       "twice the same)")
+    kept = ticks[ticks >= 0]
+    if np.any(np.diff(kept) < 1):
+        raise FitError("the record's ticks: states out of order")
     return ticks, period * 1e-9
 
 
@@ -222,8 +223,9 @@ class Replay:
         self.skip = max(1, round(settle / record.dt))  # ticks of each segment not compared
         scales = {**SIGMA, **(sigma or {})}
         self.signals = {k: scales[k] for k in record.measured}
-        self.smooth = _smoothed(record)
-        self.segments = _segments(record, max(1, round(segment / record.dt)), self.skip)
+        self.smooth = _smoothed(record, self.signals)
+        self.segments = _segments(record, self.smooth["quiet"], max(1, round(segment / record.dt)),
+                                  self.skip)
         self.valid = {k: np.isfinite(v) for k, v in record.measured.items()}
         self.shooting = SHOOTING[:1] + ((StateIndex.VELOCITY, self.signals.get(
             "velocity", DERIVED_VELOCITY)),) + SHOOTING[1:]
@@ -411,20 +413,24 @@ class Replay:
                 for k, at in self.rows().items()}
 
 
-def _segments(record: Record, length: int, skip: int) -> list[tuple[int, int]]:
-    """(first, last tick) of each segment: of `length` ticks at most, each started at a tick
-    with every signal measured, through ticks whose inputs are known (a tick without a command
-    ends one: what the plant got over it is unknown); one with nothing to compare after `skip`
-    ticks is left out."""
+def _segments(record: Record, quiet: np.ndarray, length: int, skip: int
+              ) -> list[tuple[int, int]]:
+    """(first, last tick) of each segment: each started at a quiet tick (`_smoothed`) with
+    every signal measured, through ticks whose inputs are known (a tick without a command ends
+    one: what the plant got over it is unknown), of `length` ticks and on to the next quiet
+    tick (twice `length` at most); one with nothing to compare after `skip` ticks is left
+    out."""
     n = len(record.t) - 1  # ticks to step
     known = np.isfinite(record.voltage) & np.isfinite(record.force)
-    start = known & np.logical_and.reduce([np.isfinite(v) for v in record.measured.values()])
+    start = known & quiet & np.logical_and.reduce([np.isfinite(v) for v in record.measured.values()])
     out, k = [], 0
     while k < n:
         if not start[k]:
             k += 1
             continue
         stop = min(k + length, n)
+        while stop < min(k + 2 * length, n) and not start[stop]:
+            stop += 1
         unknown = np.nonzero(~known[k:stop])[0]
         b = k + int(unknown[0]) if len(unknown) else stop
         if b - k > skip:
@@ -433,12 +439,16 @@ def _segments(record: Record, length: int, skip: int) -> list[tuple[int, int]]:
     return out
 
 
-def _smoothed(record: Record) -> dict[str, np.ndarray]:
+def _smoothed(record: Record, scales: dict[str, float]) -> dict[str, np.ndarray]:
     """The motor speed the segments start from, smoothed (a local quadratic over SMOOTH_S,
-    Savitzky-Golay; as it is in a record shorter than that), and the position's rate (the
-    start velocity where it is not measured): the noise of a start speed is carried through
-    the whole segment (0.5 rad/s of motor speed is 0.1 mm/s of piston speed). A tick a signal
-    lacks is interpolated from its neighbours for the smoothing."""
+    Savitzky-Golay; as it is in a record shorter than that), the position's rate (the start
+    velocity where it is not measured), and the ticks a segment may start at (`quiet`): the
+    noise of a start speed is carried through the whole segment (0.5 rad/s of motor speed is
+    0.1 mm/s of piston speed). Within a transient (a load step) no quadratic follows the
+    position and its rate is far off (0.2-0.4 m/s after a 10 kN step): where the velocity is
+    not measured, a tick whose position the smoothing misses by more than QUIET times its
+    median or the noise scale (an RMS over the window) is no start. A tick a signal lacks is
+    interpolated from its neighbours for the smoothing."""
     window = max(5, 2 * round(SMOOTH_S / record.dt / 2) + 1)
     m = {k: _filled(v) for k, v in record.measured.items()}
     smooth = len(record.t) > window
@@ -446,6 +456,11 @@ def _smoothed(record: Record) -> dict[str, np.ndarray]:
            for name in ("motor_speed",) if name in m}
     out["position_rate"] = (savgol_filter(m["position"], window, 2, deriv=1, delta=record.dt)
                             if smooth else np.gradient(m["position"], record.dt))
+    out["quiet"] = np.ones(len(record.t), dtype=bool)
+    if smooth and "velocity" not in m:
+        missed = (m["position"] - savgol_filter(m["position"], window, 2)) ** 2
+        local = np.sqrt(np.convolve(missed, np.ones(window) / window, mode="same"))
+        out["quiet"] = local <= QUIET * max(float(np.median(local)), scales["position"])
     return out
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 JITTER = 0.25  # of a tick: how far a stamp may lie from its tick's time and still be placed on it
+OFF_GRID = 0.05  # of the stamps, at most, off their ticks where holes are read (`place_holes`)
 
 
 class GridError(ValueError):
@@ -63,3 +64,19 @@ def gaps(ticks) -> list[tuple[int, int]]:
     t = np.asarray(ticks, dtype=np.int64)
     at = np.nonzero(np.diff(t) > 1)[0]
     return [(int(t[i]), int(t[i + 1])) for i in at]
+
+
+def place_holes(stamps_ns, t0_ns: int, period_ns: int, what: str = "a stamp") -> np.ndarray:
+    """The tick (from t0_ns) of each stamp, as the fit reads a record with holes: a stamp
+    farther than JITTER from its tick's time is late for the tick before it (a real-time loop
+    publishes late, never early) and placed there if no stamp is on that tick; -1 for a stamp
+    whose tick another one has. GridError (as `place`) if more than OFF_GRID of them are off
+    their ticks: jitter, not a loop's late ticks."""
+    ticks, off = on_grid(stamps_ns, t0_ns, period_ns)
+    late = np.abs(off) > JITTER * period_ns
+    if late.mean() > OFF_GRID:
+        place(stamps_ns, t0_ns, period_ns, what)  # raises, saying where and how far
+    ticks = np.where(late, ticks - (off < 0), ticks)
+    ticks = np.where(late & np.isin(ticks, ticks[~late]), -1, ticks)
+    values, counts = np.unique(ticks[ticks >= 0], return_counts=True)
+    return np.where(np.isin(ticks, values[counts > 1]), -1, ticks)

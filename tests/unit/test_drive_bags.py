@@ -84,8 +84,8 @@ def test_a_hole_in_the_ticks_is_a_gap_with_its_size_to_the_readers_and_a_hole_to
 
 
 # What a real-time loop and a drive's sensors leave out: a hole of 3 ticks, a state 0.6 ms late
-# (off its tick) and one 1 ms late (on the next one's tick: both left out), 20 ticks without a
-# command, 40 without pressures.
+# (placed on the tick it is late for) and one 1 ms late (on the next one's tick: both left out),
+# 20 ticks without a command, 40 without pressures.
 HOLES = {"missing": range(300, 303), "late": {500: 600_000, 650: 1_000_000},
          "no_command": range(700, 720), "no_pressure": range(800, 840)}
 
@@ -97,9 +97,10 @@ def test_what_a_drive_or_a_real_time_loop_left_out_is_read_as_holes_and_counted(
         trajectories(bag)
     record = Record.from_columns(trajectories(bag, holes=True)[""].data)
     assert len(record.t) == len(run["t"])
-    assert record.lacking() == {"state": 3 + 1 + 2, "command": 20, "dropout": 2 * 40}
+    assert record.lacking() == {"state": 3 + 2, "command": 20, "dropout": 2 * 40}
     lacks = np.isnan(record.measured["position"])
-    assert np.nonzero(lacks)[0].tolist() == [300, 301, 302, 500, 650, 651]
+    assert np.nonzero(lacks)[0].tolist() == [300, 301, 302, 650, 651]
+    assert record.voltage[500] == run["voltage"][500]  # the late state's command with it
     kept = ~lacks
     assert np.array_equal(record.measured["position"][kept], run["position"][kept])
     assert np.isnan(record.voltage[700:720]).all() and np.isnan(record.measured["p1"][800:840]).all()
@@ -124,12 +125,27 @@ def test_the_fit_says_what_it_leaves_out_of_a_record_with_holes(tmp_path, run, p
     replay = Replay(Record.from_columns(trajectories(bag, holes=True)[""].data), params, FREE,
                     segment=0.2, settle=0.01)
     starts = [a for a, _ in replay.segments]
-    assert not {300, 301, 302, 500, 650, 651, *range(700, 720), *range(800, 840)} & set(starts)
-    assert all(not (a < k < b) for a, b in replay.segments for k in (300, 500, 650, 700)), \
+    assert not {300, 301, 302, 650, 651, *range(700, 720), *range(800, 840)} & set(starts)
+    assert all(not (a < k < b) for a, b in replay.segments for k in (300, 650, 700)), \
         replay.segments  # no segment runs over a tick whose input it does not know
     (said,) = _left_out(replay)
-    assert said.startswith("left out: 6 ticks without a recorded state") and \
+    assert said.startswith("left out: 5 ticks without a recorded state") and \
         "20 without a command" in said and "80 samples of a sensor dropout" in said, said
+
+
+@pytest.mark.slow("a fit: least squares over 1 s of a replayed plant")
+def test_eha_fit_around_the_holes_recovers_the_changed_parameters(tmp_path, run, truth):
+    """The bag of HOLES without a piston velocity sensor: a segment restarted after a hole
+    starts where the position is quiet (not in the 10 kN load step's transient, where the
+    smoothed rate is 0.2-0.4 m/s off); the estimates within 3 %, each interval holding the
+    truth, and what was left out said."""
+    bag = write_drive_bag(tmp_path / "b", run, epoch_ns=EPOCH_NS, latency_ns=300_000,
+                          jitter_ns=50_000, piston_velocity=False, seed=4, **HOLES)
+    result = run_fit(bag, FREE, out=tmp_path / "fitted.yaml")
+    for e in result.estimates:
+        true = getattr(truth, e.key)
+        assert e.value == pytest.approx(true, rel=0.03, abs=0) and e.low <= true <= e.high, e
+    assert result.warnings[0].startswith("left out: 5 ticks without a recorded state")
 
 
 @pytest.mark.slow("two fits: least squares over 1 s of a replayed plant")
