@@ -53,7 +53,8 @@ def trajectories(path: Path | str, s: Scenario | None = None, holes: bool = Fals
 
     Columns: t (s) and t_ns (the stamps as they are, integer ns), position, velocity,
     motor_angle, motor_speed from /eha/joint_states, the pressures, voltage (the command
-    answering each state), force (the load in force at each tick) and, given the scenario, its
+    answering each state), force (the load in force at each tick, held from its stamp) with
+    force_age_ns (how old the force sample held there is) and, given the scenario, its
     setpoint. Every message is taken at its header stamp, whatever the bag's timestamps (`ros2
     bag record` files each by its receive time); the unstamped ones at their bag time. The
     joint states' stamps define the tick grid (`experiments.ticks`: the scenario's period, or
@@ -135,6 +136,8 @@ def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario |
         forces.sort()
         at = np.searchsorted([a for a, _ in forces], stamps, side="right") - 1
         data["force"] = np.where(at >= 0, np.array([f for _, f in forces])[np.maximum(at, 0)], 0.0)
+        sampled = np.array([a for a, _ in forces], dtype=np.int64)[np.maximum(at, 0)]
+        data["force_age_ns"] = np.where(at >= 0, data["t_ns"] - sampled, 0)
     if s is not None:
         data["setpoint"] = np.array([s.setpoint(t) for t in data["t"]])
     return Trajectory(data)

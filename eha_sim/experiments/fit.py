@@ -31,6 +31,8 @@ from scipy.stats import t as student_t
 
 from eha_sim.experiments.ticks import GridError, place_holes, tick_period
 from eha_sim.model.assembled import N_STATES, StateIndex
+from eha_sim.model.friction import friction_force
+from eha_sim.model.jack import end_stop_force
 from eha_sim.model.motor import protected_voltage
 from eha_sim.model.params import EhaParams, ParameterError, pack
 from eha_sim.solvers.plant import EhaPlant, IntegrationError
@@ -46,7 +48,7 @@ CORRELATED = 0.95  # |correlation| above which two estimates are flagged as not 
 ROBUST_SCALE = 3.0  # residuals (in noise scales) beyond which the scout counts them less
 SCOUT_S = 0.03  # s, the segments of the scout pass
 SCOUT_SETTLE_S = 0.01  # s not compared of each (no more: a third of its segment)
-OUTLIER = 4.0  # a segment's misfit this many times the median's (and noise scales) is left out
+OUTLIER = 4.0  # a segment whose misfit is this many times the median is left out
 MAX_EXCLUDED = 0.25  # of the segments, at most
 MIN_SEGMENTS = 2  # with fewer a record is refused (the intervals' clusters are its segments)
 # Evaluations of the joint solve at most: from the scout's parameters and each segment's own
@@ -71,6 +73,7 @@ class Record:
     measured: dict[str, np.ndarray]  # signal -> samples at the ticks (SIGMA's keys)
     p_acc: np.ndarray | None = None  # Pa, to start each segment's accumulator
     current: np.ndarray | None = None  # A, to start each segment's motor current
+    force_every: int = 1  # ticks between the force's samples (held between them)
 
     @classmethod
     def from_columns(cls, data: dict[str, np.ndarray]) -> Record:
@@ -109,9 +112,13 @@ class Record:
         held = np.maximum.accumulate(np.where(np.isfinite(force), np.arange(n), 0))
         force = np.nan_to_num(force[held])  # held over the ticks without a row
         measured = {k: grid(k) for k in SIGMA if k in data}
+        # held every N ticks, a sample is 0..N-1 ticks old (a lost sample now and then is
+        # no lower rate)
+        age = np.asarray(data.get("force_age_ns", [0]), dtype=float) * 1e-9 / dt
         return cls(np.arange(n) * dt, grid("voltage"), force, measured,
                    grid("p_acc") if "p_acc" in data else None,
-                   grid("current") if "current" in data else None)
+                   grid("current") if "current" in data else None,
+                   int(round(np.percentile(age, 99))) + 1)
 
     @property
     def dt(self) -> float:
@@ -229,6 +236,10 @@ class Replay:
         self.valid = {k: np.isfinite(v) for k, v in record.measured.items()}
         self.shooting = SHOOTING[:1] + ((StateIndex.VELOCITY, self.signals.get(
             "velocity", DERIVED_VELOCITY)),) + SHOOTING[1:]
+        if "p1" not in self.signals or "p2" not in self.signals:  # from a force balance
+            stuck = start.static_friction / start.piston_area  # how far it can be off
+            self.shooting += tuple((state, stuck) for state, signal in _MEASURED_STARTS
+                                   if signal not in self.signals)
         self.excluded: list[int] = []  # segments no longer compared (see `exclude`)
         self.compared = np.zeros(len(record.t), dtype=bool)  # after each segment's settling
         self.segment_of = np.full(len(record.t), -1)  # the segment that writes each tick
@@ -286,9 +297,12 @@ class Replay:
         y = np.zeros(N_STATES)
         y[StateIndex.POSITION] = m["position"][k]
         y[StateIndex.VELOCITY] = m["velocity"][k] if "velocity" in m else smooth["position_rate"][k]
-        rest = params.accumulator_initial_pressure
-        y[StateIndex.P1] = m["p1"][k] if "p1" in m else rest
-        y[StateIndex.P2] = m["p2"][k] if "p2" in m else rest
+        if "p1" not in m or "p2" not in m:
+            y[StateIndex.P1], y[StateIndex.P2] = self.balanced_pressures(params, k, y)
+        if "p1" in m:
+            y[StateIndex.P1] = m["p1"][k]
+        if "p2" in m:
+            y[StateIndex.P2] = m["p2"][k]
         y[StateIndex.SPEED] = smooth["motor_speed"][k] if "motor_speed" in m else 0.0
         if rec.p_acc is not None and params.refeeding and np.isfinite(rec.p_acc[k]):
             ratio = params.accumulator_initial_pressure / max(rec.p_acc[k], 1.0)
@@ -299,6 +313,20 @@ class Replay:
         elif "motor_speed" in m:
             y[StateIndex.CURRENT] = self.observed_current(params, k)
         return y
+
+    def balanced_pressures(self, params: EhaParams, k: int, y: np.ndarray) -> tuple[float, float]:
+        """The chambers' pressures at tick k from the piston's force balance (eq. 8): the
+        pressure difference that accelerates the piston as the smoothed position does against
+        the load and the sliding friction (none where it sticks: there it is anywhere within
+        the static friction, which the offsets' prior says), the low side at the
+        accumulator's pressure (the refeeding circuit holds it there)."""
+        p = pack(params)[0]
+        v, x = y[StateIndex.VELOCITY], y[StateIndex.POSITION]
+        held = (params.moving_mass * self.smooth["position_accel"][k] + self.record.force[k]
+                - end_stop_force(x, v, p) + friction_force(v, 0.0, p)) / params.piston_area
+        low = self.record.p_acc[k] if self.record.p_acc is not None else math.nan
+        low = low if math.isfinite(low) else params.accumulator_initial_pressure
+        return (low + max(held, 0.0), low + max(-held, 0.0))
 
     def observed_current(self, params: EhaParams, k: int) -> float:
         """The winding current at tick k from the electrical half of eq. (1), L di/dt =
@@ -456,6 +484,8 @@ def _smoothed(record: Record, scales: dict[str, float]) -> dict[str, np.ndarray]
            for name in ("motor_speed",) if name in m}
     out["position_rate"] = (savgol_filter(m["position"], window, 2, deriv=1, delta=record.dt)
                             if smooth else np.gradient(m["position"], record.dt))
+    out["position_accel"] = (savgol_filter(m["position"], window, 2, deriv=2, delta=record.dt)
+                             if smooth else np.zeros(len(record.t)))
     out["quiet"] = np.ones(len(record.t), dtype=bool)
     if smooth and "velocity" not in m:
         missed = (m["position"] - savgol_filter(m["position"], window, 2)) ** 2
@@ -546,7 +576,7 @@ def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,
         # the optimum), it is left out, said, and the rest solved again.
         misfit = replay.misfits(sol.x)
         outliers = [i for i, m in enumerate(misfit)
-                    if m > max(OUTLIER * np.nanmedian(misfit), OUTLIER)]
+                    if m > OUTLIER * np.nanmedian(misfit)]
         if not outliers or len(replay.excluded) + len(outliers) > MAX_EXCLUDED * len(replay.segments):
             break
         replay.exclude(outliers)
@@ -564,8 +594,8 @@ def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,
 
 
 def _left_out(replay: Replay) -> list[str]:
-    """What of the record the fit leaves out, as a warning (none if nothing); FitError if
-    fewer than MIN_SEGMENTS segments remain."""
+    """What of the record the fit leaves out or sees late, as warnings (none if nothing);
+    FitError if fewer than MIN_SEGMENTS segments remain."""
     rec, lack = replay.record, replay.record.lacking()
     if len(replay.segments) < MIN_SEGMENTS:
         raise FitError(f"too little of the record remains to fit: {len(replay.segments)} "
@@ -573,10 +603,16 @@ def _left_out(replay: Replay) -> list[str]:
                        f"state, {lack['command']} without a command, {lack['dropout']} samples "
                        f"of a sensor dropout); a fit needs {MIN_SEGMENTS}, each with more than "
                        f"the {replay.skip} ticks of settling")
+    out = []
+    if (every := rec.force_every) > 1:
+        out.append(f"the external force is sampled every {every} ticks "
+                   f"({1 / (every * rec.dt):.0f} Hz) and held between: a change of the load is "
+                   f"seen up to {(every - 1) * rec.dt * 1e3:.0f} ms late, which the estimates "
+                   "carry where the load moves; record it at the tick rate")
     if not any(lack.values()):
-        return []
+        return out
     share = 1.0 - np.count_nonzero(replay.segment_of >= 0) / max(len(rec.t) - 1, 1)
-    return [f"left out: {lack['state']} ticks without a recorded state (a gap, or stamped off "
+    return [*out, f"left out: {lack['state']} ticks without a recorded state (a gap, or stamped off "
             f"its tick), {lack['command']} without a command (segments end there: the input "
             f"over them is unknown), {lack['dropout']} samples of a sensor dropout; "
             f"{share:.1%} of the ticks in no segment"]

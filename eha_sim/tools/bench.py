@@ -137,15 +137,15 @@ FIT_NOISE = {"position": 2e-6, "velocity": 5e-4, "p1": 5e3, "p2": 5e3, "motor_sp
 
 def fit_wall() -> dict[str, float]:
     """Wall time of the fit of the four changed parameters from 3 s of the excitation with a
-    load step, measured with noise (seeds 1-3: the worst and the mean), and the largest error
-    of an estimate."""
+    load step, measured with noise (seeds 1-3: the worst and the mean), the largest error of an
+    estimate, and how many of the 95 % intervals hold the truth."""
     from eha_sim.experiments.fit import excitation, fit, synthetic_record
     from eha_sim.experiments.profiles import Profile
     from eha_sim.model.params import load_params
 
     start = load_params()
     truth = start.with_(**{k: getattr(start, k) * f for k, f in FIT_CHANGES.items()})
-    walls, errors = [], []
+    walls, errors, held = [], [], []
     for seed in (1, 2, 3):
         record = synthetic_record(truth, excitation, Profile(kind="step", start=1.5, value=1e4),
                                   3.0, FIT_NOISE, seed)
@@ -153,5 +153,7 @@ def fit_wall() -> dict[str, float]:
         result = fit(record, start, list(FIT_CHANGES), sigma=FIT_NOISE)
         walls.append(time.perf_counter() - t0)
         errors += [abs(e.value / getattr(truth, e.key) - 1) for e in result.estimates]
+        held += [e.low <= getattr(truth, e.key) <= e.high for e in result.estimates]
     return {"fit_wall_s": round(max(walls), 1), "fit_wall_mean_s": round(float(np.mean(walls)), 1),
-            "fit_max_error_pct": round(100 * max(errors), 2)}
+            "fit_max_error_pct": round(100 * max(errors), 2),
+            "fit_coverage": f"{sum(held)}/{len(held)}"}

@@ -133,6 +133,19 @@ def test_the_fit_says_what_it_leaves_out_of_a_record_with_holes(tmp_path, run, p
         "20 without a command" in said and "80 samples of a sensor dropout" in said, said
 
 
+def test_a_force_at_a_lower_rate_is_held_and_said(tmp_path, run, params):
+    """The load node's own rate, 100 Hz: held from each sample's stamp, and the fit warns."""
+    bag = write_drive_bag(tmp_path / "b", run, epoch_ns=EPOCH_NS, latency_ns=300_000,
+                          jitter_ns=50_000, force_every=10, seed=4)
+    record = Record.from_columns(trajectories(bag, holes=True)[""].data)
+    assert record.force_every == 10
+    held = np.repeat(run["force"][::10], 10)[:len(run["force"])]
+    assert np.array_equal(record.force, held)
+    (said,) = _left_out(Replay(record, params, FREE, segment=0.2, settle=0.01))
+    assert said.startswith("the external force is sampled every 10 ticks (100 Hz) and held "
+                           "between: a change of the load is seen up to 9 ms late"), said
+
+
 @pytest.mark.slow("a fit: least squares over 1 s of a replayed plant")
 def test_eha_fit_around_the_holes_recovers_the_changed_parameters(tmp_path, run, truth):
     """The bag of HOLES without a piston velocity sensor: a segment restarted after a hole
@@ -146,6 +159,20 @@ def test_eha_fit_around_the_holes_recovers_the_changed_parameters(tmp_path, run,
         true = getattr(truth, e.key)
         assert e.value == pytest.approx(true, rel=0.03, abs=0) and e.low <= true <= e.high, e
     assert result.warnings[0].startswith("left out: 5 ticks without a recorded state")
+
+
+@pytest.mark.slow("a fit: least squares over 1 s of a replayed plant")
+def test_eha_fit_without_pressure_sensors_gives_intervals_that_hold_the_truth(tmp_path, run, truth):
+    """No pressure topics: each segment's chambers start from the piston's force balance (the
+    low side at the accumulator's pressure) with offsets of the static friction's size. On this
+    record the estimates are within 5 % and the intervals, wider than with the pressures, hold
+    the truth; on another noise seed (4) they miss it by 0.6 % (docs/fit.md)."""
+    bag = write_drive_bag(tmp_path / "b", run, epoch_ns=EPOCH_NS, jitter_ns=50_000,
+                          piston_velocity=False, pressures=False, seed=4)
+    for e in run_fit(bag, FREE, out=tmp_path / "fitted.yaml").estimates:
+        true = getattr(truth, e.key)
+        assert e.value == pytest.approx(true, rel=0.05, abs=0) and e.low <= true <= e.high, e
+        assert e.high - e.low > 0.05 * true, e  # not a tight interval: the starts are unsure
 
 
 @pytest.mark.slow("two fits: least squares over 1 s of a replayed plant")
