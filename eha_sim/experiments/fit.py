@@ -552,7 +552,7 @@ def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,
     low, high = free_bounds(start, free)
     x0 = np.clip(np.ones(len(free)), low * (1 + 1e-9), high * (1 - 1e-9))
     replay = Replay(record, start, free, segment, settle, sigma)
-    warnings = _left_out(replay)
+    warnings = left_out(replay)
     scout = Replay(record, start, free, min(SCOUT_S, segment), min(settle, SCOUT_SETTLE_S), sigma)
     rough = least_squares(scout.measured_start_residuals, x0, bounds=(low, high),
                           diff_step=1e-3, x_scale=1.0, loss="soft_l1", f_scale=ROBUST_SCALE,
@@ -593,7 +593,7 @@ def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,
                      warnings, scout.evaluations + replay.evaluations)
 
 
-def _left_out(replay: Replay) -> list[str]:
+def left_out(replay: Replay) -> list[str]:
     """What of the record the fit leaves out or sees late, as warnings (none if nothing);
     FitError if fewer than MIN_SEGMENTS segments remain."""
     rec, lack = replay.record, replay.record.lacking()

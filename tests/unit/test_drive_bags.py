@@ -15,7 +15,7 @@ from drive_bags import EPOCH_NS, headless_run, write_drive_bag
 
 from eha_sim.bags.io import BagError
 from eha_sim.bags.reference import trajectories
-from eha_sim.experiments.fit import FitError, Record, Replay, _left_out, fit
+from eha_sim.experiments.fit import FitError, Record, Replay, fit, left_out
 from eha_sim.experiments.ticks import JITTER
 from eha_sim.tools.bench import FIT_CHANGES, FIT_NOISE
 from eha_sim.tools.fit import run_fit
@@ -128,7 +128,7 @@ def test_the_fit_says_what_it_leaves_out_of_a_record_with_holes(tmp_path, run, p
     assert not {300, 301, 302, 650, 651, *range(700, 720), *range(800, 840)} & set(starts)
     assert all(not (a < k < b) for a, b in replay.segments for k in (300, 650, 700)), \
         replay.segments  # no segment runs over a tick whose input it does not know
-    (said,) = _left_out(replay)
+    (said,) = left_out(replay)
     assert said.startswith("left out: 5 ticks without a recorded state") and \
         "20 without a command" in said and "80 samples of a sensor dropout" in said, said
 
@@ -141,7 +141,7 @@ def test_a_force_at_a_lower_rate_is_held_and_said(tmp_path, run, params):
     assert record.force_every == 10
     held = np.repeat(run["force"][::10], 10)[:len(run["force"])]
     assert np.array_equal(record.force, held)
-    (said,) = _left_out(Replay(record, params, FREE, segment=0.2, settle=0.01))
+    (said,) = left_out(Replay(record, params, FREE, segment=0.2, settle=0.01))
     assert said.startswith("the external force is sampled every 10 ticks (100 Hz) and held "
                            "between: a change of the load is seen up to 9 ms late"), said
 
