@@ -33,14 +33,14 @@ class Receipt:
         self.silences = silences  # the plant's dropouts: topics it does not send for a while
         self.tick_ns: int | None = None  # the shortest step between two stamps of a topic
         self._recent: dict[str, dict[int, bytes]] = {}
-        self.repeats = 0
+        self.repeats: dict[str, int] = {}  # per topic
 
     def is_repeat(self, topic: str, t_ns: int, data: bytes) -> bool:
         """A message equal to one of the last 256 of its topic with the same stamp: a tick
         sent again to a late joiner, or an answer repeated (counted, not recorded)."""
         recent = self._recent.setdefault(topic, {})
         if recent.get(t_ns) == data:
-            self.repeats += 1
+            self.repeats[topic] = self.repeats.get(topic, 0) + 1
             return True
         recent[t_ns] = bytes(data)
         if len(recent) > 256:

@@ -19,7 +19,7 @@ import time
 from eha_msgs_py import contract
 from eha_msgs_py.start_gate import StartGate
 from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, Lockstep
-from eha_sim.nodes.realtime import RT_PRIORITY, Ticker, realtime_priority
+from eha_sim.nodes.realtime import Ticker, realtime_priority
 
 LOG_EVERY_S = 10.0  # real time: a watchdog trip is logged at most this often (all are counted)
 INPUT_TOPICS = {"voltage": contract.VOLTAGE_COMMAND, "load": contract.EXTERNAL_FORCE}
@@ -216,11 +216,6 @@ class RealtimeMode:
     stamp = None  # /diagnostics stamped by the node's clock
 
     def start(self) -> None:
-        """Start the tick thread; the calling thread (the one that spins the executor) is
-        raised to just below it: the tick thread needs the GIL every tick, and an executor
-        thread preempted by other processes while it holds the GIL would stall the ticks
-        for a scheduler slice (ms) on a loaded machine."""
-        realtime_priority(threading.get_native_id(), RT_PRIORITY - 1)
         self._thread.start()
 
     def stop(self) -> None:

@@ -338,7 +338,7 @@ class RecorderNode(Node):
             "written": json.dumps(dict(self.writer.counts)),
             "lost_count": sum(lost.values()) + self.lost_failed,
             "lost": json.dumps(lost), "joined_after": json.dumps(self.joined_after()),
-            "repeats_skipped_count": self.receipt.repeats, "queue": self._queue.qsize(),
+            "repeats_skipped_count": sum(self.receipt.repeats.values()), "queue": self._queue.qsize(),
             "loss_not_counted_on": ",".join(sorted(self.bag_name[t] for t in self.untracked)) or "none",
             "topics": len(self.writer.counts), "clock_check": self.clock_check,
             "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
@@ -375,7 +375,8 @@ class RecorderNode(Node):
         if not self.failed:
             for key, value in (("lost_messages", self.losses()), ("lost_spans", self.gap_spans()),
                                ("joined_after", self.joined_after()),
-                               ("repeats_skipped", self.receipt.repeats),
+                               ("repeats_skipped", {self.bag_name[t]: n for t, n
+                                                    in self.receipt.repeats.items()}),
                                ("loss_not_counted_on", sorted(self.bag_name[t] for t in self.untracked))):
                 self.writer.set_custom_data(f"eha.{key}", json.dumps(value))
             try:

@@ -2,6 +2,7 @@
 with the metadata ros2 bag reads that an independent MCAP reader accepts, closed cleanly on
 SIGTERM and Ctrl-C, in MCAP and sqlite3."""
 
+import json
 import resource
 import signal
 import time
@@ -75,8 +76,12 @@ def test_nothing_lost_at_1khz(recording):
             elif st.name == "eha_controller: status":  # an answer per state, again per repeat
                 n = int(v["states_count"]) + int(v["repeated_count"])
                 published["controller"] = max(published["controller"], n)
-    assert published["load"] == counts["/eha/external_force"]
-    assert published["controller"] == counts["/eha/voltage_command"]
+    # a tick the plant sent again is answered again with the same bytes, which the recorder
+    # counts as a repeat and does not record (how many: timing, a loaded machine's)
+    skipped = json.loads(meta["custom_data"]["eha.repeats_skipped"])
+    assert published["load"] == counts["/eha/external_force"] + skipped.get("/eha/external_force", 0)
+    assert published["controller"] == (counts["/eha/voltage_command"]
+                                       + skipped.get("/eha/voltage_command", 0)), skipped
 
 
 def test_timestamps_are_the_simulated_ticks(recording):

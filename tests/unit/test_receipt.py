@@ -25,7 +25,7 @@ def test_a_repeat_is_the_same_bytes_with_the_same_stamp():
     assert r.is_repeat("/js", 0, b"a")  # sent again
     assert not r.is_repeat("/js", 0, b"b")  # same stamp, other content: a new run
     assert not r.is_repeat("/v", 0, b"a")  # other topic
-    assert r.repeats == 1
+    assert r.repeats == {"/js": 1}
 
 
 def test_the_plant_waits_for_a_recorder_window_ticks_behind():
