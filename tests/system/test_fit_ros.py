@@ -19,6 +19,7 @@ from eha_sim.nodes.plant_node import PlantNode
 from eha_sim.tools.bench import FIT_CHANGES, FIT_NOISE
 
 DURATION = 3.0
+Z_95, Z_999 = 1.960, 3.291  # two-sided normal quantiles (their ratio is below the t ratio: stricter)
 
 
 @pytest.mark.slow("a run recorded over ROS, then the fit's least squares on it")
@@ -66,7 +67,11 @@ def test_a_fit_of_a_recorded_plant_recovers_its_changed_parameters(tmp_path):
     for key, true in truth.items():
         assert abs(getattr(fitted, key) / true - 1) < 0.03, (key, r.stdout)
         low, high = map(float, re.search(rf"{key} .*\[(\S+), (\S+)\]", r.stdout).groups())
-        assert low <= true <= high, (key, r.stdout)
+        # a 95 % interval misses the truth in one draw of twenty, and each run is a new draw
+        # (when the setpoints reach the controller varies); four of them would fail a run in
+        # five: the truth is asserted within the same estimate's 99.9 % interval
+        mid, half = (low + high) / 2, (high - low) / 2
+        assert abs(true - mid) <= Z_999 / Z_95 * half, (key, r.stdout)
     assert "not identifiable" not in r.stdout
     # the fitted file replays the recorded inputs within the noise (position RMS, segments)
     after = float(re.search(r"position \S+ -> (\S+),", r.stdout).group(1))
