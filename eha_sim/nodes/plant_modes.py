@@ -248,14 +248,16 @@ class RealtimeMode:
         realtime_priority(threading.get_native_id())
         node = self.node
         while not self._stop.is_set() and not node.stopped:
-            self.ticker.wait()
+            late = self.ticker.wait()
+            # the state is stamped with its tick's deadline, as a drive stamps the instant it
+            # samples (a tick computed late is late, not at another time): on the tick grid
+            stamp = node.get_clock().now().nanoseconds - round(late * 1e9)
             node.counts["overruns"] = self.ticker.overruns
             now = time.monotonic()
             for a in node.actuators:
                 self._check_watchdog(a, now)
             if not node.step():
                 break
-            stamp = node.get_clock().now().nanoseconds
             node.publish_state(stamp)
             first = self.offset_ns is None
             self.offset_ns = stamp - round(node.tick_time(node.tick) * 1e9)

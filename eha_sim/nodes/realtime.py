@@ -1,9 +1,10 @@
-"""The real-time tick timing of the plant, without ROS: a deadline every dt of wall time,
-slept to SPIN_S before it and then spun (sleep alone wakes up ~0.1 ms late), with the
-statistics of the tick periods and the overruns (periods over twice dt)."""
+"""The real-time tick timing of the plant, without ROS: a deadline every dt of wall time (on a
+grid from the start), slept to SPIN_S before it and then spun (sleep alone wakes up ~0.1 ms
+late), with the statistics of the tick periods and the overruns (periods over twice dt)."""
 
 from __future__ import annotations
 
+import math
 import os
 import time
 
@@ -35,9 +36,11 @@ class Ticker:
         self._next: float | None = None
         self._last: float | None = None
 
-    def wait(self) -> None:
-        """Return at the next tick's deadline; a tick hopelessly behind (RESYNC_TICKS dt)
-        resynchronises instead of bursting."""
+    def wait(self) -> float:
+        """Return at the next tick's deadline, with how late (s) after it. A tick hopelessly
+        behind (RESYNC_TICKS dt) skips the deadlines it missed instead of bursting through
+        them; the deadlines stay on their grid (start + k dt), so a tick's deadline is its
+        time on the wall clock, and a skipped one a hole."""
         if self._next is None:
             self._next = self._clock()
         self._next += self.dt
@@ -52,8 +55,10 @@ class Ticker:
             self._n += 1
             self.overruns += now - self._last > 2 * self.dt
         self._last = now
-        if now - self._next > RESYNC_TICKS * self.dt:
-            self._next = now
+        late = now - self._next
+        if late > RESYNC_TICKS * self.dt:
+            self._next += math.floor(late / self.dt) * self.dt
+        return late
 
     def late(self) -> bool:
         """More than LATE_SHARE of the last LATE_WINDOW tick periods were overruns."""

@@ -94,7 +94,7 @@ class FakeClock:
         self.t += s
 
 
-def test_the_ticker_keeps_the_period_counts_a_late_tick_and_resynchronises():
+def test_the_ticker_keeps_the_period_counts_a_late_tick_and_skips_what_it_cannot_catch_up():
     clock = FakeClock()
     ticker = Ticker(1e-3, clock, clock.sleep)
     ticker.wait()
@@ -108,10 +108,12 @@ def test_the_ticker_keeps_the_period_counts_a_late_tick_and_resynchronises():
     assert ticker.overruns == 1 and stats["overruns"] == 1 and 5.0 < stats["max_ms"] < 6.5
     assert 0.999 < stats["mean_ms"] < 1.2
     clock.sleep(0.05)  # hopelessly behind (50 periods): no burst of ticks to catch up
-    ticker.wait()
+    assert 0.05 < ticker.wait() < 0.06  # how late after its deadline this tick is
     before = clock.t
     ticker.wait()
     assert clock.t - before > 0.9e-3 and ticker.overruns == 2
+    periods = (clock.t - start) / 1e-3  # the missed deadlines skipped, the grid kept
+    assert abs(periods - round(periods)) < 0.02 and round(periods) > 100
 
 
 def test_the_ticker_is_late_while_many_recent_ticks_overran_not_for_ever():
