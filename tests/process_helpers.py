@@ -85,3 +85,17 @@ def wait_for_tick(tick: int, procs=(), timeout: float = 120.0, topic: str | None
             assert all(p.poll() is None for p in procs), [output(p) for p in procs]
             assert time.monotonic() < deadline, f"tick {tick} not reached: {latest[0]} ns"
             spin_for(ex, 0.1)
+
+
+def recorder_status(ready, timeout: float = 60.0) -> dict:
+    """The bag recorder's /diagnostics values on DOMAIN once `ready(values)` holds."""
+    from ros_helpers import ros_context, spin_until
+
+    from eha_sim.tools.probe import DiagnosticsProbe
+
+    with ros_context(DOMAIN) as (ctx, ex):
+        probe = DiagnosticsProbe(context=ctx)
+        ex.add_node(probe)
+        spin_until(ex, lambda: ready(probe.status.get("eha_bag_recorder: status", {})),
+                   timeout=timeout)
+        return probe.status["eha_bag_recorder: status"]

@@ -13,11 +13,10 @@ import time
 
 import pytest
 import yaml
-from process_helpers import DOMAIN, EHA, output, start, stop, wait_for_tick
-from ros_helpers import overrides, ros_context, spin_until
+from process_helpers import DOMAIN, EHA, output, recorder_status, start, stop, wait_for_tick
+from ros_helpers import overrides
 
 from eha_sim.bags.io import BagWriter, read_raw
-from eha_sim.tools.probe import DiagnosticsProbe
 
 DURATION = 4.0
 TICKS = round(DURATION * 1000) + 1
@@ -59,16 +58,6 @@ def lockstep_nodes(tmp_path, *plant_overrides):
              start("plant_node", f"stop_time:={DURATION}", "real_time_factor:=1.0",
                    *plant_overrides, log=log)]
     return nodes, log
-
-
-def recorder_status(ready, timeout=60.0) -> dict:
-    """The bag recorder's /diagnostics values once `ready(values)` holds."""
-    with ros_context(DOMAIN) as (ctx, ex):
-        probe = DiagnosticsProbe(context=ctx)
-        ex.add_node(probe)
-        spin_until(ex, lambda: ready(probe.status.get("eha_bag_recorder: status", {})),
-                   timeout=timeout)
-        return probe.status["eha_bag_recorder: status"]
 
 
 def longest_hold(log) -> float:
@@ -221,19 +210,28 @@ def test_a_recorder_gone_for_good_is_dropped_and_its_loss_counted(tmp_path):
     assert "[WARN]" in output(rec) and "; lost {'/eha/joint_states'" in output(rec)
 
 
+RT_STOP_S = 12.0
+
+
 @pytest.mark.realtime("a real-time plant at 1 kHz of wall time")
 def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     bag, log = tmp_path / "bag", tmp_path / "plant.log"
     rec = start("bag_recorder", f"output:={bag}")
     nodes = [start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.01"),
-             start("plant_node", "clock_mode:=realtime", "stop_time:=9.0", log=log)]
+             start("plant_node", "clock_mode:=realtime", f"stop_time:={RT_STOP_S}", log=log)]
     try:
-        # stopped only once the states reach it
-        recorder_status(lambda s: int(s.get("written_count", 0)) > 1000)
+        # stopped once it has a second of states: the real-time plant does not wait for it,
+        # and on a loaded machine it can match the states seconds after the plant's first tick
+        # (4.2 s beside two busy loops); RT_STOP_S leaves room for that and the stop after it
+        recorder_status(lambda s: json.loads(s.get("written", "{}")).get("/eha/joint_states", 0) > 1000)
         rec.send_signal(signal.SIGSTOP)
         time.sleep(2.0)  # longer than what the transports' buffers hold of 1 kHz x 5 topics
         rec.send_signal(signal.SIGCONT)
-        wait_for(log, "stop_time", nodes[-1], timeout=30)
+        # a publisher whose reader's process stopped for longer than Fast DDS's shared-memory
+        # health check reopens the reader's port at each send, waiting on the port's lock: the
+        # real-time plant (rclpy's publish holds the GIL) then crawls, 9 s of ticks in 35 s
+        # beside two busy loops (docs/nothing_lost.md): a backstop, not the claim
+        wait_for(log, "stop_time", nodes[-1], timeout=120)
         ticks = int(re.search(r"reached after (\d+) ticks", log.read_text())[1])  # states published
         wall = float(re.search(r"ticks in ([\d.]+) s wall", log.read_text())[1])
         # what the publisher held back comes with its repair of the gap, at its next heartbeats
@@ -251,7 +249,7 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     # the stop cost messages, or held the plant itself: a reliable writer whose stopped
     # reader's shared-memory port is full blocks (Fast DDS), and the real-time plant's ticks
     # wait with it (then its 9 s took 2 s more); either way the count is exact
-    assert lost > 100 or wall > 9.0 + 1.5, (lost, recorded, before, ticks, wall)
+    assert lost > 100 or wall > RT_STOP_S + 1.5, (lost, recorded, before, ticks, wall)
     assert recorded + lost + before == ticks
     spans = [s for s in data["eha.lost_spans"] if s[0] == "/eha/joint_states"]
     assert sum(s[1] for s in spans) == lost and all(s[2] < s[3] for s in spans)
