@@ -49,6 +49,7 @@ ROBUST_SCALE = 3.0  # residuals (in noise scales) beyond which the scout counts 
 SCOUT_S = 0.03  # s, the segments of the scout pass
 SCOUT_SETTLE_S = 0.01  # s not compared of each (no more: a third of its segment)
 OUTLIER = 4.0  # a segment whose misfit is this many times the median is left out
+CLIFF = 0.5  # a segment whose derivative in a parameter changes this much with the step's sign
 MAX_EXCLUDED = 0.25  # of the segments, at most
 MIN_SEGMENTS = 2  # with fewer a record is refused (the intervals' clusters are its segments)
 # Evaluations of the joint solve at most: from the scout's parameters and each segment's own
@@ -234,8 +235,11 @@ class Replay:
         self.segments = _segments(record, self.smooth["quiet"], max(1, round(segment / record.dt)),
                                   self.skip)
         self.valid = {k: np.isfinite(v) for k, v in record.measured.items()}
-        self.shooting = SHOOTING[:1] + ((StateIndex.VELOCITY, self.signals.get(
-            "velocity", DERIVED_VELOCITY)),) + SHOOTING[1:]
+        velocity = self.signals.get("velocity", DERIVED_VELOCITY)
+        self.shooting = SHOOTING[:1] + ((StateIndex.VELOCITY, velocity),) + SHOOTING[1:]
+        if "motor_speed" not in self.signals:  # from the flow balance: off as the velocity is
+            speed = max(SHOOTING[1][1], velocity * start.piston_area / start.pump_displacement)
+            self.shooting = tuple((s, speed if s == StateIndex.SPEED else u) for s, u in self.shooting)
         if "p1" not in self.signals or "p2" not in self.signals:  # from a force balance
             stuck = start.static_friction / start.piston_area  # how far it can be off
             self.shooting += tuple((state, stuck) for state, signal in _MEASURED_STARTS
@@ -303,7 +307,8 @@ class Replay:
             y[StateIndex.P1] = m["p1"][k]
         if "p2" in m:
             y[StateIndex.P2] = m["p2"][k]
-        y[StateIndex.SPEED] = smooth["motor_speed"][k] if "motor_speed" in m else 0.0
+        y[StateIndex.SPEED] = smooth["motor_speed"][k] if "motor_speed" in m else \
+            self.pumped_speed(params, k, y)
         if rec.p_acc is not None and params.refeeding and np.isfinite(rec.p_acc[k]):
             ratio = params.accumulator_initial_pressure / max(rec.p_acc[k], 1.0)
             y[StateIndex.ACC_OIL] = params.accumulator_initial_gas_volume * (
@@ -312,7 +317,20 @@ class Replay:
             y[StateIndex.CURRENT] = rec.current[k]
         elif "motor_speed" in m:
             y[StateIndex.CURRENT] = self.observed_current(params, k)
+        else:  # the torque balance at that speed
+            y[StateIndex.CURRENT] = (params.motor_viscous_friction * y[StateIndex.SPEED]
+                                     + params.pump_displacement * (y[StateIndex.P1] - y[StateIndex.P2])
+                                     ) / params.torque_constant
         return y
+
+    def pumped_speed(self, params: EhaParams, k: int, y: np.ndarray) -> float:
+        """Where no motor speed is measured: the speed at which the pump delivers the jack's
+        flow A v and the leakages at the start's pressures (eqs. 2 and 6 at steady state)."""
+        dp = y[StateIndex.P1] - y[StateIndex.P2]
+        flow = (params.piston_area * y[StateIndex.VELOCITY]
+                + (params.pump_internal_leakage + params.jack_internal_leakage) * dp
+                + params.pump_external_leakage * (y[StateIndex.P1] - self.accumulator_pressure(params, k)))
+        return flow / params.pump_displacement
 
     def balanced_pressures(self, params: EhaParams, k: int, y: np.ndarray) -> tuple[float, float]:
         """The chambers' pressures at tick k from the piston's force balance (eq. 8): the
@@ -324,9 +342,13 @@ class Replay:
         v, x = y[StateIndex.VELOCITY], y[StateIndex.POSITION]
         held = (params.moving_mass * self.smooth["position_accel"][k] + self.record.force[k]
                 - end_stop_force(x, v, p) + friction_force(v, 0.0, p)) / params.piston_area
-        low = self.record.p_acc[k] if self.record.p_acc is not None else math.nan
-        low = low if math.isfinite(low) else params.accumulator_initial_pressure
+        low = self.accumulator_pressure(params, k)
         return (low + max(held, 0.0), low + max(-held, 0.0))
+
+    def accumulator_pressure(self, params: EhaParams, k: int) -> float:
+        """The accumulator's pressure at tick k: recorded, else its precharge."""
+        p_acc = self.record.p_acc[k] if self.record.p_acc is not None else math.nan
+        return p_acc if math.isfinite(p_acc) else params.accumulator_initial_pressure
 
     def observed_current(self, params: EhaParams, k: int) -> float:
         """The winding current at tick k from the electrical half of eq. (1), L di/dt =
@@ -377,6 +399,22 @@ class Replay:
             if i not in self.excluded:
                 r = self.residuals(z, only=i)[:-len(self.shooting)]
                 out[i] = float(np.sqrt(np.mean(r ** 2))) if len(r) else np.nan
+        return out
+
+    def cliffs(self, z: np.ndarray, steps: np.ndarray) -> dict[int, str]:
+        """The segments (compared) whose derivative in a free parameter, forward against
+        backward over its relative step, differs by more than CLIFF of its size: the step
+        flips a slip there. Segment -> the first such parameter."""
+        base = self.residuals(z)
+        seg = self.clusters()
+        out: dict[int, str] = {}
+        for j, key in enumerate(self.free):
+            dz = np.zeros_like(z)
+            dz[j] = steps[j] * max(abs(z[j]), 1.0)
+            ahead, behind = self.residuals(z + dz) - base, base - self.residuals(z - dz)
+            for i in cliff_segments(ahead, behind, seg, len(self.segments)):
+                if i not in self.excluded:
+                    out.setdefault(int(i), key)
         return out
 
     def measured_start_residuals(self, ratios: np.ndarray) -> np.ndarray:
@@ -439,6 +477,18 @@ class Replay:
         sim = self.simulate(params, z)
         return {k: float(np.sqrt(np.nanmean((sim[k] - self.record.measured[k])[at] ** 2)))
                 for k, at in self.rows().items()}
+
+
+def cliff_segments(ahead: np.ndarray, behind: np.ndarray, segment: np.ndarray,
+                   n: int) -> np.ndarray:
+    """The segments (of n; `segment` of each row) where the residuals' change over a step
+    ahead and over the same step behind differ by more than CLIFF of their mean change, or of
+    the median segment's where that is larger (a smooth misfit gives the two equal to the
+    step's size, relatively; a cliff, a jump on one side; a segment the parameter hardly moves
+    has only the integrator's noise in both)."""
+    diff = np.bincount(segment, (ahead - behind) ** 2, n)
+    mean = np.bincount(segment, (0.5 * (ahead + behind)) ** 2, n)
+    return np.nonzero(diff > CLIFF ** 2 * np.maximum(mean, np.median(mean)))[0]
 
 
 def _segments(record: Record, quiet: np.ndarray, length: int, skip: int
@@ -574,16 +624,25 @@ def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,
         # (the piston sticks or slips on a hair's breadth) is a cliff in the misfit: judged at
         # the joint optimum (not at the scout's: there a segment can be far off that fits at
         # the optimum), it is left out, said, and the rest solved again.
+        # A segment whose derivative in a parameter jumps with the sign of the step (a slip
+        # that one side of the step flips) gives a Jacobian not to be trusted: left out too.
         misfit = replay.misfits(sol.x)
-        outliers = [i for i, m in enumerate(misfit)
-                    if m > OUTLIER * np.nanmedian(misfit)]
-        if not outliers or len(replay.excluded) + len(outliers) > MAX_EXCLUDED * len(replay.segments):
+        why = {i: f"its misfit is {m:.1f} noise scales (a stick-slip event?)"
+               for i, m in enumerate(misfit) if m > OUTLIER * np.nanmedian(misfit)}
+        for i, key in replay.cliffs(sol.x, steps[:len(free)]).items():
+            why.setdefault(i, f"its derivative in {key} jumps with the sign of the step (a "
+                              "slip the step flips: a stick-slip cliff)")
+        if not why:
             break
-        replay.exclude(outliers)
+        if len(replay.excluded) + len(why) > MAX_EXCLUDED * len(replay.segments):
+            warnings.append(f"{len(why)} more segments are outliers or cliffs; more than "
+                            f"{MAX_EXCLUDED:.0%} of them cannot be left out: the estimates may "
+                            "carry their bias")
+            break
+        replay.exclude(sorted(why))
         warnings += [f"segment {replay.record.t[replay.segments[i][0]]:.3f}-"
-                     f"{replay.record.t[replay.segments[i][1]]:.3f} s left out: its "
-                     f"misfit is {misfit[i]:.1f} noise scales (a stick-slip event?)"
-                     for i in outliers]
+                     f"{replay.record.t[replay.segments[i][1]]:.3f} s left out: {why[i]}"
+                     for i in sorted(why)]
         sol = solve(sol.x)
     fitted = replay.params(sol.x)
     estimates, corr, noted = _intervals(sol, start, free, replay.clusters(),

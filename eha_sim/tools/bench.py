@@ -135,25 +135,32 @@ FIT_CHANGES = {"viscous_friction": 1.3, "coulomb_friction": 0.8, "pump_internal_
 FIT_NOISE = {"position": 2e-6, "velocity": 5e-4, "p1": 5e3, "p2": 5e3, "motor_speed": 0.5}
 
 
-def fit_wall() -> dict[str, float]:
-    """Wall time of the fit of the four changed parameters from 3 s of the excitation with a
-    load step, measured with noise (seeds 1-3: the worst and the mean), the largest error of an
-    estimate, and how many of the 95 % intervals hold the truth."""
+FIT_SEEDS = range(1, 11)  # noise seeds of the fit's calibration
+
+
+def fit_wall() -> dict[str, float | str]:
+    """The fit of the four changed parameters from 3 s of the excitation with a load step,
+    measured with noise, over FIT_SEEDS: its wall time (the worst and the mean), the largest
+    error of an estimate, and how many of the 95 % intervals hold the truth (of all, and per
+    parameter: a calibrated interval holds it about 19 times in 20)."""
     from eha_sim.experiments.fit import excitation, fit, synthetic_record
     from eha_sim.experiments.profiles import Profile
     from eha_sim.model.params import load_params
 
     start = load_params()
     truth = start.with_(**{k: getattr(start, k) * f for k, f in FIT_CHANGES.items()})
-    walls, errors, held = [], [], []
-    for seed in (1, 2, 3):
+    walls, errors, held = [], [], {k: 0 for k in FIT_CHANGES}
+    for seed in FIT_SEEDS:
         record = synthetic_record(truth, excitation, Profile(kind="step", start=1.5, value=1e4),
                                   3.0, FIT_NOISE, seed)
         t0 = time.perf_counter()
         result = fit(record, start, list(FIT_CHANGES), sigma=FIT_NOISE)
         walls.append(time.perf_counter() - t0)
         errors += [abs(e.value / getattr(truth, e.key) - 1) for e in result.estimates]
-        held += [e.low <= getattr(truth, e.key) <= e.high for e in result.estimates]
+        for e in result.estimates:
+            held[e.key] += e.low <= getattr(truth, e.key) <= e.high
+    n = len(FIT_SEEDS)
     return {"fit_wall_s": round(max(walls), 1), "fit_wall_mean_s": round(float(np.mean(walls)), 1),
             "fit_max_error_pct": round(100 * max(errors), 2),
-            "fit_coverage": f"{sum(held)}/{len(held)}"}
+            "fit_coverage": f"{sum(held.values())}/{n * len(held)}",
+            **{f"fit_coverage_{k}": f"{h}/{n}" for k, h in held.items()}}

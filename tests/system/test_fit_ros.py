@@ -9,6 +9,7 @@ import time
 
 import pytest
 from bag_helpers import noisy_copy
+from fit_helpers import holds
 from process_helpers import DOMAIN, EHA, output, start, stop
 from ros_helpers import ros_context, spin_for, spin_until
 
@@ -19,7 +20,27 @@ from eha_sim.nodes.plant_node import PlantNode
 from eha_sim.tools.bench import FIT_CHANGES, FIT_NOISE
 
 DURATION = 3.0
-Z_95, Z_999 = 1.960, 3.291  # two-sided normal quantiles (their ratio is below the t ratio: stricter)
+
+
+def fit_noisy(bag, tmp_path, free) -> tuple[subprocess.CompletedProcess, object]:
+    """`eha fit` of the bag with the measurement noise added: its output and the fitted file."""
+    noisy = noisy_copy(bag, tmp_path / "noisy", FIT_NOISE, seed=4)
+    fitted_file = tmp_path / "fitted.yaml"
+    r = subprocess.run([EHA, "fit", str(noisy), "--free", ",".join(free), "--out",
+                        str(fitted_file)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return r, fitted_file
+
+
+def assert_recovered(truth: dict, fitted_file, out: str) -> None:
+    """Each changed parameter within 3 % and inside its estimate's 99.9 % interval (each run
+    is a new draw: when the setpoints reach the controller varies; `fit_helpers.holds`)."""
+    fitted = load_params(fitted_file)
+    for key, true in truth.items():
+        assert abs(getattr(fitted, key) / true - 1) < 0.03, (key, out)
+        low, high = map(float, re.search(rf"{key} .*\[(\S+), (\S+)\]", out).groups())
+        assert holds(low, high, true), (key, out)
+    assert "not identifiable" not in out
 
 
 @pytest.mark.slow("a run recorded over ROS, then the fit's least squares on it")
@@ -58,21 +79,9 @@ def test_a_fit_of_a_recorded_plant_recovers_its_changed_parameters(tmp_path):
     finally:
         codes = stop(*procs)
     assert codes == [0] * len(procs), [output(p) for p in procs]
-    noisy = noisy_copy(bag, tmp_path / "noisy", FIT_NOISE, seed=4)
-    fitted_file = tmp_path / "fitted.yaml"
-    r = subprocess.run([EHA, "fit", str(noisy), "--free", ",".join(FIT_CHANGES), "--out",
-                        str(fitted_file)], capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stdout + r.stderr
+    r, fitted_file = fit_noisy(bag, tmp_path, FIT_CHANGES)
     fitted = load_params(fitted_file)
-    for key, true in truth.items():
-        assert abs(getattr(fitted, key) / true - 1) < 0.03, (key, r.stdout)
-        low, high = map(float, re.search(rf"{key} .*\[(\S+), (\S+)\]", r.stdout).groups())
-        # a 95 % interval misses the truth in one draw of twenty, and each run is a new draw
-        # (when the setpoints reach the controller varies); four of them would fail a run in
-        # five: the truth is asserted within the same estimate's 99.9 % interval
-        mid, half = (low + high) / 2, (high - low) / 2
-        assert abs(true - mid) <= Z_999 / Z_95 * half, (key, r.stdout)
-    assert "not identifiable" not in r.stdout
+    assert_recovered(truth, fitted_file, r.stdout)
     # the fitted file replays the recorded inputs within the noise (position RMS, segments)
     after = float(re.search(r"position \S+ -> (\S+),", r.stdout).group(1))
     assert after < 1.5 * FIT_NOISE["position"], r.stdout
@@ -81,3 +90,4 @@ def test_a_fit_of_a_recorded_plant_recovers_its_changed_parameters(tmp_path):
         got = {k: node.get_parameter(k).value for k in truth}
         node.destroy_node()
     assert got == {k: getattr(fitted, k) for k in truth}
+

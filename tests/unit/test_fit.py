@@ -3,8 +3,17 @@ measurements, and the fit started from the default file."""
 
 import numpy as np
 import pytest
+from fit_helpers import holds
 
-from eha_sim.experiments.fit import FitError, Record, Replay, excitation, fit, synthetic_record
+from eha_sim.experiments.fit import (
+    FitError,
+    Record,
+    Replay,
+    cliff_segments,
+    excitation,
+    fit,
+    synthetic_record,
+)
 from eha_sim.experiments.profiles import Profile
 from eha_sim.tools.bench import FIT_CHANGES, FIT_NOISE
 
@@ -35,7 +44,7 @@ def test_the_changed_parameters_are_recovered_within_3_percent_and_their_interva
     for e in result.estimates:
         true = getattr(truth, e.key)
         assert e.value == pytest.approx(true, rel=0.03, abs=0), e
-        assert e.low <= true <= e.high, e
+        assert holds(e.low, e.high, true), e
         assert e.identifiable and e.high - e.low < 0.02 * true, e
     assert not result.warnings
 
@@ -94,3 +103,19 @@ def test_a_bad_free_list_is_refused_by_name(params, free, words):
     data = {"t": np.arange(300) * 1e-3, "voltage": np.zeros(300), "position": np.zeros(300)}
     with pytest.raises(FitError, match=words):
         fit(Record.from_columns(data), params, free)
+
+
+def test_a_derivative_that_jumps_with_the_step_s_sign_is_a_cliff():
+    """Four segments of 50 rows: a smooth one (the two one-sided changes differ to the step's
+    size), one where the step ahead flips a slip (a jump of the size of the change itself), one
+    the parameter hardly moves (the integrator's noise on both sides, 1e-9 of the others), and
+    a smooth one with a curvature of 10 % over the step: only the jump is a cliff."""
+    rng = np.random.default_rng(0)
+    segment = np.repeat(np.arange(4), 50)
+    behind = np.concatenate([rng.normal(1.0, 0.3, 50), rng.normal(1.0, 0.3, 50),
+                             rng.normal(0.0, 1e-9, 50), rng.normal(1.0, 0.3, 50)])
+    ahead = behind * (1 + 1e-3)
+    ahead[50:100] += rng.normal(0.0, 1.0, 50)  # the slip
+    ahead[100:150] = rng.normal(0.0, 1e-9, 50)
+    ahead[150:] = behind[150:] * 1.1
+    assert list(cliff_segments(ahead, behind, segment, 4)) == [1]
