@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -33,7 +34,7 @@ from .pid import (
     PositionController,
 )
 from .shaping import CommandShaper
-from .timeline import Timeline
+from .timeline import Timeline, stale
 
 
 def _law(values: dict) -> PidConfig:
@@ -60,7 +61,7 @@ class ControllerNode(Node):
         self._acted: int | None = None  # the stamp of the last state acted on
         self._last_msg = None
         self.counts = {"states": 0, "commands": 0, "rejected": 0, "clamped": 0, "repeated": 0,
-                       "held": 0, "dropouts": 0}
+                       "held": 0, "dropouts": 0, "stale": 0}
         publish_status(self, self.status)
         kind = self.setpoint_profile.kind
         self.get_logger().info(
@@ -114,6 +115,9 @@ class ControllerNode(Node):
         except contract.MessageError as exc:
             self.counts["rejected"] += 1
             self.warn_once("state", f"joint state refused: {exc}")
+            return
+        if stale(ns, time.time_ns()):
+            self.counts["stale"] += 1
             return
         if math.isnan(x):  # the plant's sensors dropped the piston: nothing to act on, and
             self.counts["dropouts"] += 1  # its stamp moves nothing (a stray one cannot either)

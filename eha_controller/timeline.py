@@ -13,6 +13,16 @@ A lockstep plant sends an unanswered tick again, so a restart costs one republis
 from __future__ import annotations
 
 JUMP_NS = 1_000_000_000  # a state more than this after the last is held like one back in time
+STALE_NS = 20_000_000  # twice the plant's default command_timeout
+WALL_CLOCK_NS = 3600 * 10**9  # a stamp within this of the wall clock is on it
+
+
+def stale(stamp_ns: int, now_ns: int) -> bool:
+    """A state stamped on the wall clock (a real-time plant) that arrives more than STALE_NS
+    after its stamp: the plant has moved on (a controller back from a stall answers the newest
+    state over the ticks it missed, not a backlog that the plant would apply in turn). States
+    on simulated time (lockstep, a replayed bag) are never stale."""
+    return STALE_NS < now_ns - stamp_ns < WALL_CLOCK_NS
 
 
 class Timeline:

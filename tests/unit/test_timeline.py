@@ -1,6 +1,6 @@
 """The controller's judgement of state stamps: stray messages are dropped, restarts are new runs."""
 
-from eha_controller.timeline import JUMP_NS, Timeline
+from eha_controller.timeline import JUMP_NS, STALE_NS, Timeline, stale
 
 MS = 1_000_000
 
@@ -35,3 +35,14 @@ def test_a_restarted_plant_is_a_new_run_once_its_tick_comes_again_or_goes_on():
 
 def test_a_plant_back_after_a_long_stall_is_a_new_run_a_short_one_is_not():
     assert run([0, JUMP_NS, 2 * JUMP_NS + MS, 2 * JUMP_NS + 2 * MS]) == ["new", "next", "held", "new"]
+
+
+def test_a_real_time_state_that_arrives_late_is_stale_a_simulated_one_never():
+    """A backlog after a controller's stall (states 130 ms old on the wall clock) is not acted
+    on; the newest, a fraction of a tick old, is; lockstep's simulated stamps (from 0) are
+    never stale, however far from the wall clock."""
+    now = 1_767_225_600 * 10**9  # a wall clock
+    assert stale(now - 130 * MS, now) and stale(now - STALE_NS - 1, now)
+    assert not stale(now - MS // 3, now) and not stale(now - STALE_NS, now)
+    assert not stale(5 * MS, now) and not stale(0, now)  # simulated time
+    assert not stale(now + MS, now)  # a clock a little ahead of this one
