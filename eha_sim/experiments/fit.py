@@ -401,11 +401,10 @@ class Replay:
                 out[i] = float(np.sqrt(np.mean(r ** 2))) if len(r) else np.nan
         return out
 
-    def cliffs(self, z: np.ndarray, steps: np.ndarray) -> dict[int, str]:
+    def cliffs(self, z: np.ndarray, base: np.ndarray, steps: np.ndarray) -> dict[int, str]:
         """The segments (compared) whose derivative in a free parameter, forward against
-        backward over its relative step, differs by more than CLIFF of its size: the step
-        flips a slip there. Segment -> the first such parameter."""
-        base = self.residuals(z)
+        backward over its relative step from z (its residuals `base`), differs by more than
+        CLIFF of its size: the step flips a slip there. Segment -> the first such parameter."""
         seg = self.clusters()
         out: dict[int, str] = {}
         for j, key in enumerate(self.free):
@@ -629,7 +628,7 @@ def fit(record: Record, start: EhaParams, free: list[str], segment: float = 0.2,
         misfit = replay.misfits(sol.x)
         why = {i: f"its misfit is {m:.1f} noise scales (a stick-slip event?)"
                for i, m in enumerate(misfit) if m > OUTLIER * np.nanmedian(misfit)}
-        for i, key in replay.cliffs(sol.x, steps[:len(free)]).items():
+        for i, key in replay.cliffs(sol.x, sol.fun, steps[:len(free)]).items():
             why.setdefault(i, f"its derivative in {key} jumps with the sign of the step (a "
                               "slip the step flips: a stick-slip cliff)")
         if not why:
