@@ -34,12 +34,13 @@ def test_a_lost_load_node_stops_lockstep_time_until_one_is_back():
             assert reached, [output(p) for p in procs]
             load.send_signal(signal.SIGKILL)  # mid-run, before its 10 kN step at 2.5 s
             assert load.wait(timeout=10) == -signal.SIGKILL
-            spin_for(ex, 2.5)
-            held = diag.status["eha_plant: status"]["sim_time_s"]  # the plant's own time
-            spin_for(ex, 1.5)  # one more status
-            st = diag.status["eha_plant: status"]
-            assert st["sim_time_s"] == held and float(held) < 1.2  # time stands, within lookahead
-            assert st["level"] == "ERROR" and contract.EXTERNAL_FORCE in st["message"], st
+            # time stands within the lookahead: two statuses in a row (1 s apart) that say the
+            # plant waits, at one simulated time (an announcement still in flight may move it)
+            seen = []
+            stands = spin_for(ex, 30, lambda: _stands(diag.status.get("eha_plant: status"), seen))
+            assert stands, seen
+            assert float(seen[-1]["sim_time_s"]) < 1.2, seen
+            assert contract.EXTERNAL_FORCE in seen[-1]["message"], seen
             load = start("load_node", "use_sim_time:=true")  # a load node again
             procs[1] = load
             assert spin_for(ex, 60, lambda: probe.complete(round(4.0e9))), [output(p) for p in procs]
@@ -52,6 +53,13 @@ def test_a_lost_load_node_stops_lockstep_time_until_one_is_back():
     assert abs(x[(t > 1.5) & (t < 2.5)] - 0.01).max() < 2e-4  # held the step through the gap
     assert 0.01 - x[t >= 2.5].min() > 1e-3  # and the new load node's step landed (the sag)
     assert 0.01 - x[(t >= 2.4) & (t < 2.5)].min() < 2e-4  # not before 2.5 s
+
+
+def _stands(status, seen: list) -> bool:
+    """Whether the latest two waiting statuses (kept in `seen`) give one simulated time."""
+    if status is not None and status["level"] == "ERROR" and (not seen or status is not seen[-1]):
+        seen.append(status)
+    return len(seen) >= 2 and seen[-1]["sim_time_s"] == seen[-2]["sim_time_s"]
 
 
 def test_a_lost_setpoint_source_leaves_the_piston_at_its_last_setpoint():
