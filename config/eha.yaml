@@ -137,7 +137,7 @@ eha_bag_recorder:
     output: ""                       # bag folder; "" = eha_<date>_<time> in the working folder
     storage: mcap                    # mcap (the Jazzy default) | sqlite3
     compress: false                  # zstd chunks (MCAP) or messages (sqlite3)
-    topics: [/eha/joint_states, /eha/chamber1_pressure, /eha/chamber2_pressure, /eha/accumulator_pressure, /eha/motor_current, /eha/position_command, /eha/voltage_command, /eha/external_force, /eha/injected_faults, /clock, /diagnostics]
+    topics: [/eha/joint_states, /eha/chamber1_pressure, /eha/chamber2_pressure, /eha/accumulator_pressure, /eha/motor_current, /eha/position_command, /eha/voltage_command, /eha/external_force, /eha/applied_input, /eha/injected_faults, /clock, /diagnostics]
 
 eha_bag_player:
   ros__parameters:

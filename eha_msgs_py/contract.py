@@ -12,6 +12,7 @@ Only common_interfaces types are used, so rqt, PlotJuggler and Foxglove show the
 | /eha/position_command | std_msgs/Float64 | any -> controller | piston position setpoint, m |
 | /eha/voltage_command | sensor_msgs/JointState | controller -> plant | joint `motor`, effort = winding voltage command, V; stamped with the state it answers |
 | /eha/external_force | geometry_msgs/WrenchStamped | load -> plant | force.x = F_ex of eq. (8), N; positive pushes the piston towards -x |
+| /eha/applied_input | sensor_msgs/JointState | plant -> any | real time: the inputs a tick applied, stamped with the tick they held from: `motor` effort = voltage, V; `piston` effort = force, N |
 | /clock | rosgraph_msgs/Clock | plant -> all | simulated time (lockstep mode) |
 | /diagnostics | diagnostic_msgs/DiagnosticArray | every node | about 1 Hz |
 | /eha/injected_faults | diagnostic_msgs/DiagnosticArray | plant -> any | ground truth: a status per injected fault; latched |
@@ -38,6 +39,7 @@ from std_msgs.msg import Float64
 from . import cdr, dropouts
 from .topics import (  # noqa: F401 - the topic names are part of the contract
     ACCUMULATOR_PRESSURE,
+    APPLIED_INPUT,
     CHAMBER1_PRESSURE,
     CHAMBER2_PRESSURE,
     CLOCK,
@@ -67,6 +69,7 @@ TYPES = {
     POSITION_COMMAND: Float64,
     VOLTAGE_COMMAND: JointState,
     EXTERNAL_FORCE: WrenchStamped,
+    APPLIED_INPUT: JointState,
     CLOCK: Clock,
     DIAGNOSTICS: DiagnosticArray,
     INJECTED_FAULTS: DiagnosticArray,
@@ -216,6 +219,12 @@ def motor_measurement(data, joints: tuple[str, str] = JOINTS) -> tuple[float, fl
 def voltage_message(voltage: float, stamp_ns: int, joints: tuple[str, str] = JOINTS) -> bytes:
     """The motor voltage command (V) answering the state stamped `stamp_ns`, serialized."""
     return cdr.joint_state(stamp_ns, (), (), (voltage,), joints[1:], FRAME_ID)
+
+
+def applied_message(voltage: float, force: float, stamp_ns: int,
+                    joints: tuple[str, str] = JOINTS) -> bytes:
+    """The voltage (V) and external force (N) the plant applied from the tick `stamp_ns` on."""
+    return cdr.joint_state(stamp_ns, (), (), (force, voltage), joints, FRAME_ID)
 
 
 def voltage_of(data, joints: tuple[str, str] = JOINTS) -> tuple[int, float]:

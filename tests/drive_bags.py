@@ -53,6 +53,7 @@ def write_drive_bag(path: Path, run: dict, epoch_ns: int = 0, latency_ns: int = 
                     piston_velocity: bool = True,
                     pressures: bool = True, force_every: int = 1, missing=(),
                     no_command=(), no_pressure=(), late: dict[int, int] | None = None,
+                    commands=None, applied: bool = False,
                     storage: StoragePlugin = StoragePlugin.MCAP) -> Path:
     """The run as a drive's bag: tick k stamped epoch + k ms + a uniform jitter of up to
     +/-jitter_ns (the state, its pressures and the command answering it carry that stamp);
@@ -61,7 +62,9 @@ def write_drive_bag(path: Path, run: dict, epoch_ns: int = 0, latency_ns: int = 
 without a piston velocity sensor fills it) or the pressure topics as asked; the
     force stamped at every `force_every`-th tick; nothing at the ticks `missing`, no command
     at the ticks `no_command`, no pressures at the ticks `no_pressure` (a sensor dropout), and
-    the ticks of `late` stamped that many ns late (a real-time loop's overrun)."""
+    the ticks of `late` stamped that many ns late (a real-time loop's overrun). With `commands`
+    the voltage commands are those, not what the run applied; `applied`: what the run applied
+    (voltage and force) on /eha/applied_input at every tick but the last, as the plant sends it."""
     rng = np.random.default_rng(seed)
     n = len(run["t"])
     stamps = epoch_ns + np.arange(n, dtype=np.int64) * 1_000_000
@@ -74,6 +77,8 @@ without a piston velocity sensor fills it) or the pressure topics as asked; the
             return w.add_connection(topic, cls.__msgtype__, typestore=TS)
 
         c_js, c_u = conn("/eha/joint_states", JointState), conn("/eha/voltage_command", JointState)
+        c_a = conn("/eha/applied_input", JointState) if applied else None
+        sent = run["voltage"] if commands is None else commands
         c_f, c_i = conn("/eha/external_force", WrenchStamped), conn("/eha/motor_current", Float64)
         c_p = {k: conn(f"/eha/{name}", FluidPressure) for k, name in (
             ("p1", "chamber1_pressure"), ("p2", "chamber2_pressure"),
@@ -98,9 +103,14 @@ without a piston velocity sensor fills it) or the pressure topics as asked; the
                 put(c_f, WrenchStamped(header=_header(ns), wrench=Wrench(
                     force=Vector3(x=float(run["force"][k]), y=0.0, z=0.0),
                     torque=Vector3(x=0.0, y=0.0, z=0.0))), ns + latency_ns)
+            if c_a is not None and k + 1 < n:  # sent with the next tick's state
+                put(c_a, JointState(header=_header(ns), name=["piston", "motor"],
+                                    position=np.array([], dtype=float), velocity=np.array([], dtype=float),
+                                    effort=np.array([run["force"][k], run["voltage"][k]])),
+                    int(stamps[k + 1]) + latency_ns)
             if k in no_command:
                 continue
             put(c_u, JointState(header=_header(ns), name=["motor"], position=np.array([], dtype=float),
                                 velocity=np.array([], dtype=float),
-                                effort=np.array([run["voltage"][k]])), ns + 2 * latency_ns)
+                                effort=np.array([sent[k]])), ns + 2 * latency_ns)
     return path

@@ -16,7 +16,8 @@ from eha_sim.experiments.ticks import GridError, place, place_holes, tick_period
 from eha_sim.model.params import config_dir
 
 _PRESSURES = {t: c for t, c in TOPIC_CHANNEL.items() if t != topics.MOTOR_CURRENT}
-_READ = {topics.JOINT_STATES, *_PRESSURES, topics.VOLTAGE_COMMAND, topics.EXTERNAL_FORCE}
+_READ = {topics.JOINT_STATES, *_PRESSURES, topics.VOLTAGE_COMMAND, topics.EXTERNAL_FORCE,
+         topics.APPLIED_INPUT}
 
 
 def bag_specs(path: Path | str | None = None) -> dict[str, dict]:
@@ -55,8 +56,11 @@ def trajectories(path: Path | str, s: Scenario | None = None, holes: bool = Fals
     motor_angle, motor_speed from /eha/joint_states, the pressures, voltage (the command
     answering each state), force (the load in force at each tick, held from its stamp) with
     force_age_ns (how old the force sample held there is) and, given the scenario, its
-    setpoint. Every message is taken at its header stamp, whatever the bag's timestamps (`ros2
-    bag record` files each by its receive time); the unstamped ones at their bag time. The
+    setpoint; where the bag has what the plant applied (/eha/applied_input: a real-time plant
+    steps on a command that came late, the watchdog's 0 V, a held one), applied_voltage and
+    applied_force (NaN at the rows it does not cover). Every message is taken at its
+    header stamp, whatever the bag's timestamps (`ros2 bag record` files each by its receive
+    time); the unstamped ones at their bag time. The
     joint states' stamps define the tick grid (`experiments.ticks`: the scenario's period, or
     the stamps' own, and JITTER), and each message joins the tick its stamp lies on. What the
     plant did not send for a sensor dropout (its ground truth in the bag says when,
@@ -97,6 +101,7 @@ def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario |
     stamp_of: dict[int, int] = {}  # tick -> its joint state's stamp
     ticks_of: dict[str, list[int]] = {}  # per topic with one message a tick
     forces: list[tuple[int, float]] = []
+    applied: dict[int, tuple[float, float]] = {}  # tick -> (V, N) applied from it on
     try:
         period = period or (tick_period(states) if len(states) > 1 else 1)
         t0 = states[0]
@@ -119,6 +124,8 @@ def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario |
                     stamp_of[k] = ns
                 elif base in _PRESSURES:
                     row[_PRESSURES[base]] = msg.fluid_pressure
+                elif base == topics.APPLIED_INPUT:
+                    applied[k] = _applied(msg)
                 else:
                     row["voltage"] = msg.effort[0]
     except GridError as exc:
@@ -138,9 +145,24 @@ def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario |
         data["force"] = np.where(at >= 0, np.array([f for _, f in forces])[np.maximum(at, 0)], 0.0)
         sampled = np.array([a for a, _ in forces], dtype=np.int64)[np.maximum(at, 0)]
         data["force_age_ns"] = np.where(at >= 0, data["t_ns"] - sampled, 0)
+    if applied:
+        _take_applied(data, [applied.get(k) for k in ticks])
     if s is not None:
         data["setpoint"] = np.array([s.setpoint(t) for t in data["t"]])
     return Trajectory(data)
+
+
+def _applied(msg) -> tuple[float, float]:
+    """(V, N) of an applied input: the motor's and the piston's efforts."""
+    by = {joint: e for name, e in zip(msg.name, msg.effort, strict=False)
+          for joint in FRAMES if name.endswith(joint)}
+    return by.get("motor", np.nan), by.get("piston", np.nan)
+
+
+def _take_applied(data: dict, at: list) -> None:
+    """The applied_voltage and applied_force columns (NaN at the rows without)."""
+    data["applied_voltage"] = np.array([a[0] if a else np.nan for a in at])
+    data["applied_force"] = np.array([a[1] if a else np.nan for a in at])
 
 
 def _stamp_ns(msg, bag_ns: int) -> int:

@@ -84,6 +84,7 @@ class Record:
         recorded there) is NaN in every column but the force, which is held. NaN marks what
         a tick lacks (a measurement, a command): the fit leaves it out (`Replay`). A signal
         with no value at any tick (a drive without a velocity sensor) is not recorded."""
+        data = _applied(data)
         data = {k: v for k, v in data.items() if k in ("t", "t_ns") or not np.isnan(
             np.asarray(v, dtype=float)).all()}
         missing = [k for k in NEEDED if k not in data]
@@ -132,6 +133,22 @@ class Record:
         return {"state": int(np.count_nonzero(~state)),
                 "command": int(np.count_nonzero(state & ~np.isfinite(self.voltage))),
                 "dropout": lost}
+
+
+def _applied(data: dict) -> dict:
+    """The inputs the plant applied (applied_voltage, applied_force), where the record has
+    them, instead of the commands and the load's samples (which a real-time plant's ticks
+    need not have taken as stamped)."""
+    if "applied_voltage" not in data:
+        return data
+    u, f = (np.asarray(data[k], dtype=float) for k in ("applied_voltage", "applied_force"))
+    have = np.isfinite(u) & np.isfinite(f)
+    n = len(u)
+    out = dict(data)
+    out["voltage"] = np.where(have, u, data.get("voltage", np.full(n, np.nan)))
+    out["force"] = np.where(have, f, data.get("force", np.zeros(n)))
+    out["force_age_ns"] = np.where(have, 0, data.get("force_age_ns", np.zeros(n, np.int64)))
+    return out
 
 
 def _ticks(stamps_ns) -> tuple[np.ndarray, float]:

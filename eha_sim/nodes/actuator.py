@@ -34,14 +34,21 @@ class Actuator:
             self.faults = None
         self.sample(0.0)
         self.voltage = 0.0
+        self.voltage_ns: int | None = None  # the stamp of the command in force (the state it answers)
         self.force = 0.0
         self.last_command = time.monotonic()
         self.watchdog = False  # real time: no voltage command for longer than command_timeout
         self.tripped_at = self.trip_logged_at = -math.inf  # monotonic s
         self.counts = {"voltage": 0, "force": 0, "rejected": 0, "clamped": 0, "stale": 0,
-                       "retried_ticks": 0, "watchdog_trips": 0, "other_clock": 0}
+                       "retried_ticks": 0, "watchdog_trips": 0, "other_clock": 0,
+                       "late_command": 0}
         self.pubs = [contract.publisher(node, t, actuator=name) for t in contract.STATE_TOPICS]
-        self.optional = [True] * 4  # the pressure and current topics have subscribers
+        self.optional = [True] * 5  # the pressure, current and applied topics have subscribers
+        # real time: what each tick applied (in lockstep a tick waits for its command: the
+        # commands are what the ticks apply)
+        self.applied_pub = contract.publisher(node, contract.APPLIED_INPUT, actuator=name) \
+            if node.cfg["clock_mode"] == "realtime" else None
+        self.applied: tuple[float, float] | None = None  # (V, N) of the last step, to send
         contract.subscription(node, contract.VOLTAGE_COMMAND, self._on_voltage, raw=True,
                               actuator=name)
         contract.subscription(node, contract.EXTERNAL_FORCE, self._on_force, actuator=name)
@@ -67,7 +74,7 @@ class Actuator:
             self.counts["stale"] += 1
             return
         self.counts["voltage"] += 1
-        self.voltage = u
+        self.voltage, self.voltage_ns = u, t_ns
         self.last_command = time.monotonic()
         if self.watchdog:
             self.watchdog = False
@@ -96,6 +103,7 @@ class Actuator:
         """One tick with the command in force (0 V while the watchdog holds); if the integrator
         fails, the tick again in RETRY_SPLIT parts. Returns why it failed ('' if it did not)."""
         u = 0.0 if self.watchdog else self.voltage
+        self.applied = (u, self.force)
         try:
             self.plant.step(dt, u, self.force)
         except IntegrationError as exc:
@@ -147,11 +155,18 @@ class Actuator:
             self.pubs[0].publish(msg)
 
     def publish_optional(self, stamp_ns: int, s, current: bool = True) -> None:
-        wanted = self.optional if current else self.optional[:3] + [False]
+        wanted = self.optional[:4] if current else self.optional[:3] + [False]
         for pub, msg in zip(self.pubs[1:], contract.optional_messages(s, stamp_ns, wanted, self.lost),
                             strict=True):
             if msg is not None:
                 pub.publish(msg)
 
+    def publish_applied(self, stamp_ns: int) -> None:
+        """What the last step applied, stamped with the tick it stepped from (once)."""
+        if self.applied is not None and self.applied_pub is not None and self.optional[4]:
+            self.applied_pub.publish(contract.applied_message(*self.applied, stamp_ns, self.joints))
+        self.applied = None
+
     def check_subscribers(self) -> None:
-        self.optional = [pub.get_subscription_count() > 0 for pub in self.pubs[1:]]
+        pubs = (*self.pubs[1:], self.applied_pub)
+        self.optional = [pub is not None and pub.get_subscription_count() > 0 for pub in pubs]

@@ -3,6 +3,7 @@ from config/eha.yaml, driven by a setpoint node of our own (steps on a sine) and
 recorded by the bag recorder, measurement noise added to the recorded signals; the fit from
 the default file recovers each changed parameter within 3 % and its interval."""
 
+import json
 import re
 import subprocess
 import time
@@ -10,7 +11,7 @@ import time
 import pytest
 from bag_helpers import noisy_copy
 from fit_helpers import holds
-from process_helpers import DOMAIN, EHA, output, start, stop
+from process_helpers import DOMAIN, EHA, output, recorder_status, start, stop
 from ros_helpers import ros_context, spin_for, spin_until
 
 from eha_msgs_py import contract
@@ -20,6 +21,7 @@ from eha_sim.nodes.plant_node import PlantNode
 from eha_sim.tools.bench import FIT_CHANGES, FIT_NOISE
 
 DURATION = 3.0
+REALTIME_FREE = ("viscous_friction", "pump_internal_leakage")
 
 
 def fit_noisy(bag, tmp_path, free) -> tuple[subprocess.CompletedProcess, object]:
@@ -91,3 +93,60 @@ def test_a_fit_of_a_recorded_plant_recovers_its_changed_parameters(tmp_path):
         node.destroy_node()
     assert got == {k: getattr(fitted, k) for k in truth}
 
+
+
+@pytest.mark.realtime("a real-time plant recorded on the wall clock")
+@pytest.mark.slow("a real-time run recorded, then the fit's least squares on it")
+def test_a_fit_of_a_real_time_recording_recovers_its_changed_parameters(tmp_path):
+    """The plant in real time, the controller on its own sine, the load node's 10 kN step and
+    the recorder, all on the wall clock: the controller's answer comes too late for some ticks
+    (the plant steps on the command before), and the bag's /eha/applied_input says what each
+    tick applied; the fit on it recovers the changed parameters as on a lockstep recording."""
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.node import Node
+
+    from eha_sim.bags.io import read_messages
+
+    default = load_params()
+    truth = {k: getattr(default, k) * FIT_CHANGES[k] for k in REALTIME_FREE}
+    truth_file = tmp_path / "truth.yaml"
+    write_ros_file(None, truth_file, "eha_plant", truth, "the recorded actuator")
+    bag = tmp_path / "bag"
+    procs = [start("bag_recorder", f"output:={bag}"),
+             start("controller_node", "setpoint.kind:=sine", "setpoint.amplitude:=0.003",
+                   "setpoint.frequency:=1.0"),
+             start("load_node", "profile.kind:=step", "profile.value:=10000.0",
+                   "profile.start:=2.0")]
+    try:
+        with ros_context(DOMAIN) as (ctx, ex):
+            # the load node's profile runs on its wall clock once it publishes: the plant
+            # starts then, so the step falls in the run
+            forces = []
+            node = Node("force_watch", context=ctx)
+            node.create_subscription(WrenchStamped, contract.EXTERNAL_FORCE, forces.append, 10)
+            ex.add_node(node)
+            spin_until(ex, lambda: bool(forces), 60)
+            plant = start("plant_node", "clock_mode:=realtime", "stop_time:=3.0", params=truth_file)
+            procs.append(plant)
+            deadline = time.monotonic() + 120
+            while "stop_time" not in output(plant) and time.monotonic() < deadline:
+                ex.spin_once(timeout_sec=0.05)
+            assert "stop_time" in output(plant), [output(p) for p in procs]
+        ticks = int(re.search(r"reached after (\d+) ticks", output(plant))[1])
+        # every state and applied input written, lost (counted) or sent before the recorder joined
+        recorder_status(lambda s: all(
+            sum(json.loads(s.get(k, "{}")).get(topic, 0) for k in ("written", "lost", "joined_after"))
+            >= n for topic, n in ((contract.JOINT_STATES, ticks), (contract.APPLIED_INPUT, ticks - 1))))
+    finally:
+        codes = stop(*procs)
+    assert codes == [0] * len(procs), [output(p) for p in procs]
+    sent = {}
+    for topic, _, msg in read_messages(bag, [contract.VOLTAGE_COMMAND, contract.APPLIED_INPUT]):
+        sent.setdefault(topic, {})[contract.time_ns(msg.header.stamp)] = msg.effort[-1]
+    both = set(sent[contract.VOLTAGE_COMMAND]) & set(sent[contract.APPLIED_INPUT])
+    late = sum(sent[contract.VOLTAGE_COMMAND][t] != sent[contract.APPLIED_INPUT][t] for t in both)
+    assert late > 0.01 * len(both), (late, len(both))  # what the test is about
+    r, fitted_file = fit_noisy(bag, tmp_path, REALTIME_FREE)
+    assert_recovered(truth, fitted_file, r.stdout)
+    after = float(re.search(r"position \S+ -> (\S+),", r.stdout).group(1))
+    assert after < 1.5 * FIT_NOISE["position"], r.stdout

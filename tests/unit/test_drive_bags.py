@@ -54,6 +54,32 @@ def test_header_stamps_from_a_wall_clock_with_jitter_and_receive_times_read_exac
     assert np.allclose(record.t, np.arange(len(run["t"])) * record.dt, rtol=0, atol=1e-12)
 
 
+def test_what_the_plant_applied_is_the_input_where_the_bag_has_it(tmp_path, run):
+    """A real-time plant steps on the command before when the answer to the last state is
+    late, and holds the force from the load's last message: the bag's commands (here the
+    answer to each state, one tick ahead of what was applied at a third of the ticks) and
+    force samples (every 10 ticks) are not what it applied. /eha/applied_input is: the
+    fit's inputs taken from it at every tick it covers, the commands and the held force at the
+    last."""
+    rng = np.random.default_rng(5)
+    ahead = rng.random(len(run["t"])) < 1 / 3
+    commands = np.where(ahead, np.roll(run["voltage"], -1), run["voltage"])
+    bag = write_drive_bag(tmp_path / "b", run, epoch_ns=EPOCH_NS, latency_ns=300_000,
+                          jitter_ns=50_000, force_every=10, commands=commands, applied=True, seed=2)
+    data = trajectories(bag)[""].data
+    assert np.array_equal(data["voltage"], commands)  # the commands as sent
+    assert np.array_equal(data["applied_voltage"][:-1], run["voltage"][:-1])
+    assert np.array_equal(data["applied_force"][:-1], run["force"][:-1])
+    assert np.isnan(data["applied_voltage"][-1])
+    record = Record.from_columns(data)
+    assert np.array_equal(record.voltage[:-1], run["voltage"][:-1]) and record.voltage[-1] == commands[-1]
+    assert np.array_equal(record.force, run["force"])
+    assert record.force_every == 1  # each tick's force is known
+    without = trajectories(write_drive_bag(tmp_path / "c", run, epoch_ns=EPOCH_NS,
+                                           commands=commands))[""].data
+    assert np.array_equal(Record.from_columns(without).voltage, commands)
+
+
 def test_a_drive_without_a_velocity_sensor_leaves_the_velocity_out(tmp_path, run):
     bag = write_drive_bag(tmp_path / "b", run, epoch_ns=EPOCH_NS, velocity=False)
     data = trajectories(bag)[""].data
