@@ -101,6 +101,13 @@ class Sequence:
         self.last, self.last_ns = seq, t_ns
         return missed
 
+    def unrepaired(self, end_ns: int | None, tick_ns: int | None) -> int:
+        """The ticks up to `end_ns` (the last tick its publisher sent, ns) after the last one
+        seen: missed at the end of a run, where no later message shows the gap."""
+        if end_ns is None or not tick_ns or self.last is None or end_ns <= self.last_ns:
+            return 0
+        return round((end_ns - self.last_ns) / tick_ns)
+
 
 class RecorderTable:
     """The plant's side: the recorders it knows, what each holds, whom it waits for."""

@@ -235,6 +235,7 @@ class PlantNode(Node):
         if self.failed:
             level, message = ERROR, "stopped: integration failed"
         values = {"clock_mode": self.cfg["clock_mode"], "sim_time_s": f"{a.plant.time:.6f}",
+                  "stopped": str(self.stopped).lower(),  # no more ticks
                   "sensors": a.sensors.describe(),
                   "faults": "; ".join(f.text() for f in faults) or "none",
                   "watchdog": "active" if a.watchdog else "ok", "joints": ",".join(a.joints),

@@ -40,6 +40,7 @@ from eha_msgs_py.dropouts import Silences, faults_of
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section, refuse_changes
 from eha_msgs_py.receipt import GONE_NS, Receipt, Sequence
+from eha_msgs_py.topics import namespace_of
 from eha_sim.bags.io import STAMPED, STORAGES, BagError, BagWriter
 from eha_sim.model.params import node_section, texts
 from eha_sim.model.rules import check_rules, is_bool, strings
@@ -114,6 +115,7 @@ class RecorderNode(Node):
         self.failed, self.lost_failed = "", 0  # why recording stopped; messages not written since
         self.intake_error = ""  # why taking messages stopped
         self._topics = set(topics)
+        self.plant_ends: dict[str, int] = {}  # state topic's namespace -> a stopped plant's last tick (ns)
         self._clocks: collections.deque = collections.deque(maxlen=1000)  # (sent ns, /clock ns)
         # whether the plant's stamps and this node's clock agree (checked on the first state)
         self.clock_check = "not yet"
@@ -176,6 +178,8 @@ class RecorderNode(Node):
             self._clocks.append((info.get("source_timestamp", 0), t_ns))
         elif topic == contract.INJECTED_FAULTS:
             self.silences.truth(*faults_of(deserialize_message(data, DiagnosticArray)))
+        elif topic == contract.DIAGNOSTICS:
+            self._plant_end(deserialize_message(data, DiagnosticArray))
         if topic not in self._topics:
             return
         if topic == contract.JOINT_STATES and self.clock_check == "not yet":
@@ -193,6 +197,18 @@ class RecorderNode(Node):
             self._queue.put_nowait((topic, t_ns, data))
         except queue.Full:  # the disk is behind: real time cannot wait, so it counts
             self.dropped[topic] += 1
+
+    def _plant_end(self, msg) -> None:
+        """A lockstep plant stopped at its stop_time says its last tick on /diagnostics: what
+        did not come of its tick topics by then was lost at the end (a recorder stalled through
+        the end of a run sees no later message that shows the gap, and the publishers' repair
+        need not come)."""
+        for st in msg.status:
+            values = {kv.key: kv.value for kv in st.values}
+            if values.get("clock_mode") == "lockstep" and values.get("stopped") == "true" \
+                    and "state_topic" in values:
+                ns = namespace_of(values["state_topic"])
+                self.plant_ends[ns] = round(float(values["sim_time_s"]) * 1e9)
 
     def _check_stamp(self, t_ns: int) -> None:
         """Unstamped topics get this node's clock: warn once if the plant's stamps are on
@@ -302,11 +318,15 @@ class RecorderNode(Node):
 
     def losses(self) -> dict[str, int]:
         """Messages not recorded per topic after its first one: missed on the way (by the
-        sequence numbers) and dropped by a full queue."""
+        sequence numbers), missed at the end of a lockstep run (a tick topic's ticks up to the
+        stopped plant's last) and dropped by a full queue."""
         out = {}
         for topic, dropped in self.dropped.items():
             seq = self.sequences.get(topic)
             missed = seq.lost if seq is not None and topic not in self.untracked else 0
+            if seq is not None and topic in contract.TICK_TOPICS:
+                end = self.plant_ends.get(namespace_of(self.bag_name[topic]))
+                missed += seq.unrepaired(end, self.receipt.tick_ns)
             if missed + dropped:
                 out[self.bag_name[topic]] = missed + dropped
         return out

@@ -74,3 +74,13 @@ def test_sequence_numbers_count_what_was_missed():
     assert s.see(9, 90) == 3 and s.lost == 3 and s.gaps == [(3, 50, 90)]
     assert s.see(1, 10) == 0 and s.restarts == 1 and s.lost == 3  # a publisher started anew
     assert s.see(None, 0) == 0  # no numbers from the middleware
+
+
+def test_ticks_after_the_last_seen_up_to_the_plant_s_last_are_missed_at_the_end():
+    s = Sequence()
+    assert s.unrepaired(4 * MS, MS) == 0  # nothing seen: nothing to count from
+    s.see(1, 0)
+    s.see(2, MS)
+    assert s.unrepaired(None, MS) == 0 and s.unrepaired(MS, MS) == 0  # the end not known, or seen
+    assert s.unrepaired(4 * MS, MS) == 3  # ticks 2, 3 and 4 never came
+    assert s.unrepaired(4 * MS, None) == 0  # no tick period known yet
