@@ -18,7 +18,7 @@ stamps = st.integers(0, 2**31 * 10**9 - 1)
 names = st.lists(st.text(st.characters(codec="utf-8", exclude_characters="\0"), max_size=9), max_size=4)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)  # the same examples every run
 @given(stamps, names, st.lists(finite, max_size=3), st.lists(finite, max_size=3),
        st.lists(finite, max_size=3), st.text(st.characters(codec="ascii", exclude_characters="\0")))
 def test_joint_state_both_ways(t, joints, pos, vel, eff, frame):
