@@ -43,9 +43,10 @@ class Actuator:
                        "retried_ticks": 0, "watchdog_trips": 0, "other_clock": 0,
                        "late_command": 0}
         self.pubs = [contract.publisher(node, t, actuator=name) for t in contract.STATE_TOPICS]
-        self.optional = [True] * 5  # the pressure, current and applied topics have subscribers
-        # real time: what each tick applied (in lockstep a tick waits for its command: the
-        # commands are what the ticks apply)
+        self.optional = [True] * 4  # the pressure and current topics have subscribers
+        # real time: what each tick applied, always sent (its sequence numbers then say what a
+        # late-joining recorder missed); in lockstep a tick waits for its command: the commands
+        # are what the ticks apply
         self.applied_pub = contract.publisher(node, contract.APPLIED_INPUT, actuator=name) \
             if node.cfg["clock_mode"] == "realtime" else None
         self.applied: tuple[float, float] | None = None  # (V, N) of the last step, to send
@@ -155,7 +156,7 @@ class Actuator:
             self.pubs[0].publish(msg)
 
     def publish_optional(self, stamp_ns: int, s, current: bool = True) -> None:
-        wanted = self.optional[:4] if current else self.optional[:3] + [False]
+        wanted = self.optional if current else self.optional[:3] + [False]
         for pub, msg in zip(self.pubs[1:], contract.optional_messages(s, stamp_ns, wanted, self.lost),
                             strict=True):
             if msg is not None:
@@ -163,10 +164,9 @@ class Actuator:
 
     def publish_applied(self, stamp_ns: int) -> None:
         """What the last step applied, stamped with the tick it stepped from (once)."""
-        if self.applied is not None and self.applied_pub is not None and self.optional[4]:
+        if self.applied is not None and self.applied_pub is not None:
             self.applied_pub.publish(contract.applied_message(*self.applied, stamp_ns, self.joints))
         self.applied = None
 
     def check_subscribers(self) -> None:
-        pubs = (*self.pubs[1:], self.applied_pub)
-        self.optional = [pub is not None and pub.get_subscription_count() > 0 for pub in pubs]
+        self.optional = [pub.get_subscription_count() > 0 for pub in self.pubs[1:]]
