@@ -32,13 +32,23 @@ def ros_context(domain_id: int | None = None, events: bool = False):
     try:
         yield ctx, ex
     finally:
+        # the executor's nodes first, with their threads (a recorder's): gc.get_objects() with
+        # such a thread running broke it once (SystemError in _PyTuple_Resize, its bag unclosed)
+        spun = ex.get_nodes()
         ex.shutdown()
-        for node in live_nodes(ctx):
-            try:
-                node.destroy_node()
-            except AttributeError:  # its constructor refused to start: the rcl node only
-                Node.destroy_node(node)
+        for node in spun:
+            if _alive(node):
+                _destroy(node)
+        for node in live_nodes(ctx):  # then any made on the context and not spun
+            _destroy(node)
         rclpy.try_shutdown(context=ctx)
+
+
+def _destroy(node) -> None:
+    try:
+        node.destroy_node()
+    except AttributeError:  # its constructor refused to start: the rcl node only
+        Node.destroy_node(node)
 
 
 def live_nodes(ctx: Context) -> list[Node]:
