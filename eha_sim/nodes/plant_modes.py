@@ -205,7 +205,6 @@ class RealtimeMode:
         # the stamp (ns, the node's clock) of simulated time 0, as of the latest tick: what
         # the ground truth's fault times are shifted by (lockstep stamps are simulated time)
         self.offset_ns: int | None = None
-        self.last_ns: int | None = None  # the stamp of the last state published
         node.create_timer(node.cfg["republish_period"], node.check_subscribers)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
@@ -258,11 +257,11 @@ class RealtimeMode:
             for a in node.actuators:
                 self._check_watchdog(a, now)
                 # the tick steps on the answer to the last state, unless it came too late
-                a.counts["late_command"] += self.last_ns is not None and a.voltage_ns != self.last_ns
+                last = node.last_stamp_ns
+                a.counts["late_command"] += last is not None and a.voltage_ns != last
             if not node.step():
                 break
             node.publish_state(stamp)
-            self.last_ns = stamp
             first = self.offset_ns is None
             self.offset_ns = stamp - round(node.tick_time(node.tick) * 1e9)
             if first:  # the truth sent at start guessed it

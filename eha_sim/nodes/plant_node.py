@@ -74,7 +74,7 @@ class PlantNode(Node):
         self.publish_truth(0)
         self.recorders = RecorderTable(self.cfg["recorder_timeout"])
         self.counts = {"overruns": 0}
-        self._stamped_ns: int | None = None  # the stamp of the last state sent (not again)
+        self.last_stamp_ns: int | None = None  # the stamp of the last state sent (not again)
         self.stopped = self.failed = False
         self.t_start = time.monotonic()
         self.mode = LockstepMode(self) if lockstep else RealtimeMode(self)
@@ -185,10 +185,10 @@ class PlantNode(Node):
         for a, s in zip(self.actuators, states, strict=True):
             a.publish_optional(stamp_ns, s, current)
         if current:  # what the step to this tick applied, stamped with the tick it began at
-            for a in self.actuators:
-                if self._stamped_ns is not None:
-                    a.publish_applied(self._stamped_ns)
-            self._stamped_ns = stamp_ns
+            if self.last_stamp_ns is not None:
+                for a in self.actuators:
+                    a.publish_applied(self.last_stamp_ns)
+            self.last_stamp_ns = stamp_ns
 
     def check_subscribers(self) -> None:
         for a in self.actuators:
