@@ -89,13 +89,13 @@ def wait_for_tick(tick: int, procs=(), timeout: float = 120.0, topic: str | None
 
 def recorder_status(ready, timeout: float = 60.0) -> dict:
     """The bag recorder's /diagnostics values on DOMAIN once `ready(values)` holds."""
-    from ros_helpers import ros_context, spin_until
+    from ros_helpers import ros_context, spin_for
 
     from eha_sim.tools.probe import DiagnosticsProbe
 
     with ros_context(DOMAIN) as (ctx, ex):
         probe = DiagnosticsProbe(context=ctx)
         ex.add_node(probe)
-        spin_until(ex, lambda: ready(probe.status.get("eha_bag_recorder: status", {})),
-                   timeout=timeout)
+        done = spin_for(ex, timeout, lambda: ready(probe.status.get("eha_bag_recorder: status", {})))
+        assert done, f"timed out; the recorder's last status: {probe.status.get('eha_bag_recorder: status')}"
         return probe.status["eha_bag_recorder: status"]

@@ -149,20 +149,28 @@ def merge_bags(sources: dict[str, Path], dest: Path, compress: bool = True) -> d
     return out.counts
 
 
+def _custom(path: Path | str) -> dict[str, str]:
+    """The custom_data of a bag's metadata.yaml ({} for a bag without it)."""
+    import yaml
+
+    try:
+        meta = yaml.safe_load((Path(path) / "metadata.yaml").read_text())
+        return meta["rosbag2_bagfile_information"].get("custom_data") or {}
+    except (OSError, KeyError, TypeError, yaml.YAMLError):
+        return {}
+
+
 def recorded_losses(path: Path | str) -> list[tuple[str, int, int, int]]:
     """The losses the recorder wrote into metadata.yaml's custom_data: (topic, messages
     missed, stamp before, stamp after in ns) per gap, and (topic, missed, 0, 0) for what a
     full queue dropped or was not placed in time; [] for a bag without that record."""
     import json
 
-    import yaml
-
+    custom = _custom(path)
     try:
-        meta = yaml.safe_load((Path(path) / "metadata.yaml").read_text())
-        custom = meta["rosbag2_bagfile_information"].get("custom_data") or {}
         lost = json.loads(custom.get("eha.lost_messages", "{}"))
         spans = [tuple(g) for g in json.loads(custom.get("eha.lost_spans", "[]"))]
-    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+    except (TypeError, ValueError):
         return []
     in_spans = {t: 0 for t in lost}
     for topic, n, _, _ in spans:
@@ -171,7 +179,15 @@ def recorded_losses(path: Path | str) -> list[tuple[str, int, int, int]]:
 
 
 def check_recorded(path: Path | str) -> None:
-    """BagError naming the topics and time spans the recorder said it lost."""
+    """BagError naming the topics and time spans the recorder said it lost, or the topics it
+    said were cut off at the end (nothing more delivered: what was lost is not known)."""
+    import json
+
+    cut = json.loads(_custom(path).get("eha.cut_off", "[]") or "[]")
+    if cut:
+        raise BagError(f"{path}: the recorder got nothing more of {', '.join(cut)} for its last "
+                       "seconds while their publisher was there: the recording may end short of "
+                       "what was sent, by a count not known")
     losses = recorded_losses(path)
     if losses:
         raise BagError(f"{path}: a recording with gaps (the recorder lost messages): " + "; ".join(

@@ -54,6 +54,7 @@ SWITCH_S = 5e-4
 STOP = object()
 # A plant state stamped this far from the wall clock carries simulated time
 SIM_TIME_GAP_NS = 3600 * 10**9
+CUT_OFF_S = 3.0  # a tick topic silent this long (wall time), its publisher matched: cut off
 RULES = {
     "output": (lambda x: isinstance(x, str), "a folder name (\"\" = eha_<date>_<time>)"),
     "storage": (lambda x: x in STORAGES, f"one of {sorted(STORAGES)}"),
@@ -92,8 +93,9 @@ class RecorderNode(Node):
         self.sim_time = self.get_parameter("use_sim_time").value
         # with simulated time, /clock is taken too (recorded or not): it dates the unstamped
         taken = [contract.CLOCK] * (self.sim_time and contract.CLOCK not in topics) + topics
-        # the ground truth too: what the plant does not send for a dropout is not waited for
-        taken += [contract.INJECTED_FAULTS] * (contract.INJECTED_FAULTS not in topics)
+        # the ground truth too: what the plant does not send for a dropout is not waited for;
+        # and the plants' statuses: whether one stopped, or still speaks (`cut_off`)
+        taken += [t for t in (contract.INJECTED_FAULTS, contract.DIAGNOSTICS) if t not in topics]
         for topic in sorted(taken, key=lambda t: t != contract.CLOCK):  # /clock first in each round
             cls = contract.TYPES[topic]
             name = msgtype_name(cls)
@@ -116,6 +118,9 @@ class RecorderNode(Node):
         self.intake_error = ""  # why taking messages stopped
         self._topics = set(topics)
         self.plant_ends: dict[str, int] = {}  # state topic's namespace -> a stopped plant's last tick (ns)
+        self.stopped_plants: set[str] = set()  # namespaces whose plant said it stopped
+        self.plants_heard: dict[str, float] = {}  # namespace -> monotonic time of its plant's status
+        self.last_seen: dict[str, float] = {}  # tick topic -> monotonic time of its last message
         self._clocks: collections.deque = collections.deque(maxlen=1000)  # (sent ns, /clock ns)
         # whether the plant's stamps and this node's clock agree (checked on the first state)
         self.clock_check = "not yet"
@@ -182,6 +187,8 @@ class RecorderNode(Node):
             self._plant_end(deserialize_message(data, DiagnosticArray))
         if topic not in self._topics:
             return
+        if topic in self.receipt.held:
+            self.last_seen[topic] = time.monotonic()
         if topic == contract.JOINT_STATES and self.clock_check == "not yet":
             self._check_stamp(t_ns)
         seq = self.sequences.get(topic)
@@ -199,16 +206,20 @@ class RecorderNode(Node):
             self.dropped[topic] += 1
 
     def _plant_end(self, msg) -> None:
-        """A lockstep plant stopped at its stop_time says its last tick on /diagnostics: what
-        did not come of its tick topics by then was lost at the end (a recorder stalled through
-        the end of a run sees no later message that shows the gap, and the publishers' repair
-        need not come)."""
+        """A plant stopped at its stop_time says so on /diagnostics, a lockstep one with its
+        last tick: what did not come of its tick topics by then was lost at the end (a recorder
+        stalled through the end of a run sees no later message that shows the gap, and the
+        publishers' repair need not come)."""
         for st in msg.status:
             values = {kv.key: kv.value for kv in st.values}
-            if values.get("clock_mode") == "lockstep" and values.get("stopped") == "true" \
-                    and "state_topic" in values:
-                ns = namespace_of(values["state_topic"])
-                self.plant_ends[ns] = round(float(values["sim_time_s"]) * 1e9)
+            if "state_topic" not in values:
+                continue
+            ns = namespace_of(values["state_topic"])
+            self.plants_heard[ns] = time.monotonic()
+            if values.get("stopped") == "true":
+                self.stopped_plants.add(ns)
+                if values.get("clock_mode") == "lockstep":
+                    self.plant_ends[ns] = round(float(values["sim_time_s"]) * 1e9)
 
     def _check_stamp(self, t_ns: int) -> None:
         """Unstamped topics get this node's clock: warn once if the plant's stamps are on
@@ -341,10 +352,35 @@ class RecorderNode(Node):
         return [[self.bag_name[t], *g] for t, s in self.sequences.items()
                 if t not in self.untracked for g in s.gaps]
 
+    def cut_off(self) -> list[str]:
+        """The tick topics (bag names) nothing has come of for CUT_OFF_S, nor of their plant's
+        status, while their publisher is matched and the plant has not said it stopped: the
+        middleware no longer delivers them (Fast DDS after a stall of this process), and the
+        count of their losses is short by what never came. (A lockstep plant whose time
+        stands still still sends its status.)"""
+        now = time.monotonic()
+
+        def silent(topic: str, handle) -> bool:
+            ns = namespace_of(self.bag_name[topic])
+            if now - max(self.last_seen.get(topic, now), self.plants_heard.get(ns, 0.0)) <= CUT_OFF_S \
+                    or ns in self.stopped_plants:
+                return False
+            try:
+                return handle.get_publisher_count() > 0
+            except Exception:  # noqa: BLE001 - the context shut down: no publisher to ask
+                return False
+
+        return sorted(self.bag_name[t] for t, h, _, _ in self._subs
+                      if t in self.receipt.held and silent(t, h))
+
     def status(self) -> Status:
-        lost = self.losses()
+        lost, cut = self.losses(), self.cut_off()
         if self.failed or self.intake_error:
             level, message = ERROR, f"recording stopped: {self.failed or self.intake_error}"
+        elif cut:
+            level, message = WARN, (f"recording; nothing for over {CUT_OFF_S:g} s of {', '.join(cut)} "
+                                    "nor of its plant's status, its publisher matched: not "
+                                    "delivered, and what was lost not counted")
         elif lost:
             level, message = WARN, f"recording; {sum(lost.values())} messages lost: " + ", ".join(
                 f"{t} {n}" for t, n in lost.items())
@@ -360,6 +396,7 @@ class RecorderNode(Node):
             "lost": json.dumps(lost), "joined_after": json.dumps(self.joined_after()),
             "repeats_skipped_count": sum(self.receipt.repeats.values()), "queue": self._queue.qsize(),
             "loss_not_counted_on": ",".join(sorted(self.bag_name[t] for t in self.untracked)) or "none",
+            "cut_off": ",".join(cut) or "none",
             "topics": len(self.writer.counts), "clock_check": self.clock_check,
             "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
 
@@ -397,7 +434,8 @@ class RecorderNode(Node):
                                ("joined_after", self.joined_after()),
                                ("repeats_skipped", {self.bag_name[t]: n for t, n
                                                     in self.receipt.repeats.items()}),
-                               ("loss_not_counted_on", sorted(self.bag_name[t] for t in self.untracked))):
+                               ("loss_not_counted_on", sorted(self.bag_name[t] for t in self.untracked)),
+                               ("cut_off", self.cut_off())):
                 self.writer.set_custom_data(f"eha.{key}", json.dumps(value))
             try:
                 self.writer.close()

@@ -156,3 +156,52 @@ def test_forces_on_another_clock_are_named_while_the_tick_waits_for_the_load():
         level, message, values = plant.status(plant.actuators[0])
     assert "eha/external_force (" in message and "forces stamped more than 1 s ahead" in message
     assert values["rejected_count"] == 0 and values["other_clock_count"] > 0
+
+
+def test_the_recorder_says_a_tick_topic_is_cut_off_and_its_bag_is_refused(tmp_path):
+    """Nothing more of a tick topic, nor of its plant's status, for CUT_OFF_S while its
+    publisher is matched: cut off (WARN, and in the bag, which the readers refuse); not so
+    while the plant's status comes (lockstep time standing still) or once it said it stopped."""
+    import time
+
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.node import Node
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from eha_msgs_py import contract
+    from eha_sim.bags.io import BagError, check_recorded
+    from eha_sim.nodes.recorder_node import CUT_OFF_S
+
+    def plant_status(stopped: str):
+        values = {"state_topic": "/eha/joint_states", "stopped": stopped, "clock_mode": "realtime"}
+        return serialize_message(DiagnosticArray(status=[DiagnosticStatus(
+            name="eha_plant: status", values=[KeyValue(key=k, value=v) for k, v in values.items()])]))
+
+    bag = tmp_path / "r"
+    with ros_context() as (ctx, ex):
+        rec = RecorderNode(context=ctx, parameter_overrides=overrides(output=str(bag)))
+        plant = Node("plant", context=ctx)
+        contract.publisher(plant, contract.JOINT_STATES)
+        handle = next(h for t, h, _, _ in rec._subs if t == contract.JOINT_STATES)
+        spin_until(ex, lambda: handle.get_publisher_count() == 1, timeout=10)
+        js = JointState()
+        js.header.stamp = contract.to_stamp(time.time())
+        rec._take(contract.JOINT_STATES, handle, True, serialize_message(js), {})
+        assert rec.cut_off() == []
+        rec.last_seen[contract.JOINT_STATES] -= CUT_OFF_S + 0.5  # silent since
+        level, message, values = rec.status()
+        assert (level, values["cut_off"]) == (WARN, "/eha/joint_states"), message
+        rec._take(contract.DIAGNOSTICS, None, False, plant_status("false"), {})
+        assert rec.cut_off() == []  # the plant speaks: time stands still
+        (ns,) = rec.plants_heard
+        rec.plants_heard[ns] -= CUT_OFF_S + 0.5
+        assert rec.cut_off() == ["/eha/joint_states"]
+        rec._take(contract.DIAGNOSTICS, None, False, plant_status("true"), {})
+        assert rec.cut_off() == []  # it stopped: no more to come
+        rec.stopped_plants.clear()  # not said after all, and not heard since
+        rec.plants_heard[ns] -= CUT_OFF_S + 0.5
+        rec.destroy_node()  # closes the bag, the publisher still there
+        plant.destroy_node()
+    with pytest.raises(BagError, match="nothing more of /eha/joint_states"):
+        check_recorded(bag)

@@ -16,7 +16,7 @@ import yaml
 from process_helpers import DOMAIN, EHA, output, recorder_status, start, stop, wait_for_tick
 from ros_helpers import overrides
 
-from eha_sim.bags.io import BagWriter, read_raw
+from eha_sim.bags.io import BagError, BagWriter, check_recorded, read_raw
 
 DURATION = 4.0
 TICKS = round(DURATION * 1000) + 1
@@ -235,14 +235,25 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
         ticks = int(re.search(r"reached after (\d+) ticks", log.read_text())[1])  # states published
         wall = float(re.search(r"ticks in ([\d.]+) s wall", log.read_text())[1])
         # what the publisher held back comes with its repair of the gap, at its next heartbeats
-        # (Fast DDS: every 3 s, longer on a loaded machine): stopped once it has all arrived
-        recorder_status(lambda s: sum(json.loads(s.get(k, "{}")).get("/eha/joint_states", 0)
-                                      for k in ("written", "lost", "joined_after")) == ticks)
+        # (Fast DDS: every 3 s, longer on a loaded machine): stopped once it has all arrived, or
+        # once the recorder says the plant's topics are cut off (Fast DDS delivers nothing more
+        # of the plant's, its status included; in 1 run of 4 beside two busy loops) and still
+        # says so 20 s after the plant's end, long after any repair
+        ended = time.monotonic()
+        status = recorder_status(lambda s: counted(s) == ticks or "/eha/joint_states" in s.get(
+            "cut_off", "") and time.monotonic() - ended > 20.0)
         assert stop(rec) == [0], output(rec)
     finally:
         rec.send_signal(signal.SIGCONT)
         stop(rec, *nodes)
     data = custom_data(bag)
+    if counted(status) != ticks:  # cut off: the bag says so, and its readers refuse it
+        assert set(data["eha.cut_off"]) >= set(TICK_TOPICS) - {"/eha/voltage_command"}
+        with pytest.raises(BagError, match="nothing more of /eha/accumulator_pressure"):
+            check_recorded(bag)
+        assert counted(status) < ticks
+        return
+    assert data["eha.cut_off"] == []
     recorded = len(bag_messages(bag)["/eha/joint_states"])
     lost = data["eha.lost_messages"].get("/eha/joint_states", 0)
     before = data["eha.joined_after"].get("/eha/joint_states", 0)
@@ -253,6 +264,12 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     assert recorded + lost + before == ticks
     spans = [s for s in data["eha.lost_spans"] if s[0] == "/eha/joint_states"]
     assert sum(s[1] for s in spans) == lost and all(s[2] < s[3] for s in spans)
+
+
+def counted(status) -> int:
+    """The joint states a recorder's status accounts for: written, lost, or sent before it."""
+    return sum(json.loads(status.get(k, "{}")).get("/eha/joint_states", 0)
+               for k in ("written", "lost", "joined_after"))
 
 
 def test_eha_ros_waits_for_its_stopped_probe(tmp_path):
