@@ -70,7 +70,7 @@ def test_a_fit_of_a_recorded_plant_recovers_its_changed_parameters(tmp_path):
             spin_until(ex, lambda: pub.get_subscription_count() > 0, 60)
             pub.publish(Float64(data=excitation(0.0)))
             plant = start("plant_node", f"stop_time:={DURATION}", "start_subscribers:=2",
-                          params=truth_file)
+                          "discovery_time:=0.0", params=truth_file)
             procs.append(plant)
             deadline = time.monotonic() + 120
             while "stop_time" not in output(plant) and time.monotonic() < deadline:
