@@ -147,6 +147,33 @@ def test_a_fit_of_a_real_time_recording_recovers_its_changed_parameters(tmp_path
     late = sum(sent[contract.VOLTAGE_COMMAND][t] != sent[contract.APPLIED_INPUT][t] for t in both)
     assert late > 0.01 * len(both), (late, len(both))  # what the test is about
     r, fitted_file = fit_noisy(bag, tmp_path, REALTIME_FREE)
-    assert_recovered(truth, fitted_file, r.stdout)
     after = float(re.search(r"position \S+ -> (\S+),", r.stdout).group(1))
-    assert after < 1.5 * FIT_NOISE["position"], r.stdout
+    # what real time promises depends on whether the plant kept its ticks, which it says: a
+    # python plant at 1 kHz beside the recorder, the controller and a busy core overran
+    # 1-3 % of its ticks (longest period 20-330 ms) in 8 runs of 11, and then the fit
+    # recovers as on a lockstep recording; in the others it overran 7-13 % (once after an
+    # 8.3 s stall at tick 1), and the fit either recovered (the position residual up to 1.5
+    # noise scales) or said the parameters are not identifiable: never a confident wrong value
+    overruns, longest = plant_ticks(bag)
+    if overruns <= 0.05 * ticks and longest < 0.5:
+        assert_recovered(truth, fitted_file, r.stdout)
+        assert after < 1.5 * FIT_NOISE["position"], r.stdout
+        return
+    fitted = load_params(fitted_file)
+    for key, true in truth.items():
+        low, high = map(float, re.search(rf"{key} .*\[(\S+), (\S+)\]", r.stdout).groups())
+        said = re.search(rf"{key}: not identifiable", r.stdout) is not None
+        assert said or abs(getattr(fitted, key) / true - 1) < 0.03 and holds(low, high, true), \
+            f"{key}: {overruns} overruns, longest period {longest:.3f} s\n{r.stdout}"
+
+
+def plant_ticks(bag) -> tuple[int, float]:
+    """The plant's overrun ticks and its longest tick period (s), by its last status in the bag."""
+    from eha_sim.bags.io import read_messages
+
+    values = {}
+    for _, _, msg in read_messages(bag, [contract.DIAGNOSTICS]):
+        for st in msg.status:
+            if st.name == "eha_plant: status":
+                values = {kv.key: kv.value for kv in st.values}
+    return int(values["overruns_count"]), float(values["period_max_ms"]) * 1e-3
