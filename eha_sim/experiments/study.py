@@ -26,7 +26,7 @@ from scipy import stats
 from eha_controller import PidConfig
 from eha_sim.experiments.metrics import run_metrics
 from eha_sim.experiments.scenarios import Run, Scenario, build, load_scenarios
-from eha_sim.model.params import EhaParams, read_yaml
+from eha_sim.model.params import EhaParams, config_dir, read_yaml
 from eha_sim.model.rules import check_keys
 
 STUDY_KEYS = ("scenario", "run", "samples", "seed", "vary", "metrics", "specs")
@@ -180,8 +180,8 @@ def base_values(scenario: Scenario, run: Run, params_file=None) -> dict[str, flo
 def run_id(study: Study, index: int, overrides: dict[str, float]) -> str:
     """A run's key: what decides its row (the scenario and run as defined, the params file's
     text, the metrics, its index and inputs), so a rerun of the same study skips it and a
-    changed study or params file runs anew."""
-    params = Path(study.params_file).read_text() if study.params_file else ""
+    changed study or params file runs anew (config/eha.yaml when the study names none)."""
+    params = Path(study.params_file or config_dir() / "eha.yaml").read_text()
     blob = json.dumps([repr(study.scenario), repr(study.run), params, study.metrics, index,
                        sorted(overrides.items())])
     return hashlib.sha256(blob.encode()).hexdigest()[:16]

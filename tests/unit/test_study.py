@@ -103,3 +103,23 @@ def test_numbers_are_read_as_ros_reads_them(tmp_path, scenarios):
     path.write_text("scenario: step_load\nsamples: 2\nvary: {bulk_modulus: {normal: {std: 7e7}}}\n"
                     "metrics: [rise_time_s]\n")
     assert Study.load(path, scenarios_file=scenarios).vary["bulk_modulus"].std == 7e7
+
+
+def test_a_study_on_the_default_params_file_runs_anew_once_it_is_edited(tmp_path, scenarios,
+                                                                         monkeypatch):
+    """Without --params the run ids cover config/eha.yaml as it is: a user's edit between two
+    runs of the same study on the same --out is not answered with the old rows."""
+    import shutil
+
+    import eha_sim.experiments.study as study_module
+
+    conf = tmp_path / "config"
+    conf.mkdir()
+    shutil.copy(config_dir() / "eha.yaml", conf)
+    monkeypatch.setattr(study_module, "config_dir", lambda: conf)
+    s = study(tmp_path, scenarios)
+    ids = [run_id(s, i, x) for i, x in enumerate(s.inputs())]
+    assert ids == [run_id(s, i, x) for i, x in enumerate(s.inputs())]  # the same file: kept
+    text = (conf / "eha.yaml").read_text()
+    (conf / "eha.yaml").write_text(text.replace("kp: 40000.0", "kp: 41000.0", 1))
+    assert not set(ids) & {run_id(s, i, x) for i, x in enumerate(s.inputs())}
