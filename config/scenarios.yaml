@@ -2,11 +2,14 @@
 # Each scenario: a setpoint and a load profile (eha_sim/experiments/profiles.py), a control period, and
 # runs that differ only in what they override: `model` (nonlinear | linear), `plant` (keys of
 # eha_plant in eha.yaml) and `controller` (keys of eha_controller). `metrics` holds the
-# settings of the scenario's measures. SI units.
+# settings of the scenario's measures, `claims` the paper's statements it checks on them (by
+# name: eha_sim/experiments/metrics.py CLAIMS; none when left out). Required: kind, duration,
+# control_period, runs; figure and title are labels. SI units.
 step_load:
   figure: Fig. 14
   title: Position response to a 10 mm step with a 10 kN load at 2.5 s
   kind: step_load
+  claims: [settles_before_load, recovers_under_load]
   duration: 5.0
   control_period: 1.0e-3
   setpoint: {kind: step, start: 0.0, value: 0.01}
@@ -19,6 +22,7 @@ refeeding:
   figure: Figs. 15/16
   title: Pressures under the 10 kN load step, linear model versus refeeding circuit
   kind: pressure
+  claims: [refeeding_cuts_ripple, refeeding_holds_low_side, linear_low_side_negative]
   duration: 3.5
   control_period: 1.0e-3
   setpoint: {kind: step, start: 0.0, value: 0.01}
@@ -35,6 +39,7 @@ low_velocity:
   figure: Fig. 17
   title: Friction-induced velocity oscillation on a 0.075 mm/s ramp, fixed PID
   kind: low_velocity
+  claims: [stribeck_oscillates, viscous_follows_ramp]
   duration: 4.0
   control_period: 1.0e-3
   setpoint: {kind: ramp, start: 0.0, slope: 7.5e-5}
@@ -51,6 +56,7 @@ friction_compensation:
   figure: Figs. 19/20
   title: Tracking of the 0.075 mm/s ramp, fixed versus gain-variable PID, same base gains
   kind: tracking
+  claims: [gain_variable_cuts_error]
   duration: 4.0
   control_period: 1.0e-3
   setpoint: {kind: ramp, start: 0.0, slope: 7.5e-5}
@@ -65,6 +71,7 @@ internal_leakage:
   figure: Fault injection
   title: Pump internal leakage growing to x10 while the 10 kN load is held
   kind: fault
+  claims: [loop_hides_leakage, motor_makes_up_leakage]
   duration: 6.0
   control_period: 1.0e-3
   setpoint: {kind: step, start: 0.0, value: 0.01}

@@ -6,6 +6,7 @@ ripple_first_swing:
   figure: Figs. 15/16
   title: Ripple window from 5 ms after the load step (the first swing in it)
   kind: pressure
+  claims: [refeeding_cuts_ripple, refeeding_holds_low_side, linear_low_side_negative]
   duration: 3.5
   control_period: 1.0e-3
   setpoint: &step {kind: step, start: 0.0, value: 0.01}
@@ -18,6 +19,7 @@ ripple_late:
   figure: Figs. 15/16
   title: Ripple window from 0.1 s to 1 s after the load step (the check valves' steps)
   kind: pressure
+  claims: [refeeding_cuts_ripple, refeeding_holds_low_side, linear_low_side_negative]
   duration: 3.5
   control_period: 1.0e-3
   setpoint: *step
@@ -28,6 +30,7 @@ sign_friction:
   figure: Fig. 17
   title: The 0.075 mm/s ramp with the Stribeck curve of eq. (9) (sign) instead of eq. (10)
   kind: low_velocity
+  claims: [stribeck_oscillates, viscous_follows_ramp]
   duration: 4.0
   control_period: 1.0e-3
   setpoint: &ramp {kind: ramp, start: 0.0, slope: 7.5e-5}
@@ -42,6 +45,7 @@ stiff_pid_tracking:
   figure: Figs. 19/20
   title: The ramp with the stiff step-and-load PID of eha.yaml as the base gains
   kind: tracking
+  claims: [gain_variable_cuts_error]
   duration: 4.0
   control_period: 1.0e-3
   setpoint: *ramp
@@ -54,6 +58,7 @@ scaled_pi_tracking:
   figure: Figs. 19/20
   title: The ramp scenario's PI with eq. (11) scaling the integral as well (scaled_terms pi)
   kind: tracking
+  claims: [gain_variable_cuts_error]
   duration: 4.0
   control_period: 1.0e-3
   setpoint: *ramp

@@ -3,6 +3,9 @@ tracking error) and the paper's claims checked on them."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
 
 from eha_sim.experiments.closed_loop import Trajectory
@@ -60,12 +63,11 @@ def low_velocity_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
     v_ramp = s.metrics["ramp_speed"]
     settled = tr["t"] >= s.duration / 4  # past the start-up transient
     v = tr["velocity"][settled]
-    fast = np.abs(v) > 10 * v_ramp
     return {
         "mean_velocity_mps": float(v.mean()),
         "peak_velocity_mps": float(np.abs(v).max()),
         "velocity_std_mps": float(v.std()),
-        "slip_events": int(np.count_nonzero(fast[1:] & ~fast[:-1])),
+        "slip_events": slips(v, 10 * v_ramp),
         "stick_fraction": float(np.mean(np.abs(v) < 0.1 * v_ramp)),
     }
 
@@ -93,9 +95,28 @@ def fault_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
             "hold_dp_pa": float((tr["p1"] - tr["p2"])[hold].mean())}
 
 
+def slips(v: np.ndarray, speed: float) -> int:
+    """Slips in a velocity signal: the times |v| rises above `speed` (m/s) from below it."""
+    fast = np.abs(v) > speed
+    return int(np.count_nonzero(fast[1:] & ~fast[:-1]))
+
+
+def hold_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
+    """Holding the setpoint under the load: the deviation the load causes, and whether the loop
+    then rests or hunts: the position's peak-to-peak from `settle_time` on, the slips (|v| up
+    through `slip_speed`) and the peak velocity of the last `last` seconds."""
+    t, err, v = tr["t"], tr["position"] - tr["setpoint"], tr["velocity"]
+    settled, last = t >= s.metrics["settle_time"], t >= s.duration - s.metrics["last"]
+    return {"load_deviation_m": float(np.abs(err[t >= s.load.start]).max()),
+            "peak_to_peak_m": float(np.ptp(tr["position"][settled])),
+            "slips_last": slips(v[last], s.metrics["slip_speed"]),
+            "peak_velocity_last_mps": float(np.abs(v[last]).max()),
+            "final_error_m": float(abs(err[-1]))}
+
+
 MEASURES = {"step_load": step_load_metrics, "pressure": pressure_metrics,
             "low_velocity": low_velocity_metrics, "tracking": tracking_metrics,
-            "fault": fault_metrics}
+            "fault": fault_metrics, "hold": hold_metrics}
 
 
 def run_metrics(s: Scenario, run: Run, params_file=None) -> dict[str, float]:
@@ -108,46 +129,83 @@ def evaluate(s: Scenario, trajectories: dict[str, Trajectory]) -> dict[str, dict
     return {name: MEASURES[s.kind](s, tr) for name, tr in trajectories.items()}
 
 
+@dataclass(frozen=True)
+class Claim:
+    """A statement a scenario may check (`claims:` in its entry): on a scenario of `kind`,
+    comparing the metrics of the named `runs`."""
+
+    kind: str
+    runs: tuple[str, ...]
+    text: str
+    check: Callable[[Scenario, dict[str, dict[str, float]]], bool]
+
+
+def _extra_speed(s: Scenario, m: dict) -> float:
+    """The motor speed (rad/s) the fault's extra leakage takes at the faulty run's load pressure."""
+    fault = fault_of(s)
+    kip = getattr(load_params(), fault.name)  # the healthy coefficient the fault multiplies
+    return kip * (fault.size * m["leaking"]["hold_dp_pa"] - m["healthy"]["hold_dp_pa"]) \
+        / load_params().pump_displacement
+
+
+CLAIMS = {
+    "settles_before_load": Claim(
+        "step_load", ("nonlinear",), "the 10 mm step settles before the load is applied",
+        lambda s, m: m["nonlinear"]["settling_time_s"] < s.load.start),
+    "recovers_under_load": Claim(
+        "step_load", ("nonlinear",), "the deviation under the 10 kN load recovers into the settle band",
+        lambda s, m: m["nonlinear"]["load_recovery_s"] < s.duration - s.load.start),
+    "refeeding_cuts_ripple": Claim(
+        "pressure", ("with_refeeding", "linear"), "the refeeding circuit reduces the pressure ripple",
+        lambda s, m: m["with_refeeding"]["ripple_pa"] < m["linear"]["ripple_pa"]),
+    "refeeding_holds_low_side": Claim(
+        "pressure", ("with_refeeding",), "with refeeding the low side stays near P_ac (>= 0.8 P_ac)",
+        lambda s, m: m["with_refeeding"]["min_p2_pa"] >= 0.8 * m["with_refeeding"]["p_acc_pa"]),
+    "linear_low_side_negative": Claim(
+        "pressure", ("linear",), "the linear model's low side goes far below (< 0 Pa absolute)",
+        lambda s, m: m["linear"]["min_p2_pa"] < 0.0),
+    "stribeck_oscillates": Claim(
+        "low_velocity", ("stribeck",),
+        "Stribeck friction makes the velocity oscillate (peak > 10x ramp speed, >= 3 slips)",
+        lambda s, m: m["stribeck"]["peak_velocity_mps"] > 10 * s.metrics["ramp_speed"]
+        and m["stribeck"]["slip_events"] >= 3),
+    "viscous_follows_ramp": Claim(
+        "low_velocity", ("viscous_only",),
+        "without Stribeck friction the ramp is followed smoothly (peak < 2x ramp speed)",
+        lambda s, m: m["viscous_only"]["peak_velocity_mps"] < 2 * s.metrics["ramp_speed"]),
+    "gain_variable_cuts_error": Claim(
+        "tracking", ("fixed", "gain_variable"),
+        "the gain-variable PID cuts the RMS tracking error by at least 30 %",
+        lambda s, m: m["gain_variable"]["rms_error_m"] <= 0.7 * m["fixed"]["rms_error_m"]),
+    "loop_hides_leakage": Claim(
+        "fault", ("leaking",),
+        "the position loop hides most of it: the piston stays within 3 % of the step",
+        lambda s, m: m["leaking"]["max_error_after_fault_m"] < 0.03 * abs(s.setpoint.value)),
+    "motor_makes_up_leakage": Claim(
+        "fault", ("healthy", "leaking"),
+        "the motor turns faster to hold the load, by the extra leakage over the displacement "
+        "(within 10 %)",
+        lambda s, m: abs(m["leaking"]["hold_motor_speed_rad_s"] - m["healthy"]["hold_motor_speed_rad_s"]
+                         - _extra_speed(s, m)) < 0.1 * _extra_speed(s, m)),
+}
+
+
+def check_claims(s: Scenario) -> None:
+    """ValueError naming a claim of the scenario that is not known, not of its kind, or
+    compares a run it does not have."""
+    runs = {r.name for r in s.runs}
+    for name in s.claims:
+        claim = CLAIMS.get(name)
+        if claim is None:
+            raise ValueError(f"scenario {s.name}: claims: {name!r} must be one of {sorted(CLAIMS)}")
+        if claim.kind != s.kind:
+            raise ValueError(f"scenario {s.name}: claim {name} is of kind {claim.kind}, "
+                             f"the scenario of kind {s.kind}")
+        if not set(claim.runs) <= runs:
+            raise ValueError(f"scenario {s.name}: claim {name} compares the runs {list(claim.runs)}; "
+                             f"the scenario has {sorted(runs)}")
+
+
 def claims(s: Scenario, m: dict[str, dict[str, float]]) -> list[tuple[str, bool]]:
-    """The paper's statements for this scenario, each with whether the metrics bear it out."""
-    if s.kind == "step_load":
-        r = m["nonlinear"]
-        t_left = s.duration - s.load.start
-        return [
-            ("the 10 mm step settles before the load is applied", r["settling_time_s"] < s.load.start),
-            ("the deviation under the 10 kN load recovers into the settle band",
-             r["load_recovery_s"] < t_left),
-        ]
-    if s.kind == "pressure":
-        nl, lin = m["with_refeeding"], m["linear"]
-        p_ac = nl["p_acc_pa"]
-        return [
-            ("the refeeding circuit reduces the pressure ripple", nl["ripple_pa"] < lin["ripple_pa"]),
-            ("with refeeding the low side stays near P_ac (>= 0.8 P_ac)", nl["min_p2_pa"] >= 0.8 * p_ac),
-            ("the linear model's low side goes far below (< 0 Pa absolute)", lin["min_p2_pa"] < 0.0),
-        ]
-    if s.kind == "low_velocity":
-        v_ramp = s.metrics["ramp_speed"]
-        st, vi = m["stribeck"], m["viscous_only"]
-        return [
-            ("Stribeck friction makes the velocity oscillate (peak > 10x ramp speed, >= 3 slips)",
-             st["peak_velocity_mps"] > 10 * v_ramp and st["slip_events"] >= 3),
-            ("without Stribeck friction the ramp is followed smoothly (peak < 2x ramp speed)",
-             vi["peak_velocity_mps"] < 2 * v_ramp),
-        ]
-    if s.kind == "fault":
-        ok, bad = m["healthy"], m["leaking"]
-        fault, p = fault_of(s), load_params()
-        kip = getattr(p, fault.name)  # the healthy leakage coefficient the fault multiplies
-        extra = kip * (fault.size * bad["hold_dp_pa"] - ok["hold_dp_pa"]) / p.pump_displacement
-        return [
-            ("the position loop hides most of it: the piston stays within 3 % of the step",
-             bad["max_error_after_fault_m"] < 0.03 * abs(s.setpoint.value)),
-            ("the motor turns faster to hold the load, by the extra leakage over the "
-             "displacement (within 10 %)",
-             abs(bad["hold_motor_speed_rad_s"] - ok["hold_motor_speed_rad_s"] - extra)
-             < 0.1 * extra),
-        ]
-    fx, gv = m["fixed"], m["gain_variable"]
-    return [("the gain-variable PID cuts the RMS tracking error by at least 30 %",
-             gv["rms_error_m"] <= 0.7 * fx["rms_error_m"])]
+    """The statements the scenario names (`claims:`), each with whether the metrics bear it out."""
+    return [(CLAIMS[name].text, bool(CLAIMS[name].check(s, m))) for name in s.claims]

@@ -18,7 +18,19 @@ from eha_sim.model.params import PLANT_MODELS, config_dir, load_params, load_sen
 from eha_sim.model.sensors import SENSOR_KEYS, Sensors
 from eha_sim.solvers import make_plant
 
-KINDS = ("step_load", "pressure", "low_velocity", "tracking", "fault")
+KINDS = ("step_load", "pressure", "low_velocity", "tracking", "fault", "hold")
+# what a kind's measures read of `metrics:`
+KIND_METRICS = {"step_load": {"settle_band": "the settled band, a fraction of the step"},
+                "pressure": {"ripple_window": "[start, end] s of the ripple",
+                             "load_time": "s, the pressures' extremes from then on"},
+                "low_velocity": {"ramp_speed": "the ramp's speed, m/s"},
+                "fault": {"hold_window": "[start, end] s of the held load"},
+                "hold": {"settle_time": "s, the peak-to-peak from then on",
+                         "last": "s, the slips counted over the run's last seconds",
+                         "slip_speed": "m/s, a slip: |v| rising through it"}}
+SCENARIO_KEYS = ("kind", "duration", "control_period", "runs", "setpoint", "load", "figure",
+                 "title", "controller", "plant", "metrics", "claims")
+RUN_KEYS = ("model", "plant", "controller")
 INSTRUMENT_KEYS = ("faults", *SENSOR_KEYS)  # plant keys of a run that are the node's, not the model's
 
 
@@ -34,28 +46,44 @@ class Run:
 
 @dataclass(frozen=True)
 class Scenario:
+    """One entry of a scenarios file: `kind`, `duration`, `control_period` and `runs` are
+    required; the paper's statements it checks are named under `claims` (metrics.CLAIMS)."""
+
     name: str
-    figure: str
-    title: str
     kind: str
     duration: float
     control_period: float
-    setpoint: Profile
-    load: Profile
     runs: tuple[Run, ...]
+    setpoint: Profile = field(default_factory=Profile)
+    load: Profile = field(default_factory=Profile)
+    figure: str = ""
+    title: str = ""
     controller: dict[str, Any] = field(default_factory=dict)
     plant: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, Any] = field(default_factory=dict)
+    claims: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"scenario {self.name}: kind={self.kind!r} must be one of {KINDS}")
-        if not (self.duration > 0 and self.control_period > 0):
-            raise ValueError(f"scenario {self.name}: duration and control_period must be > 0 s")
+        for key in ("duration", "control_period"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+                raise ValueError(f"scenario {self.name}: {key}={value!r} must be a number > 0 s")
+        if not self.runs:
+            raise ValueError(f"scenario {self.name}: runs must name at least one run")
         for run in self.runs:
             if run.model not in PLANT_MODELS:
                 raise ValueError(
                     f"scenario {self.name}, run {run.name}: model must be one of {PLANT_MODELS}")
+        if self.kind == "fault" and sum(bool(run_faults(self, r)) for r in self.runs) != 1:
+            raise ValueError(f"scenario {self.name}: a fault scenario has one run with plant.faults")
+        for key, rule in KIND_METRICS.get(self.kind, {}).items():
+            if key not in self.metrics:
+                raise ValueError(f"scenario {self.name}: a {self.kind} scenario needs metrics.{key} ({rule})")
+        from eha_sim.experiments.metrics import check_claims  # the claims live beside the measures
+
+        check_claims(self)
 
 
 def load_scenarios(path: Path | str | None = None) -> dict[str, Scenario]:
@@ -63,17 +91,52 @@ def load_scenarios(path: Path | str | None = None) -> dict[str, Scenario]:
     path = Path(path or config_dir() / "scenarios.yaml")
     with path.open() as fh:
         doc = yaml.safe_load(fh)
+    if not isinstance(doc, dict) or not doc:
+        raise ValueError(f"{path}: must map scenario names to their entries")
     out = {}
     for name, spec in doc.items():
-        spec = dict(spec)
         try:
-            runs = tuple(Run(name=r, **(v or {})) for r, v in spec.pop("runs").items())
-            out[name] = Scenario(
-                name=name, runs=runs, setpoint=Profile.from_dict(spec.pop("setpoint", None)),
-                load=Profile.from_dict(spec.pop("load", None)), **spec)
-        except (TypeError, KeyError) as exc:
-            raise ValueError(f"{path}: scenario {name}: {exc}") from None
+            out[name] = _scenario(str(name), spec)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
     return out
+
+
+def _scenario(name: str, spec: Any) -> Scenario:
+    """One entry of a scenarios file; ValueError naming the key and its rule."""
+    if not isinstance(spec, dict):
+        raise ValueError(f"scenario {name}: must be a mapping of {list(SCENARIO_KEYS)}")
+    unknown = sorted(set(spec) - set(SCENARIO_KEYS))
+    missing = [k for k in ("kind", "duration", "control_period", "runs") if k not in spec]
+    if unknown or missing:
+        raise ValueError(f"scenario {name}: " + "; ".join(
+            [f"unknown key(s) {unknown}: the keys are {list(SCENARIO_KEYS)}"] * bool(unknown)
+            + [f"missing key(s) {missing}"] * bool(missing)))
+    spec = dict(spec)
+    runs = spec.pop("runs")
+    if not isinstance(runs, dict):
+        raise ValueError(f"scenario {name}: runs must map run names to their overrides ({list(RUN_KEYS)})")
+    for key in ("controller", "plant", "metrics"):
+        if not isinstance(spec.get(key, {}), dict):
+            raise ValueError(f"scenario {name}: {key} must be a mapping")
+    claims = spec.pop("claims", None) or []
+    if not (isinstance(claims, list) and all(isinstance(c, str) for c in claims)):
+        raise ValueError(f"scenario {name}: claims must be a list of claim names")
+    out = []
+    for r, v in runs.items():
+        v = v or {}
+        if not isinstance(v, dict) or set(v) - set(RUN_KEYS) or not all(
+                isinstance(v.get(k, {}), dict) for k in ("plant", "controller")):
+            raise ValueError(f"scenario {name}, run {r}: must map some of {list(RUN_KEYS)} "
+                             "(plant and controller: mappings)")
+        out.append(Run(name=str(r), **v))
+    try:
+        setpoint = Profile.from_dict(spec.pop("setpoint", None))
+        load = Profile.from_dict(spec.pop("load", None))
+    except (TypeError, KeyError, ValueError) as exc:
+        raise ValueError(f"scenario {name}: {exc}") from None
+    return Scenario(name=name, runs=tuple(out), setpoint=setpoint, load=load, claims=tuple(claims),
+                    **spec)
 
 
 def controller_config(overrides: dict[str, Any], params_file: Path | str | None = None) -> PidConfig:

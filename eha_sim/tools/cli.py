@@ -43,6 +43,11 @@ def _source(s) -> str:
     return "paper" if s.figure.startswith("Fig") else "claim"
 
 
+def _label(name: str, s) -> str:
+    """A scenario's name with its figure, if it names one."""
+    return f"{name} ({s.figure})" if s.figure else name
+
+
 def _select(scenarios: dict, names: list[str], default: list[str]) -> list[str]:
     """Scenario names asked for (dashes allowed; `all`); ValueError naming the unknown ones."""
     names = [n.replace("-", "_") for n in (names or default)]
@@ -67,7 +72,7 @@ def cmd_scenario(args: argparse.Namespace) -> int:
         failed += sum(not ok for _, ok in checked)
         report[name] = {"metrics": metrics, "claims": dict(checked)}
         if not args.json:
-            print(f"== {name} ({s.figure}): {s.title}  [{wall:.1f} s wall]")
+            print(f"== {_label(name, s)}: {s.title or s.kind}  [{wall:.1f} s wall]")
             for run, values in metrics.items():
                 print(f"  {run}: " + "; ".join(_fmt(k, v) for k, v in values.items()))
             for text, ok in checked:
@@ -88,7 +93,7 @@ def cmd_ros(args: argparse.Namespace) -> int:
     for name in names:
         s = scenarios[name]
         headless = run_scenario(s, args.params)
-        print(f"== {name} ({s.figure}) over ROS 2 topics, nodes as processes, lockstep")
+        print(f"== {_label(name, s)} over ROS 2 topics, nodes as processes, lockstep")
         metrics = {}
         for run in s.runs:
             record = Path(args.record) / run_bag_name(name, run.name) if args.record else None

@@ -10,6 +10,7 @@ import pytest
 from bag_helpers import check_metadata
 from matplotlib.image import imread
 from process_helpers import EHA
+from user_files import HOLD
 
 from eha_sim.tools.report import make_figures
 
@@ -51,3 +52,17 @@ def test_the_scenarios_over_ros_recorded_and_plotted(tmp_path):
     reference = {p.name: p for p in make_figures(tmp_path / "reference")}
     for p in made:
         assert np.array_equal(imread(p), imread(reference[p.name])), p.name
+
+
+def test_eha_ros_runs_a_users_scenarios_file(tmp_path):
+    """Other run names, no figure, no claims, a hold: each run over ROS equals its headless run,
+    and the hold measures are printed per run."""
+    path = tmp_path / "mine.yaml"
+    path.write_text(HOLD)
+    run = subprocess.run([EHA, "ros", "all", "--scenarios", str(path)], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "paper:" not in run.stdout and "claim:" not in run.stdout
+    for name in ("fixed", "gain_variable"):
+        assert re.search(rf"{name}: load_deviation = \S+ mm; peak_to_peak = ", run.stdout), run.stdout
+        assert re.search(rf"{name}: 1001 of 1001 ticks received, .* = 0 m", run.stdout), run.stdout

@@ -5,6 +5,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+from user_files import HOLD
+
 EHA = [str(Path(sys.executable).with_name("eha"))]
 BAGS = Path(__file__).parents[2] / "bags"
 
@@ -31,6 +34,40 @@ def test_scenario_json():
 def test_unknown_scenario_is_a_clear_error():
     r = run("scenario", "fig99")
     assert r.returncode == 2 and "unknown scenario" in r.stderr and "step_load" in r.stderr
+
+
+
+
+def test_a_users_scenarios_file_runs_with_its_own_run_names(tmp_path):
+    path = tmp_path / "mine.yaml"
+    path.write_text(HOLD)
+    r = run("scenario", "all", "--scenarios", str(path), "--json")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)["hold"]
+    assert set(doc["metrics"]) == {"fixed", "gain_variable"} and doc["claims"] == {}
+    # held at 0 under the load: the deviation is the load's, and recovered from
+    fixed = doc["metrics"]["fixed"]
+    assert 0 < fixed["final_error_m"] < fixed["load_deviation_m"] < 5e-3
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda s: s.replace("  kind: hold\n", ""), "missing key(s) ['kind']"),
+    (lambda s: s.replace("  duration: 1.0", "  duration: -1.0"), "duration=-1.0 must be a number > 0 s"),
+    (lambda s: s.replace("  duration: 1.0", "  duraton: 1.0"), "unknown key(s) ['duraton']"),
+    (lambda s: s.replace("  load:", "  claims: [settles_fast]\n  load:"), "'settles_fast' must be one of"),
+    (lambda s: s.replace("kind: hold", "kind: step_load").replace("settle_time", "settle_band")
+     .replace("  load:", "  claims: [settles_before_load]\n  load:"),
+     "compares the runs ['nonlinear']; the scenario has ['fixed', 'gain_variable']"),
+    (lambda s: s.replace("  load:", "  claims: [refeeding_cuts_ripple]\n  load:"), "is of kind pressure"),
+    (lambda s: s.replace("kind: hold", "kind: low_velocity"), "needs metrics.ramp_speed"),
+    (lambda s: s.replace("{controller: {mode: fixed}}", "{controler: {}}"), "run fixed: must map"),
+])
+def test_a_bad_scenarios_file_exits_2_naming_the_key_and_its_rule(tmp_path, edit, words):
+    path = tmp_path / "mine.yaml"
+    path.write_text(edit(HOLD))
+    r = run("scenario", "all", "--scenarios", str(path))
+    assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert str(path) in r.stderr
 
 
 def test_bad_params_file_is_a_clear_error(tmp_path):

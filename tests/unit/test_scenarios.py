@@ -127,3 +127,27 @@ def test_runs_are_deterministic(results):
     first = results["step_load"][0]["nonlinear"]
     for col in ("position", "p1", "voltage"):
         assert np.array_equal(again[col], first[col])
+
+
+def test_the_hold_measures_on_a_constructed_signal():
+    """A 30 Hz stick-slip cycle of 50 um from 3 s on (rests between slips, 20 mm/s peaks):
+    its peak-to-peak and its slips counted; a signal at rest gives 0 and 0."""
+    from eha_sim.experiments.closed_loop import Trajectory
+    from eha_sim.experiments.metrics import hold_metrics
+    from eha_sim.experiments.profiles import Profile
+    from eha_sim.experiments.scenarios import Run, Scenario
+
+    s = Scenario(name="hold", kind="hold", duration=6.0, control_period=1e-3,
+                 runs=(Run("fixed"),), load=Profile(kind="step", start=0.1, value=5e3),
+                 metrics={"settle_time": 2.0, "last": 2.0, "slip_speed": 1e-3})
+    t = np.arange(6001) * 1e-3
+    phase = (t * 30) % 1.0  # each period: a slip in its first fifth, then rest
+    v = np.where((t >= 3) & (phase < 0.2), 20e-3 * np.sin(np.pi * phase / 0.2), 0.0)
+    v *= np.where(np.floor(t * 30) % 2 == 0, 1.0, -1.0)  # back and forth
+    x = np.cumsum(v) * 1e-3
+    zero = np.zeros_like(t)
+    m = hold_metrics(s, Trajectory({"t": t, "position": x, "velocity": v, "setpoint": zero}))
+    assert m["peak_to_peak_m"] == pytest.approx(2 * 20e-3 * 0.2 / 30 / np.pi, rel=0.02)  # 85 um
+    assert m["slips_last"] == 60 and m["peak_velocity_last_mps"] == pytest.approx(20e-3, rel=1e-3)
+    rest = hold_metrics(s, Trajectory({"t": t, "position": zero, "velocity": zero, "setpoint": zero}))
+    assert rest["peak_to_peak_m"] == 0.0 and rest["slips_last"] == 0
