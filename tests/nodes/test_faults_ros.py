@@ -212,13 +212,23 @@ def test_a_fault_set_on_a_real_time_plant_acts_on_its_tick_thread():
     said = [silences.silent(contract.CHAMBER1_PRESSURE, t) for t in js]
     gone = [t for t, u in zip(js, unsent, strict=True) if u]  # P1 stamps not sent
     told = [t for t, x in zip(js, said, strict=True) if x]  # the truth's window on the stamps
-    assert len(gone) == 150 and js.index(gone[-1]) - js.index(gone[0]) == 149  # one window
+    # the dropout is one run of states without P1: its 150 ticks when the tick thread kept up
+    # (1 ms between the stamps), fewer on a loaded machine, where it skips deadlines it missed
+    # by more than RESYNC_TICKS (realtime.Ticker). There P1 samples are lost besides, outside
+    # the window, when this node's reader lags more than the publisher's 100 samples behind
+    # (9 % of them beside two CPU-bound processes): the stream still arrives, most of it
+    idx = [js.index(t) for t in gone]
+    cuts = [0, *(k for k in range(1, len(idx)) if idx[k] != idx[k - 1] + 1), len(idx)]
+    window = max((gone[i:j] for i, j in zip(cuts, cuts[1:], strict=False)), key=len)
+    assert len(window) == 150 or np.diff(window).max() > 1_000_000, len(window)
+    outside = [t for t in js if not window[0] <= t <= window[-1]]
+    assert sum(t in p1 for t in outside) >= 0.8 * len(outside), (len(outside), len(gone))
     # the bound: how far the offset moved from the truth's, sampled as the test spun, and a
     # lag the tick thread has not caught up yet when sampled (under RESYNC_TICKS ticks)
     truth_offset = next(v["clock_offset"] for m in reversed(truths) for name, v in faults_of(m)[1]
                         if name == "p1_dropout") * 1e9
     bound = max(abs(o - truth_offset) for o in offsets) + (RESYNC_TICKS + 1) * 1e6
-    assert told and abs(told[0] - gone[0]) <= bound and abs(told[-1] - gone[-1]) <= bound, bound
+    assert told and abs(told[0] - window[0]) <= bound and abs(told[-1] - window[-1]) <= bound, bound
 
 
 def test_a_plant_hosting_two_actuators_takes_faults_for_one_or_for_both():

@@ -46,20 +46,25 @@ def test_a_dropout_set_and_healed_from_another_process_acts_from_the_ticks_its_t
                 spin_until(ex, future.done, 10)
                 return future.result().results[0]
 
-            def sim_time_passes(s):
-                t = stamps[contract.JOINT_STATES][-1] if stamps[contract.JOINT_STATES] else 0
+            def state_after(t_ns):
+                """Until a state stamped after t_ns has arrived: the plant is past it (on a loaded
+                machine the states reach this node late, never early)."""
                 spin_until(ex, lambda: stamps[contract.JOINT_STATES] and
-                           stamps[contract.JOINT_STATES][-1] > t + s * 1e9, 60)
+                           stamps[contract.JOINT_STATES][-1] > t_ns, 60)
 
-            sim_time_passes(1.0)
+            def dropout_start() -> int:
+                spin_until(ex, lambda: len(truths) >= 2, 10)
+                return round(float({kv.key: kv.value for kv in truths[1].status[0].values}["start"]) * 1e9)
+
+            state_after(1000 * MS)
             assert set_faults(["p1_dropout size=1"]).successful
-            sim_time_passes(0.5)
+            state_after(dropout_start() + 500 * MS)  # from the tick it acts from, however late seen
             refused = set_faults(["p1_dropout size=1", "pump_internal_leakage size=-1"])
             assert not refused.successful and "must be >= 0" in refused.reason, refused.reason
-            sim_time_passes(0.5)
+            state_after(dropout_start() + 1000 * MS)
             assert set_faults([""]).successful  # `ros2 param set ... faults "['']"`: healed
-            sim_time_passes(0.5)
             spin_until(ex, lambda: len(truths) >= 3, 10)
+            state_after(contract.time_ns(truths[2].header.stamp) + 500 * MS)
     finally:
         codes = stop(*nodes)
     assert codes == [0, 0], [output(n, 6000) for n in nodes]
