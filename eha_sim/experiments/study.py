@@ -65,7 +65,17 @@ class Variation:
         if not (isinstance(body, dict) and set(body) == {field} and _finite(body[field])
                 and body[field] >= 0):
             raise StudyError(f"{where}.{kind}: must be {{{field}: a number >= 0}}")
+        if kind == "uniform" and body[field] >= 100:
+            raise StudyError(f"{where}.uniform: pct={body[field]!r} must be below 100 (a draw "
+                             "keeps the sign of the base value)")
         return cls(kind, **{field: float(body[field])})
+
+    def check(self, key: str, base: float) -> None:
+        """StudyError where the draws around `base` leave its sign: a normal std above a
+        third of a positive base (a 3-sigma draw at or below 0)."""
+        if self.kind == "normal" and base > 0 and self.std > base / 3:
+            raise StudyError(f"vary.{key}.normal: std={self.std!r} must be at most a third of "
+                             f"the base value {base:g} (3-sigma draws stay positive)")
 
 
 def read_mapping(path: Path, keys, what: str) -> dict[str, Any]:
@@ -131,6 +141,8 @@ class Study:
         variations = {k: Variation.parse(k, v) for k, v in vary.items()}
         run = runs[run_name]
         base = base_values(scenario, run, params_file)
+        for k, v in variations.items():
+            v.check(k, base[k])
         nominal = run_metrics(scenario, run, params_file)  # nothing varied: names and values
         metrics = doc["metrics"]
         if not (isinstance(metrics, list) and metrics and all(
@@ -147,6 +159,8 @@ class Study:
                     and all(_finite(v) for v in limit.values())):
                 raise StudyError(f"specs.{m}: must be {{min: N}}, {{max: N}} or both")
             specs[m] = (float(limit.get("min", -math.inf)), float(limit.get("max", math.inf)))
+            if specs[m][0] > specs[m][1]:
+                raise StudyError(f"specs.{m}: min={specs[m][0]:g} must not exceed max={specs[m][1]:g}")
         return cls(path.stem, scenario, run, samples, seed, variations, tuple(metrics), specs,
                    {k: base[k] for k in variations}, {m: nominal[m] for m in metrics},
                    None if params_file is None else str(params_file))

@@ -267,13 +267,65 @@ def read_ros_file(path: Path | str) -> dict[str, Any]:
 def write_ros_file(source: Path | str | None, dest: Path | str, node: str,
                    values: dict[str, Any], header: str) -> None:
     """A copy of the params file `source` (default: config/eha.yaml) with `values` in the
-    `ros__parameters` of `node`, under a `header` comment: a file the nodes load as it is."""
-    doc = read_ros_file(source or config_dir() / "eha.yaml")
+    `ros__parameters` of `node`, under a `header` comment: a file the nodes load as it is.
+    The copy keeps the source's text, its comments included: each value is replaced on its
+    line (a key the section lacks is added at its end); a file whose lines do not allow that
+    (a value over several lines) is written anew from its parsed content."""
+    source = Path(source or config_dir() / "eha.yaml")
+    text = source.read_text()
+    doc = read_ros_file(source)
     doc.setdefault(node, {}).setdefault("ros__parameters", {}).update(values)
+    edited = _edited(text, node, values)
+    try:
+        kept = edited is not None and read_yaml(edited) == doc
+    except yaml.YAMLError:
+        kept = False
+    if not kept:
+        edited = yaml.safe_dump(doc, sort_keys=False)
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    dest.write_text("".join(f"# {line}\n" for line in header.splitlines())
-                    + yaml.safe_dump(doc, sort_keys=False))
+    dest.write_text("".join(f"# {line}\n" for line in header.splitlines()) + edited)
+
+
+def _flow(value: Any) -> str:
+    """A value as one line of YAML that read_yaml reads back equal."""
+    return yaml.safe_dump(value, default_flow_style=True, width=10**6).strip().removesuffix("...").strip()
+
+
+def _edited(text: str, node: str, values: dict[str, Any]) -> str | None:
+    """`text` with each of `values` replaced on its line of `node: ros__parameters:`, the
+    comment after it kept (None: the section is not laid out one key per line)."""
+    lines = text.splitlines(keepends=True)
+    start = next((i for i, ln in enumerate(lines) if re.match(rf"{re.escape(node)}:\s*(#.*)?$", ln)), None)
+    if start is None:
+        return None
+    end = next((i for i in range(start + 1, len(lines)) if re.match(r"[^\s#]", lines[i])), len(lines))
+    params = next((i for i in range(start + 1, end) if lines[i].strip().startswith("ros__parameters:")), None)
+    if params is None:
+        return None
+    todo = dict(values)
+    indent = None
+    last = params
+    for i in range(params + 1, end):
+        m = re.match(r"(\s+)([A-Za-z_][\w.]*):(\s*)(.*?)(\s+#.*)?\n?$", lines[i])
+        if not m:
+            continue
+        indent = indent or m.group(1)
+        if m.group(1) != indent:
+            continue
+        last = i
+        key = m.group(2)
+        if key in todo:
+            line = f"{indent}{key}: {_flow(todo.pop(key))}"
+            if m.group(5):  # the comment in its column, or one space after the value
+                column = len(lines[i].rstrip("\n")) - len(m.group(5).lstrip())
+                line = line.ljust(column - 1) + " " + m.group(5).lstrip()
+            lines[i] = line + "\n"
+    indent = indent or "    "
+    extra = [f"{indent}{k}: {_flow(v)}\n" for k, v in todo.items()]
+    if extra and not lines[last].endswith("\n"):
+        lines[last] += "\n"
+    return "".join(lines[: last + 1] + extra + lines[last + 1:])
 
 
 def read_ros_params(path: Path | str, node: str) -> dict[str, Any]:

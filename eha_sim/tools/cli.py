@@ -198,6 +198,12 @@ def cmd_study(args: argparse.Namespace) -> int:
     except StudyInterrupted as exc:
         print(exc, file=sys.stderr)
         return 130  # as a shell reports a Ctrl-C
+    except KeyboardInterrupt:  # before the runs (the nominal, the cluster's start) or after
+        from eha_sim.tools.study import stored_rows
+
+        print(f"study: interrupted, {len(stored_rows(out))} runs stored in {out / 'runs'}; the "
+              "same command runs the rest", file=sys.stderr)
+        return 130
     print(f"study {r['study']}: {r['runs']} runs ({r['ran']} run now, {r['stored_before']} "
           f"stored before, {r['failed']} failed); yield {r['yield']:.1%}; {out / 'summary.md'}")
     return 0
@@ -334,6 +340,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ParameterError, ValueError, OSError, BagError) as exc:
         print(f"eha: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"eha {args.cmd}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

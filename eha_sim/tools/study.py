@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -89,8 +90,11 @@ def dask_client(scheduler: str | None = None, workers: int | None = None):
         with Client(scheduler, timeout="30s") as client:
             yield client
         return
+    # no dashboard; the scheduler's HTTP server (health and metrics routes, always started)
+    # on a free port of 127.0.0.1, not on 8787, which another cluster or a study may hold
     with LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                      processes=True, host="127.0.0.1", dashboard_address=None) as cluster, \
+                      processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                      scheduler_kwargs={"dashboard": False}) as cluster, \
             Client(cluster) as client:
         yield client
 
@@ -159,14 +163,33 @@ def interruptible():
             signal.signal(sig, handler)
 
 
+BINS = 30
+
+
+def bins(values: list[float]) -> np.ndarray:
+    """Bin edges: BINS equal bins over the range, or where the values take at most BINS
+    distinct levels (a metric counted in ticks, or constant), one bin centred on each level."""
+    levels = np.unique(values)
+    if len(levels) > BINS:
+        return np.linspace(levels[0], levels[-1], BINS + 1)
+    gaps = np.diff(levels)
+    half = 0.5 * (gaps.min() if len(gaps) else max(abs(levels[0]) * 1e-3, 1e-12))
+    mids = 0.5 * (levels[1:] + levels[:-1])
+    return np.concatenate([[levels[0] - half], mids, [levels[-1] + half]])
+
+
 def histogram(path: Path, study: Study, metric: str, rows: list[dict]) -> None:
+    """The metric's distribution over the runs, the nominal and the spec limits drawn behind
+    the bars (a bar at the nominal value stays visible)."""
     values = [r[metric] for r in rows if r["status"] == "ok" and math.isfinite(r[metric])]
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.hist(values, bins=30, color="C0", alpha=0.8, label=f"{len(values)} runs")
-    ax.axvline(study.nominal[metric], color="k", ls="--", label="nominal")
+    if values:
+        ax.hist(values, bins=bins(values), color="C0", edgecolor="k", lw=0.5, zorder=2,
+                label=f"{len(values)} runs")
+    ax.axvline(study.nominal[metric], color="k", ls="--", lw=1, zorder=1, label="nominal")
     for limit in study.specs.get(metric, ()):
         if math.isfinite(limit):
-            ax.axvline(limit, color="C3", lw=2, label=f"spec limit {limit:g}")
+            ax.axvline(limit, color="C3", lw=2, zorder=1, label=f"spec limit {limit:g}")
     ax.set(xlabel=metric, ylabel="runs", title=f"{study.name}: {metric}")
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
@@ -220,6 +243,7 @@ def _markdown(study: Study, result: dict) -> str:
 
 def run_study(study_file, out, scheduler=None, workers=None, params_file=None,
               scenarios_file=None, echo=print) -> dict:
+    echo(f"study {study_file}: checking it, then the nominal run (nothing varied)", flush=True)
     study = Study.load(study_file, params_file, scenarios_file)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

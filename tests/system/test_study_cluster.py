@@ -4,6 +4,7 @@ bit for bit; a worker SIGKILLed mid-study costs no row and doubles none; an inte
 resumed runs only what is missing. The workers pause after a known number of runs (a worker
 plugin), so the kill and the Ctrl-C come at a point the test controls."""
 
+import contextlib
 import os
 import signal
 import socket
@@ -140,9 +141,14 @@ def pausing(cluster):
 def test_an_external_cluster_gives_the_local_rows_bit_for_bit_and_survives_a_killed_worker(
         tmp_path, study_file, pausing):
     address, workers, client = pausing
-    local = eha_study(study_file, "--out", tmp_path / "local")
-    out, err = ended(local, 300)
+    with socket.socket() as taken:  # the dashboard's port, held by another cluster, say
+        with contextlib.suppress(OSError):  # already held: the same test
+            taken.bind(("127.0.0.1", 8787))
+            taken.listen()
+        local = eha_study(study_file, "--out", tmp_path / "local")
+        out, err = ended(local, 300)
     assert local.returncode == 0, err
+    assert "8787" not in err and "already in use" not in err, err
     assert f"{RUNS} runs ({RUNS} run now" in out
     remote = eha_study(study_file, "--out", tmp_path / "remote", "--scheduler", address)
     done = paused_study(client)
@@ -191,3 +197,17 @@ def test_a_bad_study_file_exits_2_with_the_key_and_the_rule(tmp_path):
         r = subprocess.run([EHA, "study", str(path), "--out", str(tmp_path / "o")],
                            capture_output=True, text=True, timeout=120, env=os.environ)
         assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_a_ctrl_c_before_the_runs_says_so_without_a_traceback(tmp_path, study_file):
+    """Ctrl-C during the nominal run (a long one, so that the signal lands in it)."""
+    doc = yaml.safe_load((Path(__file__).parents[2] / "config" / "scenarios.yaml").read_text())
+    scenarios = tmp_path / "long.yaml"
+    scenarios.write_text(yaml.safe_dump({"step_load": {**doc["step_load"], "duration": 600.0}}))
+    proc = eha_study(study_file, "--out", tmp_path / "o", "--scenarios", scenarios)
+    assert "the nominal run" in proc.stdout.readline()
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = ended(proc, 60)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert "interrupted, 0 runs stored" in err and "runs the rest" in err, err

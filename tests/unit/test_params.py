@@ -11,7 +11,9 @@ from eha_sim.model.params import (
     ParameterError,
     config_dir,
     load_params,
+    read_ros_file,
     read_ros_params,
+    write_ros_file,
 )
 
 
@@ -96,3 +98,30 @@ def test_every_plant_model_has_its_plant_class():
     from eha_sim.solvers import PLANT_CLASSES
 
     assert tuple(PLANT_CLASSES) == PLANT_MODELS
+
+
+def test_a_written_params_file_keeps_the_comments_of_its_source(tmp_path):
+    """eha tune and eha fit write a copy of the user's file: every comment stays, each new
+    value on its key's line, a key the section lacks added to it."""
+    src = config_dir() / "eha.yaml"
+    out = tmp_path / "tuned.yaml"
+    write_ros_file(src, out, "eha_controller", {"kp": 47935.123, "ki": 1e-05, "gain_k1": 2},
+                   "Written by a test.")
+    text = out.read_text()
+    comments = [ln.split("#", 1)[1] for ln in src.read_text().splitlines() if "#" in ln]
+    assert all(c in text for c in comments)
+    assert text.startswith("# Written by a test.\n")
+    written = read_ros_file(out)
+    expected = read_ros_file(src)
+    expected["eha_controller"]["ros__parameters"].update(kp=47935.123, ki=1e-05, gain_k1=2)
+    assert written == expected
+    line = next(ln for ln in text.splitlines() if ln.strip().startswith("kp:"))
+    assert line.split("#")[0].split() == ["kp:", "47935.123"] and line.endswith("# V/m")
+
+
+def test_a_params_file_laid_out_otherwise_is_written_from_its_content(tmp_path):
+    src = tmp_path / "mine.yaml"
+    src.write_text("eha_controller:\n  ros__parameters:\n    kp:\n      40000.0\n")
+    write_ros_file(src, tmp_path / "out.yaml", "eha_controller", {"kp": 1.0, "kd": 2.0}, "h")
+    assert read_ros_file(tmp_path / "out.yaml") == {
+        "eha_controller": {"ros__parameters": {"kp": 1.0, "kd": 2.0}}}

@@ -91,6 +91,12 @@ def test_statistics_give_known_answers(tmp_path, scenarios):
     ({"metrics": ["ripple_pa"]}, "must be a list of step_load metrics"),
     ({"specs": {"rise_time_s": {"below": 1}}}, "specs.rise_time_s: must be {min: N}, {max: N} or both"),
     ({"scenario": "nope"}, "scenario='nope': must be one of ['step_load']"),
+    ({"specs": {"rise_time_s": {"min": 3e-3, "max": 1e-3}}},
+     "specs.rise_time_s: min=0.003 must not exceed max=0.001"),
+    ({"vary": {"bulk_modulus": {"uniform": {"pct": 150}}}},
+     "vary.bulk_modulus.uniform: pct=150 must be below 100"),
+    ({"vary": {"bulk_modulus": {"normal": {"std": 3e8}}}},
+     "vary.bulk_modulus.normal: std=300000000.0 must be at most a third of the base value 7e+08"),
 ])
 def test_a_bad_study_file_names_the_key_and_the_rule(tmp_path, scenarios, change, words):
     with pytest.raises(StudyError) as err:
