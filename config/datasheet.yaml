@@ -4,11 +4,14 @@
 # Frequency response setpoint -> position, by stepped sines (one frequency at a time)
 frequency_min: 0.5              # Hz
 frequency_max: 200.0            # Hz, below half the control rate (500 Hz at 1 kHz)
-frequencies: 20                 # log-spaced, each snapped to a whole number of ticks per period
+frequencies: 20                 # log-spaced (any frequency: each fitted over whole periods of its sine)
 amplitudes: [1.0e-4, 1.0e-3, 1.0e-2, 4.0e-2]   # m: 0.1 %, 1 %, 10 % and 40 % of the stroke
 # Dynamic stiffness -F_ex / x, setpoint held
 force_amplitude: 2000.0         # N, the sine of the external force (a fifth of the paper's load)
 stiffness_frequency_min: 0.05   # Hz, low enough to show the integral action
+resonance_span: 0.15            # the stiffness also at +/- 15 % around the linear model's resonance ...
+resolution: 0.005               # ... 0.5 % apart; a -90 deg phase jump is bracketed this closely
+phase_step: 30.0                # deg: two points further apart in phase bracket a jump, not a crossing
 # Each frequency: settle, then fit whole periods
 settle_time: 3.0                # s, at least (the loop's slowest mode is ~3 s, its residue small)
 settle_periods: 2               # periods, at least
@@ -27,3 +30,9 @@ threshold_max: 1.0e-3           # m: ... to here
 threshold_steps_per_decade: 20
 accuracy_load: 10000.0          # N: the steady load of the accuracy test (the paper's)
 accuracy_time: 3.0              # s: the load at 0.1 s, the error over the last second
+# Holding steady loads, per controller (fixed, gain-variable): setpoint 0, the load from 0.1 s
+hold_loads: [-15000.0, -5000.0, 2000.0, 5000.0, 10000.0, 15000.0]   # N
+hold_time: 20.0                 # s
+hold_settle_time: 5.0           # s: the peak-to-peak from then on
+hold_last: 2.0                  # s: the slips counted over the last seconds
+hold_slip_speed: 1.0e-3         # m/s: a slip, |v| rising through it

@@ -5,7 +5,8 @@ What an actuator is specified and accepted by (SAE ARP5879 and ARP1281 frame the
   actuator's response depends on it), with the harmonic distortion;
 - dynamic stiffness -F_ex / x against frequency, setpoint held, at a stated force amplitude;
 - no-load rate limit, stall force, threshold (the smallest step that moves the piston within a
-  stated time, fixed and gain-variable PID) and positioning accuracy under a steady load.
+  stated time, fixed and gain-variable PID) and positioning accuracy under a steady load;
+- holding steady loads, per controller: whether the loop rests or hunts (a limit cycle).
 
 Each measurement is one `Task`, independent of the others, so that the tool can run them in
 parallel. The settings are a spec file (config/datasheet.yaml), each key with a rule.
@@ -21,8 +22,9 @@ from typing import Any
 import numpy as np
 
 from eha_controller import PidConfig, PositionController
-from eha_sim.experiments import sinestream
+from eha_sim.experiments import linear_loop, sinestream
 from eha_sim.experiments.closed_loop import Trajectory, run_closed_loop
+from eha_sim.experiments.metrics import holding
 from eha_sim.experiments.profiles import Profile
 from eha_sim.experiments.scenarios import controller_config
 from eha_sim.model.params import (
@@ -59,6 +61,15 @@ SPEC_RULES = {
     "threshold_steps_per_decade": (integer(1), "a whole number >= 1"),
     "accuracy_load": (number(lambda x: True), "a force in N"),
     "accuracy_time": (number(lambda x: x > 1), "> 1 s"),
+    "resonance_span": (number(lambda x: 0 < x < 1), "a fraction in (0, 1)"),
+    "resolution": (number(lambda x: 0 < x < 1), "a fraction in (0, 1)"),
+    "phase_step": (number(lambda x: 0 < x < 180), "in (0, 180) deg"),
+    "hold_loads": (lambda x: isinstance(x, list) and all(number(math.isfinite)(a) for a in x),
+                   "a list of forces in N"),
+    "hold_time": (number(lambda x: x > 0), "> 0 s"),
+    "hold_settle_time": (number(lambda x: x >= 0), ">= 0 s"),
+    "hold_last": (number(lambda x: x > 0), "> 0 s"),
+    "hold_slip_speed": (number(lambda x: x > 0), "> 0 m/s"),
 }
 
 
@@ -87,6 +98,14 @@ class Spec:
     threshold_steps_per_decade: int
     accuracy_load: float
     accuracy_time: float
+    resonance_span: float
+    resolution: float
+    phase_step: float
+    hold_loads: list
+    hold_time: float
+    hold_settle_time: float
+    hold_last: float
+    hold_slip_speed: float
 
     @classmethod
     def load(cls, path: Path | str | None = None, **overrides: Any) -> Spec:
@@ -117,11 +136,19 @@ class Spec:
                 raise ValueError(f"{key}: {value!r} m is beyond the stroke (+/- {half:g} m)")
         if self.threshold_min >= self.threshold_max:
             raise ValueError("threshold_min must be below threshold_max")
+        if not self.hold_settle_time < self.hold_time or not self.hold_last <= self.hold_time:
+            raise ValueError("hold_settle_time and hold_last must lie within hold_time")
 
-    def grid(self, low: float, dt: float) -> list[float]:
-        """Log-spaced frequencies from `low` to frequency_max, snapped to whole ticks of dt."""
-        raw = np.geomspace(low, self.frequency_max, self.frequencies)
-        return sorted({sinestream.snap(f, dt) for f in raw})
+    def grid(self, low: float) -> list[float]:
+        """Log-spaced frequencies from `low` to frequency_max (any frequency: each is measured
+        over whole periods of its own sine)."""
+        return [float(f) for f in np.geomspace(low, self.frequency_max, self.frequencies)]
+
+    def around(self, centre: float) -> list[float]:
+        """Frequencies within +/- resonance_span of `centre`, `resolution` apart (fractions
+        of it): where the stiffness dips, both models are measured at these."""
+        k = round(self.resonance_span / self.resolution)
+        return [centre * (1 + i * self.resolution) for i in range(-k, k + 1)]
 
 
 @dataclass(frozen=True)
@@ -169,7 +196,7 @@ def sine_point(act: Actuator, spec: Spec, response: str, amplitude: float,
     held = Profile()
     tr = act.run(sine, held, settle + periods * period) if response == "position" else \
         act.run(held, sine, settle + periods * period)
-    n = periods * sinestream.ticks_per_period(frequency, act.dt)
+    n = sinestream.period_samples(frequency, act.dt, periods)
     window = slice(len(tr["t"]) - 1 - n, len(tr["t"]) - 1)  # whole periods, the last sample out
     u = tr["setpoint" if response == "position" else "force"][window]
     h, thd = sinestream.response(tr["t"][window], u, tr["position"][window], frequency)
@@ -262,10 +289,20 @@ def accuracy(act: Actuator, spec: Spec) -> dict:
             "mean_error_m": float(err.mean()), "max_error_m": float(np.abs(err).max())}
 
 
+def hold(act: Actuator, spec: Spec, mode: str, load: float) -> dict:
+    """Holding a steady load: setpoint 0, `load` from 0.1 s, hold_time long; whether the loop
+    then rests or hunts (metrics.holding: peak-to-peak from hold_settle_time on, the slips of
+    the last hold_last seconds)."""
+    tr = act.run(Profile(), Profile(kind="step", start=0.1, value=load), spec.hold_time, mode=mode)
+    return {"test": "hold", "mode": mode, "load_n": load,
+            **holding(tr, 0.1, spec.hold_settle_time, spec.hold_time - spec.hold_last,
+                      spec.hold_slip_speed)}
+
+
 # --- the whole datasheet as tasks ------------------------------------------------------
 
 MEASUREMENTS = {"sine": sine_point, "rate_limit": rate_limit, "stall_force": stall_force,
-            "threshold": threshold, "accuracy": accuracy}
+                "threshold": threshold, "accuracy": accuracy, "hold": hold}
 
 
 @dataclass(frozen=True)
@@ -279,32 +316,60 @@ class Task:
         return MEASUREMENTS[self.name](act, spec, *self.args)
 
 
-def tasks(spec: Spec, dt: float) -> list[Task]:
-    """Every measurement of the datasheet, the longest first (they finish together)."""
-    out = [Task("threshold", (m,)) for m in ("fixed", "gain_variable")]
+def tasks(spec: Spec, act: Actuator) -> list[Task]:
+    """Every measurement of the datasheet, the longest first (they finish together). The
+    stiffness is measured on the log grid and densely around the linear model's resonance
+    (linear_loop.resonance), so that both models are compared where it dips."""
+    modes = ("fixed", "gain_variable")
+    out = [Task("hold", (m, f)) for m in modes for f in spec.hold_loads]
+    out += [Task("threshold", (m,)) for m in modes]
     out += [Task("stall_force"), Task("accuracy"), Task("rate_limit")]
-    sines = [Task("sine", ("stiffness", spec.force_amplitude, f))
-             for f in spec.grid(spec.stiffness_frequency_min, dt)]
+    centre = linear_loop.resonance(act.params, act.controller, act.dt)["frequency_hz"]
+    stiffness = sorted({*spec.grid(spec.stiffness_frequency_min),
+                        *(f for f in spec.around(centre) if f < spec.frequency_max)})
+    sines = [Task("sine", ("stiffness", spec.force_amplitude, f)) for f in stiffness]
     sines += [Task("sine", ("position", a, f)) for a in spec.amplitudes
-              for f in spec.grid(spec.frequency_min, dt)]
+              for f in spec.grid(spec.frequency_min)]
     return out + sorted(sines, key=lambda t: t.args[2])
 
 
-def summary(rows: list[dict]) -> dict:
-    """Per amplitude: bandwidth at -3 dB, frequency at -90 degrees, resonance peak; the
-    stiffness minimum; and the limits, from the rows of all tasks."""
-    out: dict[str, Any] = {"position": {}, "stiffness": {}}
+def _position_points(rows: list[dict], amplitude: float) -> list[dict]:
+    return sorted((r for r in rows if r["test"] == "position" and r["amplitude"] == amplitude),
+                  key=lambda r: r["frequency_hz"])
+
+
+def phase_90(rows: list[dict], amplitude: float, phase_step: float) -> dict:
+    """sinestream.phase_crossing of -90 deg over the points of an amplitude that moved (the
+    phase of a point without motion says nothing)."""
+    moved = [r for r in _position_points(rows, amplitude) if r["moved"]]
+    return sinestream.phase_crossing(np.array([r["frequency_hz"] for r in moved]),
+                                     sinestream.unwrapped_deg([r["phase_deg"] for r in moved]),
+                                     -90.0, phase_step)
+
+
+def refinements(spec: Spec, rows: list[dict]) -> list[Task]:
+    """Sines that narrow each amplitude's -90 deg bracket where its phase jumps (one between
+    the two points, in log f) while the bracket is wider than `resolution`."""
+    out = []
+    for amp in spec.amplitudes:
+        jump = phase_90(rows, amp, spec.phase_step).get("jump")
+        if jump and jump[1] / jump[0] > 1 + spec.resolution:
+            out.append(Task("sine", ("position", amp, math.sqrt(jump[0] * jump[1]))))
+    return out
+
+
+def summary(rows: list[dict], phase_step: float) -> dict:
+    """Per amplitude: bandwidth at -3 dB, frequency at -90 degrees (or the jump across it),
+    resonance peak; the stiffness minimum; the holds; and the limits, from the rows."""
+    out: dict[str, Any] = {"position": {}, "stiffness": {}, "hold": {}}
     for amp in sorted({r["amplitude"] for r in rows if r["test"] == "position"}):
-        pts = sorted((r for r in rows if r["test"] == "position" and r["amplitude"] == amp),
-                     key=lambda r: r["frequency_hz"])
+        pts = _position_points(rows, amp)
         f = np.array([r["frequency_hz"] for r in pts])
         g = np.array([r["gain_db"] for r in pts])
-        moved = [r for r in pts if r["moved"]]  # the phase of a point without motion says nothing
-        fm = np.array([r["frequency_hz"] for r in moved])
-        ph = sinestream.unwrapped_deg([r["phase_deg"] for r in moved])
         peak = int(np.argmax(g))
+        cross = phase_90(rows, amp, phase_step)
         out["position"][amp] = {"bandwidth_3db_hz": sinestream.crossing(f, g, -3.0),
-                                "phase_90_hz": sinestream.crossing(fm, ph, -90.0),
+                                "phase_90_hz": cross["hz"], "phase_90_jump": cross.get("jump"),
                                 "peak_db": float(g[peak]), "peak_hz": float(f[peak])}
     stiff = sorted((r for r in rows if r["test"] == "stiffness"), key=lambda r: r["frequency_hz"])
     if stiff:
@@ -312,6 +377,9 @@ def summary(rows: list[dict]) -> dict:
         out["stiffness"] = {"amplitude_n": stiff[0]["amplitude"],
                             "lowest_hz": stiff[0]["frequency_hz"], "at_lowest_npm": stiff[0]["gain"],
                             "minimum_npm": low["gain"], "minimum_hz": low["frequency_hz"]}
+    for r in sorted((r for r in rows if r["test"] == "hold"), key=lambda r: r["load_n"]):
+        out["hold"].setdefault(r["mode"], []).append({k: v for k, v in r.items()
+                                                      if k not in ("test", "mode")})
     for r in rows:
         if r["test"] == "threshold":
             out[f"threshold_{r['mode']}_m"] = r["threshold_m"]

@@ -101,17 +101,26 @@ def slips(v: np.ndarray, speed: float) -> int:
     return int(np.count_nonzero(fast[1:] & ~fast[:-1]))
 
 
-def hold_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
-    """Holding the setpoint under the load: the deviation the load causes, and whether the loop
-    then rests or hunts: the position's peak-to-peak from `settle_time` on, the slips (|v| up
-    through `slip_speed`) and the peak velocity of the last `last` seconds."""
+def holding(tr: Trajectory, load_start: float, settle_time: float, last_from: float,
+            slip_speed: float) -> dict[str, float]:
+    """Whether a loop holding its setpoint under a load rests or hunts: the deviation the load
+    causes from `load_start` on, the position's peak-to-peak from `settle_time` on, and from
+    `last_from` on the slips (|v| up through `slip_speed`) and the peak velocity; the error at
+    the end."""
     t, err, v = tr["t"], tr["position"] - tr["setpoint"], tr["velocity"]
-    settled, last = t >= s.metrics["settle_time"], t >= s.duration - s.metrics["last"]
-    return {"load_deviation_m": float(np.abs(err[t >= s.load.start]).max()),
-            "peak_to_peak_m": float(np.ptp(tr["position"][settled])),
-            "slips_last": slips(v[last], s.metrics["slip_speed"]),
+    last = t >= last_from
+    return {"load_deviation_m": float(np.abs(err[t >= load_start]).max()),
+            "peak_to_peak_m": float(np.ptp(tr["position"][t >= settle_time])),
+            "slips_last": slips(v[last], slip_speed),
             "peak_velocity_last_mps": float(np.abs(v[last]).max()),
             "final_error_m": float(abs(err[-1]))}
+
+
+def hold_metrics(s: Scenario, tr: Trajectory) -> dict[str, float]:
+    """Holding the setpoint under the load (`holding`), settings from the scenario's metrics:
+    settle_time, last (the run's last seconds) and slip_speed."""
+    m = s.metrics
+    return holding(tr, s.load.start, m["settle_time"], s.duration - m["last"], m["slip_speed"])
 
 
 MEASURES = {"step_load": step_load_metrics, "pressure": pressure_metrics,

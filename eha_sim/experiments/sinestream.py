@@ -16,15 +16,11 @@ import numpy as np
 HARMONICS = 5  # fitted; 2..HARMONICS make the distortion
 
 
-def ticks_per_period(frequency: float, dt: float) -> int:
-    """Whole control ticks per period of the nearest measurable frequency (at least 2)."""
-    return max(2, round(1.0 / (frequency * dt)))
-
-
-def snap(frequency: float, dt: float) -> float:
-    """The nearest frequency whose period is a whole number of control ticks: the fit
-    windows then hold whole periods exactly, with no leakage between harmonics."""
-    return 1.0 / (ticks_per_period(frequency, dt) * dt)
+def period_samples(frequency: float, dt: float, periods: int) -> int:
+    """Samples of `periods` whole periods of a sine at `frequency` (any frequency: the window
+    holds the periods to half a sample, and the least-squares fit of `harmonics` is exact on
+    any window for a signal of its terms)."""
+    return max(2, round(periods / (frequency * dt)))
 
 
 def harmonics(t: np.ndarray, y: np.ndarray, frequency: float, count: int = HARMONICS) -> np.ndarray:
@@ -78,3 +74,19 @@ def crossing(f: np.ndarray, y: np.ndarray, level: float) -> float:
     k = below[0]
     x0, x1 = math.log(f[k - 1]), math.log(f[k])
     return math.exp(x0 + (level - y[k - 1]) / (y[k] - y[k - 1]) * (x1 - x0))
+
+
+def phase_crossing(f: np.ndarray, phase: np.ndarray, level: float, max_step: float) -> dict:
+    """Where an unwrapped phase (deg) first falls through `level`: {"hz": the frequency,
+    interpolated in log f} where the two points around it differ by at most `max_step` deg;
+    where they differ by more the phase jumps there and nothing says where it would cross:
+    {"hz": nan, "jump": [f_before, f_after, phase_before, phase_after]}. {"hz": nan} where
+    it never falls through."""
+    below = np.nonzero(phase < level)[0]
+    if not len(below) or below[0] == 0:
+        return {"hz": math.nan}
+    k = below[0]
+    if phase[k - 1] - phase[k] > max_step:
+        return {"hz": math.nan, "jump": [float(f[k - 1]), float(f[k]), float(phase[k - 1]),
+                                         float(phase[k])]}
+    return {"hz": crossing(f[k - 1:k + 1], phase[k - 1:k + 1], level)}

@@ -1,7 +1,8 @@
 """`eha datasheet`: the actuator's datasheet, its measurements run in parallel, written out.
 
 Runs every task of `experiments.datasheet` in worker processes (one per core), prints each as
-it finishes, adds the linear model's analytic responses, and writes into the output folder:
+it finishes, then narrows each phase jump across -90 deg (`refinements`, a round at a time),
+adds the linear model's analytic responses and margins, and writes into the output folder:
 response.csv (one row per measured point, with the linear model's value beside it),
 datasheet.json (the settings, the actuator, the summary), bode.png, stiffness.png and
 datasheet.md (the one-page summary with every figure and number).
@@ -9,13 +10,14 @@ datasheet.md (the one-page summary with every figure and number).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import matplotlib
@@ -25,7 +27,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from eha_sim.experiments import linear_loop, sinestream  # noqa: E402
-from eha_sim.experiments.datasheet import Actuator, Spec, summary, tasks  # noqa: E402
+from eha_sim.experiments.datasheet import (  # noqa: E402
+    Actuator,
+    Spec,
+    refinements,
+    summary,
+    tasks,
+)
 from eha_sim.tools.jsonfile import write_json  # noqa: E402
 
 CURVE_POINTS = 200  # of each analytic curve
@@ -44,6 +52,9 @@ def _label(row: dict) -> str:
                 + (f", {row['phase_deg']:.1f} deg" if row["moved"] else ", no motion"))
     if test == "threshold":
         return f"threshold, {row['mode']} PID: {row['threshold_m'] * 1e6:.3g} um"
+    if test == "hold":
+        return (f"hold, {row['mode']} PID, {row['load_n'] / 1e3:g} kN: peak-to-peak "
+                f"{row['peak_to_peak_m'] * 1e6:.3g} um, {row['slips_last']} slips at the end")
     if test == "rate_limit":
         return f"no-load rate limit: {row['rate_limit_mps'] * 1e3:.1f} mm/s"
     if test == "stall_force":
@@ -53,27 +64,28 @@ def _label(row: dict) -> str:
 
 
 def measure(act: Actuator, spec: Spec, workers: int | None = None, echo=print) -> list[dict]:
-    """Every task's row, in parallel over `workers` processes (default: one per core)."""
-    todo = tasks(spec, act.dt)
+    """Every task's row, in parallel over `workers` processes (default: one per core), then
+    the refinements of the phase jumps, a round at a time until none is left."""
     workers = workers or os.cpu_count() or 1
-    rows = []
-    if workers == 1:
-        done = (t(act, spec) for t in todo)
-        for k, row in enumerate(done, 1):
-            rows.append(row)
-            echo(f"[{k}/{len(todo)}] {_label(row)}", flush=True)
-        return rows
+    rows: list[dict] = []
+    todo, total = tasks(spec, act), 0
     ctx = multiprocessing.get_context("spawn")  # no fork of a caller's threads
-    with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-        futures = [pool.submit(t, act, spec) for t in todo]
-        for k, fut in enumerate(as_completed(futures), 1):
-            rows.append(fut.result())
-            echo(f"[{k}/{len(todo)}] {_label(rows[-1])}", flush=True)
+    with contextlib.ExitStack() as stack:
+        pool = stack.enter_context(ProcessPoolExecutor(workers, mp_context=ctx)) if workers > 1 else None
+        while todo:
+            total += len(todo)
+            done = (as_completed([pool.submit(t, act, spec) for t in todo]) if pool else
+                    (t(act, spec) for t in todo))
+            for row in done:
+                rows.append(row.result() if pool else row)
+                echo(f"[{len(rows)}/{total}] {_label(rows[-1])}", flush=True)
+            todo = refinements(spec, rows)
     return rows
 
 
 def linear_curves(act: Actuator, spec: Spec) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """The linear model's analytic responses on dense grids, for the figures."""
+    """The linear model's analytic responses on dense grids, for the figures and its -3 dB
+    and -90 deg frequencies."""
     out = {}
     for name, low in (("position", spec.frequency_min), ("stiffness", spec.stiffness_frequency_min)):
         f = np.geomspace(low, spec.frequency_max, CURVE_POINTS)
@@ -93,14 +105,30 @@ def _with_linear(act: Actuator, rows: list[dict]) -> list[dict]:
     return sorted(sines, key=lambda r: (r["test"], r["amplitude"], r["frequency_hz"]))
 
 
-def linear_summary(curves) -> dict:
+def linear_summary(act: Actuator, curves, sines: list[dict]) -> dict:
+    """The linear model's bandwidth, -90 deg frequency and peak (dense curves), its stiffness
+    minimum at the frequencies the nonlinear one was measured at, its resonance pole, and the
+    loop's margins at standstill and at speed (the same for the fixed PID)."""
     f, h = curves["position"]
     g, ph = sinestream.db(h), sinestream.phase_deg(h)
-    fs, k = curves["stiffness"]
+    stiff = [r for r in sines if r["test"] == "stiffness"]
+    low = min(stiff, key=lambda r: r["linear_gain"])
     return {"bandwidth_3db_hz": sinestream.crossing(f, g, -3.0),
             "phase_90_hz": sinestream.crossing(f, ph, -90.0), "peak_db": float(g.max()),
-            "peak_hz": float(f[np.argmax(g)]), "stiffness_minimum_npm": float(np.abs(k).min()),
-            "stiffness_minimum_hz": float(fs[np.argmin(np.abs(k))])}
+            "peak_hz": float(f[np.argmax(g)]), "stiffness_minimum_npm": low["linear_gain"],
+            "stiffness_minimum_hz": low["frequency_hz"],
+            "resonance": linear_loop.resonance(act.params, act.controller, act.dt),
+            "margins": margins(act)}
+
+
+def margins(act: Actuator) -> dict[str, dict]:
+    """The loop's margins with the fixed PID and with the gain-variable law at standstill
+    (K_v = 1 + K_1) and at speed (K_v = 1), on the params file's gains."""
+    fixed, variable = (replace(act.controller, mode=m) for m in ("fixed", "gain_variable"))
+    return {"fixed": linear_loop.margins(act.params, fixed, act.dt),
+            "gain_variable_standstill": linear_loop.margins(act.params, variable, act.dt),
+            "gain_variable_at_speed": linear_loop.margins(act.params, variable, act.dt,
+                                                          at_speed=True)}
 
 
 def _measured(ax_gain, ax_phase, pts: list[dict], key: str, label: str, loglog: bool) -> None:
@@ -165,6 +193,35 @@ def _hz(x: float) -> str:
     return f"{x:.3g} Hz" if math.isfinite(x) else "not in the range"
 
 
+def _phase_90(v: dict) -> str:
+    """The -90 deg frequency, or why there is none."""
+    if v.get("phase_90_jump"):
+        f0, f1, p0, p1 = v["phase_90_jump"]
+        return f"not crossed: jumps from {p0:.0f} to {p1:.0f} deg between {f0:.4g} and {f1:.4g} Hz"
+    return _hz(v["phase_90_hz"]) if math.isfinite(v["phase_90_hz"]) else "not crossed"
+
+
+def _holds(s: dict) -> list[str]:
+    lines = ["| controller | load | peak-to-peak after settling | slips at the end | error at the end |",
+             "|---|---|---|---|---|"]
+    for mode, rows in s["hold"].items():
+        for r in rows:
+            lines.append(f"| {mode} | {r['load_n'] / 1e3:g} kN | {r['peak_to_peak_m'] * 1e6:.3g} um | "
+                         f"{r['slips_last']} | {r['final_error_m'] * 1e6:.3g} um |")
+    return lines
+
+
+def _margins(lin: dict) -> list[str]:
+    lines = ["| linear loop | gain margin | phase margin | sensitivity peak | crossover |",
+             "|---|---|---|---|---|"]
+    for where, m in lin["margins"].items():
+        name = where.replace("gain_variable_", "gain-variable, ").replace("_", " ")
+        lines.append(f"| {name} | {m['gain_margin_db']:.1f} dB | "
+                     f"{m['phase_margin_deg']:.0f} deg | {m['sensitivity_peak']:.2f} | "
+                     f"{m['crossover_hz']:.3g} Hz |")
+    return lines
+
+
 def markdown(act: Actuator, spec: Spec, result: dict) -> str:
     s, lin = result["summary"], result["linear"]
     cfg = act.controller
@@ -178,16 +235,27 @@ def markdown(act: Actuator, spec: Spec, result: dict) -> str:
         "| amplitude | -3 dB bandwidth | -90 deg frequency | peak gain |", "|---|---|---|---|"]
     for amp, v in s["position"].items():
         lines.append(f"| {_mm(float(amp))} ({100 * float(amp) / act.params.stroke:g} % of stroke) | "
-                     f"{_hz(v['bandwidth_3db_hz'])} | {_hz(v['phase_90_hz'])} | "
+                     f"{_hz(v['bandwidth_3db_hz'])} | {_phase_90(v)} | "
                      f"{v['peak_db']:+.2f} dB at {v['peak_hz']:.3g} Hz |")
     lines.append(f"| linear model (analytic) | {_hz(lin['bandwidth_3db_hz'])} | "
                  f"{_hz(lin['phase_90_hz'])} | {lin['peak_db']:+.2f} dB at {lin['peak_hz']:.3g} Hz |")
-    st = s["stiffness"]
+    st, res = s["stiffness"], lin["resonance"]
     lines += ["", "## Dynamic stiffness", "", "![Stiffness](stiffness.png)", "",
               f"Force amplitude {st['amplitude_n']:g} N. |-F_ex / x| = {st['at_lowest_npm']:.3g} N/m "
               f"at {st['lowest_hz']:.3g} Hz (rising as the frequency falls: the integral action); "
-              f"minimum {st['minimum_npm']:.3g} N/m at {st['minimum_hz']:.3g} Hz (linear model: "
-              f"{lin['stiffness_minimum_npm']:.3g} N/m at {lin['stiffness_minimum_hz']:.3g} Hz).",
+              f"minimum {st['minimum_npm']:.3g} N/m at {st['minimum_hz']:.4g} Hz, the linear model's "
+              f"{lin['stiffness_minimum_npm']:.3g} N/m at {lin['stiffness_minimum_hz']:.4g} Hz, "
+              f"both measured at the same frequencies ({spec.resolution:.1%} apart within "
+              f"{spec.resonance_span:.0%} of the linear loop's resonance pole, "
+              f"{res['frequency_hz']:.4g} Hz, damping ratio {res['damping_ratio']:.3f}).",
+              "", "## Holding a steady load", "",
+              f"Setpoint 0, the load from 0.1 s, {spec.hold_time:g} s: peak-to-peak of the position "
+              f"from {spec.hold_settle_time:g} s on, slips (|v| up through "
+              f"{spec.hold_slip_speed * 1e3:g} mm/s) in the last {spec.hold_last:g} s.", "",
+              *_holds(s), "", "## Robustness of the linear loop", "",
+              "The loop broken at the voltage (linear_loop.margins), the params file's gains "
+              "with each law; the gain-variable one at standstill (K_v = 1 + K_1) and at speed "
+              "(K_v = 1).", "", *_margins(lin),
               "", "## Limits", "", "| quantity | value | how |", "|---|---|---|"]
     rate, stall, acc = s["rate_limit"], s["stall_force"], s["accuracy"]
     lines += [
@@ -224,7 +292,7 @@ def run_datasheet(out: Path | str, params_file=None, mode: str | None = None,
     sines = _with_linear(act, rows)
     result = {"params_file": str(params_file or "config/eha.yaml"), "wall_s": wall,
               "controller": asdict(act.controller), "spec": asdict(spec),
-              "summary": summary(rows), "linear": linear_summary(curves)}
+              "summary": summary(rows, spec.phase_step), "linear": linear_summary(act, curves, sines)}
     with (out / "response.csv").open("w", newline="") as fh:
         w = csv.DictWriter(fh, COLUMNS, extrasaction="ignore")
         w.writeheader()

@@ -1,6 +1,7 @@
 """The `eha` command as a user runs it."""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -84,13 +85,20 @@ def test_datasheet_writes_its_table_figures_and_summary(tmp_path):
     out = tmp_path / "ds"
     r = run("datasheet", "--out", str(out), "--workers", "2", "--set", "frequencies=3",
             "--set", "amplitudes=[1e-3, 1e-2]", "--set", "frequency_min=1",
-            "--set", "frequency_max=20", "--set", "stiffness_frequency_min=1")
+            "--set", "frequency_max=20", "--set", "stiffness_frequency_min=1",
+            "--set", "hold_loads=[5000]", "--set", "hold_time=6", "--set", "hold_settle_time=3")
     assert r.returncode == 0, r.stderr
-    assert "[14/14]" in r.stdout  # progress: 2 thresholds, stall, accuracy, rate, 3 + 2 x 3 sines
+    # progress: 2 holds, 2 thresholds, stall, accuracy, rate, 3 + 2 x 3 sines (the resonance
+    # lies above 20 Hz), then any sine narrowing a phase jump
+    done, total = map(int, re.findall(r"^\[(\d+)/(\d+)\]", r.stdout, re.M)[-1])
+    assert done == total >= 16 and "[16/16]" in r.stdout, r.stdout
     assert "stall force: " in r.stdout and "threshold, gain_variable PID: " in r.stdout
+    assert "hold, fixed PID, 5 kN: peak-to-peak" in r.stdout
     rows = (out / "response.csv").read_text().splitlines()
-    assert len(rows) == 1 + 3 + 2 * 3 and rows[0].startswith("test,amplitude,frequency_hz,gain")
+    assert len(rows) == 1 + total - 7 and rows[0].startswith("test,amplitude,frequency_hz,gain")
     doc = json.loads((out / "datasheet.json").read_text())
+    assert set(doc["summary"]["hold"]) == {"fixed", "gain_variable"}
+    assert doc["linear"]["margins"]["fixed"]["stable"]
     assert set(doc["summary"]["position"]) == {"0.001", "0.01"}
     assert doc["summary"]["threshold_gain_variable_m"] < doc["summary"]["threshold_fixed_m"]
     md = (out / "datasheet.md").read_text()

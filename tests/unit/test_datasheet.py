@@ -23,10 +23,6 @@ def spec():
     return ds.Spec.load()
 
 
-def at(spec, f):
-    return sinestream.snap(f, 1e-3)  # the params file's 1 kHz
-
-
 def test_the_fit_recovers_fundamental_harmonics_and_ignores_a_trend():
     t = np.arange(4000) * 1e-3
     f = 12.5
@@ -40,7 +36,7 @@ def test_the_fit_recovers_fundamental_harmonics_and_ignores_a_trend():
 
 def test_stepped_sines_on_the_linear_model_match_its_analytic_response(act, spec):
     lin = replace(act, model="linear")
-    freqs = [at(spec, f) for f in (0.5, 2.0, 8.0, 30.0, 100.0)]
+    freqs = [0.53, 2.17, 7.9, 31.3, 133.7]  # no whole number of ticks per period
     exact = linear_loop.responses(act.params, act.controller, act.dt, freqs)
     for response, amplitude in (("position", 1e-4), ("stiffness", 2000.0)):
         for f, h in zip(freqs, exact[response], strict=True):
@@ -60,7 +56,7 @@ def test_the_largest_amplitude_is_bounded_by_the_rate_and_current_limits(act, sp
     # the current limit bounds the rotor's acceleration, and through the pump the piston's
     accel = p.torque_constant * p.current_limit / p.rotor_inertia * p.pump_displacement / p.piston_area
     amp = max(spec.amplitudes)
-    rows = [ds.sine_point(act, spec, "position", amp, at(spec, f)) for f in (1.1, 1.7, 2.5, 4, 6, 10)]
+    rows = [ds.sine_point(act, spec, "position", amp, f) for f in (1.1, 1.7, 2.5, 4, 6, 10)]
     assert all(r["peak_velocity_mps"] <= 1.01 * rate for r in rows)
     assert max(r["peak_velocity_mps"] for r in rows) > 0.98 * rate  # the rate limit is reached
     for r in rows[2:]:  # beyond the corners the fundamental is what the limits allow, and no more
@@ -91,15 +87,49 @@ def test_dynamic_stiffness_rises_at_low_frequency_and_dips_at_the_hydraulic_reso
     lin_min = dense[np.argmin(k)]
     assert abs(lin_min / resonance - 1) < 0.1
     for a in (act, lin):
-        low = [ds.sine_point(a, spec, "stiffness", 2000.0, at(spec, f))["gain"] for f in (0.05, 0.3)]
+        low = [ds.sine_point(a, spec, "stiffness", 2000.0, f)["gain"] for f in (0.05, 0.3)]
         assert low[0] > 1.3 * low[1], (a.model, low)  # the integral action
-    grid = [at(spec, f) for f in np.geomspace(60.0, 200.0, 9)]
     quick = replace(spec, settle_time=1.0)
-    rows = [ds.sine_point(act, quick, "stiffness", 2000.0, f) for f in grid]
-    dip = min(rows, key=lambda r: r["gain"])
-    mid = ds.sine_point(act, spec, "stiffness", 2000.0, at(spec, 10.0))["gain"]
-    assert abs(dip["frequency_hz"] / lin_min - 1) < 0.25, dip
-    assert dip["gain"] < 0.6 * mid
+    mid = ds.sine_point(act, quick, "stiffness", 2000.0, 10.0)["gain"]
+    for a in (act, lin):
+        assert ds.sine_point(a, quick, "stiffness", 2000.0, lin_min)["gain"] < 0.6 * mid
+
+
+def test_both_models_locate_the_resonance_on_the_same_fine_grid(act, spec):
+    """Around the linear loop's resonance pole the datasheet measures both models at the same
+    frequencies, 0.5 % apart: the linear model's dip lies within 1 % of its pole, the
+    nonlinear one's inside the grid, both below the stiffness at 10 Hz."""
+    pole = linear_loop.resonance(act.params, act.controller, act.dt)
+    assert 0 < pole["damping_ratio"] < 0.3
+    grid = spec.around(pole["frequency_hz"])
+    assert len(grid) == 61 and math.isclose((grid[1] - grid[0]) / pole["frequency_hz"], 0.005)
+    k = np.abs(linear_loop.responses(act.params, act.controller, act.dt, grid)["stiffness"])
+    assert abs(grid[int(np.argmin(k))] / pole["frequency_hz"] - 1) < 0.01
+    assert [t.args[2] for t in ds.tasks(spec, act) if t.args[:1] == ("stiffness",)
+            ].count(grid[30]) == 1  # the tasks hold the grid
+    quick = replace(spec, settle_time=1.0)
+    rows = [ds.sine_point(act, quick, "stiffness", 2000.0, f) for f in grid[::3]]
+    dip = min(range(len(rows)), key=lambda i: rows[i]["gain"])
+    assert 0 < dip < len(rows) - 1, [r["gain"] for r in rows]  # a minimum, not an edge
+
+
+def test_a_phase_crossing_is_printed_only_where_the_phase_crosses():
+    f = np.array([1.0, 2.0, 4.0, 8.0])
+    smooth = sinestream.phase_crossing(f, np.array([-40.0, -70.0, -100.0, -130.0]), -90.0, 30.0)
+    assert "jump" not in smooth and 2.0 < smooth["hz"] < 4.0
+    assert math.isclose(math.log(smooth["hz"] / 2.0) / math.log(2.0), 2 / 3)  # in log f
+    jump = sinestream.phase_crossing(f, np.array([-10.0, -35.0, -145.0, -170.0]), -90.0, 30.0)
+    assert math.isnan(jump["hz"]) and jump["jump"] == [2.0, 4.0, -35.0, -145.0]
+    never = sinestream.phase_crossing(f, np.array([-10.0, -20.0, -30.0, -40.0]), -90.0, 30.0)
+    assert math.isnan(never["hz"]) and "jump" not in never
+    # a jump's bracket is narrowed until it is within the resolution
+    spec = ds.Spec.load(amplitudes=[1e-2])
+    rows = [{"test": "position", "amplitude": 1e-2, "frequency_hz": fr, "moved": True,
+             "phase_deg": ph, "gain_db": 0.0} for fr, ph in ((2.0, -35.0), (4.0, -145.0))]
+    (task,) = ds.refinements(spec, rows)
+    assert task.args == ("position", 1e-2, math.sqrt(8.0))
+    rows[0]["frequency_hz"] = 4.0 / 1.004
+    assert ds.refinements(spec, rows) == []
 
 
 def test_the_gain_variable_pid_lowers_the_threshold(act, spec):
@@ -127,3 +157,24 @@ def test_a_bad_spec_is_refused_naming_it(act, overrides, words):
     with pytest.raises(ValueError) as err:
         ds.Spec.load(**overrides).check(act)
     assert words in str(err.value)
+
+
+def test_the_loop_margins_say_how_robust_each_law_is(act):
+    """The linear loop broken at the voltage: the fixed PID has wide margins; the
+    gain-variable law at standstill triples the P gain, so its crossover rises and its
+    margins shrink; a P gain far too high makes the loop unstable and is said to be."""
+    fixed = linear_loop.margins(act.params, act.controller, act.dt)
+    still = linear_loop.margins(act.params, replace(act.controller, mode="gain_variable"), act.dt)
+    moving = linear_loop.margins(act.params, replace(act.controller, mode="gain_variable"),
+                                 act.dt, at_speed=True)
+    assert fixed["stable"] and still["stable"]
+    assert moving == fixed  # K_v = 1 at speed
+    assert fixed["sensitivity_peak"] < still["sensitivity_peak"] < 2.5
+    assert fixed["phase_margin_deg"] > 60 > still["phase_margin_deg"] > 30
+    assert fixed["crossover_hz"] < still["crossover_hz"]
+    # the sensitivity peak is at least the inverse of either margin's distance to -1
+    for m in (fixed, still):
+        gm = 10 ** (m["gain_margin_db"] / 20)
+        assert m["sensitivity_peak"] >= 1 / (1 - 1 / gm) - 1e-6
+        assert m["sensitivity_peak"] >= 1 / (2 * math.sin(math.radians(m["phase_margin_deg"]) / 2)) - 1e-6
+    assert not linear_loop.margins(act.params, replace(act.controller, kp=1e6), act.dt)["stable"]
