@@ -200,11 +200,14 @@ def test_a_bad_study_file_exits_2_with_the_key_and_the_rule(tmp_path):
 
 
 def test_a_ctrl_c_before_the_runs_says_so_without_a_traceback(tmp_path, study_file):
-    """Ctrl-C during the nominal run (a long one, so that the signal lands in it)."""
+    """Ctrl-C during the nominal run (a long one, so that the signal lands in it). The study
+    starts with SIGINT at its default, as from a terminal: a background job (`make test &`)
+    passes SIGINT on ignored, and Python then raises no KeyboardInterrupt."""
     doc = yaml.safe_load((Path(__file__).parents[2] / "config" / "scenarios.yaml").read_text())
     scenarios = tmp_path / "long.yaml"
     scenarios.write_text(yaml.safe_dump({"step_load": {**doc["step_load"], "duration": 600.0}}))
-    proc = eha_study(study_file, "--out", tmp_path / "o", "--scenarios", scenarios)
+    proc = eha_study(study_file, "--out", tmp_path / "o", "--scenarios", scenarios,
+                     preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert "the nominal run" in proc.stdout.readline()
     time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
