@@ -124,6 +124,15 @@ eha_controller:
     # the D term's filtered derivative of the measured position, as on a drive with a position
     # sensor only (config/sensors_realistic.yaml; docs/sensors.md).
     velocity_source: state
+    # Holding a load (docs/model.md, "Holding a load"): a setpoint at rest hold_delay is held;
+    # then eq. (11) keeps K_v = 1, and at standstill within hold_band the integral stands
+    # still and the P term stays within hold_push. A piston breaking away from stiction slips
+    # about F_s / k_h = 43 um (the oil spring charged to the static friction), so a loop that
+    # pushes a stuck piston inside the band slips it past the setpoint and hunts.
+    hold_band: 3.0e-5                # m, 0 = no hold logic (the paper's loop)
+    hold_push: 0.25                  # V: 490 N against the stuck piston, under F_s = 600 N
+    hold_speed: 1.0e-3               # m/s: standstill below the Stribeck velocity
+    hold_delay: 0.05                 # s: a setpoint unchanged this long is at rest
 
 eha_load:
   ros__parameters:

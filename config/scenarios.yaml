@@ -67,6 +67,21 @@ friction_compensation:
     fixed: {controller: {mode: fixed}}
     gain_variable: {controller: {mode: gain_variable}}
   metrics: {}
+hold:
+  figure: Holding
+  title: Setpoint held under a steady 5 kN load from 0.1 s, fixed and gain-variable PID
+  kind: hold
+  claims: [holds_without_hunting]
+  duration: 10.0
+  control_period: 1.0e-3
+  load: {kind: step, start: 0.1, value: 5000.0}
+  runs:
+    fixed: {controller: {mode: fixed}}
+    gain_variable: {controller: {mode: gain_variable}}
+  metrics:
+    settle_time: 5.0            # s: the peak-to-peak from then on
+    last: 2.0                   # s: the slips counted over the last seconds
+    slip_speed: 1.0e-3          # m/s: a slip, |v| rising through it
 internal_leakage:
   figure: Fault injection
   title: Pump internal leakage growing to x10 while the 10 kN load is held

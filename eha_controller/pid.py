@@ -32,6 +32,10 @@ PID_RULES: dict[str, Rule] = {
     "scaled_terms": (lambda x: isinstance(x, str) and bool(x) and set(x) <= TERMS,
                      "letters from 'pid'"),
     "velocity_source": (lambda x: x in VELOCITY_SOURCES, f"one of {VELOCITY_SOURCES}"),
+    "hold_band": (number(lambda x: x >= 0), ">= 0 m (0 = off)"),
+    "hold_push": (number(lambda x: x >= 0), ">= 0 V"),
+    "hold_speed": (number(lambda x: x >= 0), ">= 0 m/s"),
+    "hold_delay": (number(lambda x: x >= 0), ">= 0 s"),
 }
 SETPOINT = "setpoint"
 CONTROLLER_NODE_KEYS = (*CONTROLLER_NODE_RULES, SETPOINT)
@@ -50,6 +54,13 @@ class PidConfig:
     measured velocity (`velocity_source` state) or, as on a drive with a position sensor
     only, the D term's derivative of the measured position (`position`: a backward
     difference through the first-order filter of derivative_filter_time).
+
+    Holding (hold_band > 0): once the setpoint has rested hold_delay, the gain-variable law
+    keeps K_v = 1, and while the piston is within hold_band of it and slower than hold_speed
+    the integral stands still and the P term is bounded to +/- hold_push, a voltage below
+    the one that builds the static friction against the stuck piston: the loop never breaks
+    the piston away into a slip, which with stiction travels further than the band
+    (docs/model.md, "Holding a load").
     """
 
     mode: str
@@ -62,6 +73,10 @@ class PidConfig:
     gain_t: float  # s/m, T of eq. (11)
     scaled_terms: str  # letters of the terms K_v multiplies: any of "p", "i", "d"
     velocity_source: str  # the xdot of eq. (11): "state" or "position"
+    hold_band: float  # m, the hold's band around a resting setpoint (0: no hold logic)
+    hold_push: float  # V, the bound of the P term in the band at standstill
+    hold_speed: float  # m/s, standstill: slower than this
+    hold_delay: float  # s, a setpoint at rest this long is held
 
     def __post_init__(self) -> None:
         try:
@@ -90,6 +105,8 @@ class PositionController:
       the direction the error pushes.
     - In `gain_variable` mode K_v (eq. 11) scales the chosen terms. Scaling the integral is
       done on its increments, so changing K_v never makes the output jump.
+    - Holding a resting setpoint (PidConfig, hold_band): K_v = 1, and at standstill within the
+      band the integral stands still and the P term is bounded to hold_push.
     """
 
     def __init__(self, config: PidConfig) -> None:
@@ -100,7 +117,10 @@ class PositionController:
         self._integral = 0.0
         self._deriv = 0.0
         self._last_meas: float | None = None
+        self._last_setpoint: float | None = None
+        self._resting = 0.0  # s the setpoint has not changed
         self.kv = 1.0
+        self.holding = False  # this tick: in the band at standstill of a resting setpoint
 
     def update(self, setpoint: float, position: float, velocity: float, dt: float) -> float:
         """Voltage command for this tick; dt in s (a non-positive dt holds the integral)."""
@@ -112,13 +132,20 @@ class PositionController:
         self._last_meas = position
         if cfg.velocity_source == "position":
             velocity = -self._deriv
-        kv = gain_factor(velocity, cfg.gain_k1, cfg.gain_t) if cfg.mode == "gain_variable" else 1.0
+        self._resting = self._resting + max(dt, 0.0) if setpoint == self._last_setpoint else 0.0
+        self._last_setpoint = setpoint
+        error = setpoint - position
+        resting = cfg.hold_band > 0 and self._resting >= cfg.hold_delay
+        self.holding = resting and abs(error) < cfg.hold_band and abs(velocity) < cfg.hold_speed
+        kv = gain_factor(velocity, cfg.gain_k1, cfg.gain_t) if (
+            cfg.mode == "gain_variable" and not resting) else 1.0
         self.kv = kv
         sp, si, sd = ((kv if t in cfg.scaled_terms else 1.0) for t in "pid")
-        error = setpoint - position
         p_term = sp * cfg.kp * error
+        if self.holding:
+            p_term = min(max(p_term, -cfg.hold_push), cfg.hold_push)
         d_term = sd * cfg.kd * self._deriv
-        if dt > 0:
+        if dt > 0 and not self.holding:
             candidate = self._integral + si * cfg.ki * error * dt
             u = p_term + candidate + d_term
             if abs(u) <= cfg.output_limit or (u > 0) != (error > 0):

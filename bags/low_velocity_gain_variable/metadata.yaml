@@ -2,11 +2,12 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   custom_data:
+    eha.cut_off: '[]'
     eha.joined_after: '{}'
     eha.loss_not_counted_on: '[]'
     eha.lost_messages: '{}'
     eha.lost_spans: '[]'
-    eha.repeats_skipped: '0'
+    eha.repeats_skipped: '{}'
   duration:
     nanoseconds: 4050000000
   files:

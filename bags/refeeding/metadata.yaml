@@ -67,6 +67,52 @@ rosbag2_bagfile_information:
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
   - message_count: 3501
     topic_metadata:
+      name: /with_refeeding/eha/voltage_command
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 100
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: sensor_msgs/msg/JointState
+      type_description_hash: 
+        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+  - message_count: 352
+    topic_metadata:
+      name: /with_refeeding/eha/external_force
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 100
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: geometry_msgs/msg/WrenchStamped
+      type_description_hash: 
+        RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
+  - message_count: 3501
+    topic_metadata:
       name: /with_refeeding/eha/chamber1_pressure
       offered_qos_profiles:
       - avoid_ros_namespace_conventions: false
@@ -157,52 +203,6 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64
       type_description_hash: 
         RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-  - message_count: 3501
-    topic_metadata:
-      name: /with_refeeding/eha/voltage_command
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 100
-        durability: volatile
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: sensor_msgs/msg/JointState
-      type_description_hash: 
-        RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 352
-    topic_metadata:
-      name: /with_refeeding/eha/external_force
-      offered_qos_profiles:
-      - avoid_ros_namespace_conventions: false
-        deadline:
-          nsec: 0
-          sec: 0
-        depth: 100
-        durability: volatile
-        history: keep_last
-        lifespan:
-          nsec: 0
-          sec: 0
-        liveliness: automatic
-        liveliness_lease_duration:
-          nsec: 0
-          sec: 0
-        reliability: reliable
-      serialization_format: cdr
-      type: geometry_msgs/msg/WrenchStamped
-      type_description_hash: 
-        RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
   - message_count: 1
     topic_metadata:
       name: /linear/eha/injected_faults

@@ -157,6 +157,8 @@ def _extra_speed(s: Scenario, m: dict) -> float:
         / load_params().pump_displacement
 
 
+HOLD_REST = 10e-6  # m: peak-to-peak of a loop at rest (the slip of stiction is 43 um)
+
 CLAIMS = {
     "settles_before_load": Claim(
         "step_load", ("nonlinear",), "the 10 mm step settles before the load is applied",
@@ -186,6 +188,12 @@ CLAIMS = {
         "tracking", ("fixed", "gain_variable"),
         "the gain-variable PID cuts the RMS tracking error by at least 30 %",
         lambda s, m: m["gain_variable"]["rms_error_m"] <= 0.7 * m["fixed"]["rms_error_m"]),
+    "holds_without_hunting": Claim(
+        "hold", ("fixed", "gain_variable"),
+        f"both PIDs come to rest under the load: no slip at the end, under {HOLD_REST * 1e6:g} um "
+        "peak-to-peak from settle_time on",
+        lambda s, m: all(m[r]["slips_last"] == 0 and m[r]["peak_to_peak_m"] < HOLD_REST
+                         for r in ("fixed", "gain_variable"))),
     "loop_hides_leakage": Claim(
         "fault", ("leaking",),
         "the position loop hides most of it: the piston stays within 3 % of the step",

@@ -17,7 +17,7 @@ from eha_sim.tools.report import make_figures
 
 @pytest.mark.slow("the main job: nine runs over ROS, three node processes each")
 def test_the_scenarios_over_ros_recorded_and_plotted(tmp_path):
-    """Slow by nature (about 90 s on 2 cores: nine runs, each three node processes, DDS
+    """Slow by nature (about 110 s on 2 cores: eleven runs, each three node processes, DDS
     discovery and the lockstep handshake): it is the README's main job. A stalled recorder or
     probe making simulated time wait is test_nothing_lost's (stopped with SIGSTOP)."""
     bags, figures = tmp_path / "bags", tmp_path / "figures"
@@ -26,20 +26,20 @@ def test_the_scenarios_over_ros_recorded_and_plotted(tmp_path):
     assert run.returncode == 0, run.stdout + run.stderr
     claims = re.findall(r"paper: .*: (holds|DOES NOT HOLD)", run.stdout)
     assert claims == ["holds"] * 8, run.stdout
-    ours = re.findall(r"claim: .*: (holds|DOES NOT HOLD)", run.stdout)  # the fault scenario's
-    assert ours == ["holds"] * 2, run.stdout
+    ours = re.findall(r"claim: .*: (holds|DOES NOT HOLD)", run.stdout)  # the fault's, the hold's
+    assert ours == ["holds"] * 3, run.stdout
     runs = re.findall(r"(\d+) of (\d+) ticks received.*max \|x_ros - x_headless\| = (\S+) m",
                       run.stdout)
-    assert len(runs) == 9 and all(got == want and float(d) == 0.0 for got, want, d in runs), runs
+    assert len(runs) == 11 and all(got == want and float(d) == 0.0 for got, want, d in runs), runs
     held = re.findall(r"held of the plant's (\d+) ticks: (.*); missing: (.*)", run.stdout)
-    assert len(held) == 9 and all(m == "none" for *_, m in held), held
+    assert len(held) == 11 and all(m == "none" for *_, m in held), held
     for ticks, counts, _ in held:  # the probe and each state topic of the bag: every tick
         per_topic = dict(item.rsplit(" ", 1) for item in counts.split(", "))
         assert per_topic["recorder_lost"] == "0" and per_topic.pop("external_force")
         assert int(per_topic.pop("injected_faults")) >= 1  # the ground truth, on each change
         assert set(per_topic.values()) == {ticks, "0"}, per_topic
     recorded = sorted(p for p in bags.iterdir() if (p / "metadata.yaml").exists())
-    assert len(recorded) == 9
+    assert len(recorded) == 11
     for bag in recorded:  # zstd-compressed chunks, as ros2 bag info reads them
         check_metadata(bag, "mcap")
 

@@ -9,7 +9,8 @@ from eha_controller import GainError, PidConfig, PositionController, gain_factor
 
 BASE = dict(mode="fixed", kp=1000.0, ki=0.0, kd=0.0, derivative_filter_time=1e-3,
             output_limit=10.0, gain_k1=9.0, gain_t=1000.0, scaled_terms="p",
-            velocity_source="state")
+            velocity_source="state", hold_band=0.0, hold_push=0.25, hold_speed=1e-3,
+            hold_delay=0.05)
 
 
 def ctrl(**kw):
@@ -67,6 +68,32 @@ def test_gain_variable_scales_only_the_chosen_terms():
     # fixed mode ignores K_v
     c = ctrl(mode="fixed")
     assert c.update(e, 0.0, 0.0, 1e-3) == pytest.approx(1000.0 * e)
+
+
+def test_a_resting_setpoint_is_held_without_pushing_a_stuck_piston_through_its_friction():
+    """hold_band > 0: once the setpoint has rested hold_delay, K_v = 1; inside the band at
+    standstill the integral stands still and the P term stays within hold_push; outside the
+    band, or moving, the PID acts as it would; a new setpoint is not held before hold_delay."""
+    c = ctrl(mode="gain_variable", ki=100.0, kd=0.0, hold_band=30e-6, output_limit=1e3)
+    u0 = c.update(10e-6, 0.0, 0.0, 1e-3)  # a new setpoint: eq. (11) at standstill, K_v = 10
+    assert u0 == pytest.approx(10 * 1000.0 * 10e-6 + 100.0 * 10e-6 * 1e-3) and not c.holding
+    for _ in range(60):  # 60 ms at rest: held
+        u = c.update(10e-6, 0.0, 0.0, 1e-3)
+    assert c.holding and c.kv == 1.0
+    integral = c._integral
+    assert c.update(10e-6, 0.0, 0.0, 1e-3) == pytest.approx(1000.0 * 10e-6 + integral)
+    assert c._integral == integral  # stands still
+    stiff = ctrl(mode="fixed", kp=1e5, hold_band=30e-6, output_limit=1e3)
+    for _ in range(60):
+        u = stiff.update(20e-6, 0.0, 0.0, 1e-3)
+    assert u == pytest.approx(0.25)  # 2 V of P bounded to hold_push
+    assert stiff.update(20e-6, 0.0, 2e-3, 1e-3) == pytest.approx(2.0)  # moving: not held
+    assert stiff.update(40e-6, 0.0, 0.0, 1e-3) == pytest.approx(4.0)  # a new setpoint
+    assert stiff.update(40e-6, 0.0, 0.0, 1e-3) == pytest.approx(4.0)  # ... not at rest yet
+    off = ctrl(mode="fixed", kp=1e5, output_limit=1e3)  # hold_band 0: the plain PID
+    for _ in range(60):
+        u = off.update(20e-6, 0.0, 0.0, 1e-3)
+    assert u == pytest.approx(2.0) and not off.holding
 
 
 def test_zero_dt_holds_the_integral_and_gives_no_nan():

@@ -35,6 +35,8 @@ def test_the_fit_recovers_fundamental_harmonics_and_ignores_a_trend():
 
 
 def test_stepped_sines_on_the_linear_model_match_its_analytic_response(act, spec):
+    """The linear plant with the plain PID (hold_band 0: the analytic loop has no hold)."""
+    act = replace(act, controller=replace(act.controller, hold_band=0.0))
     lin = replace(act, model="linear")
     freqs = [0.53, 2.17, 7.9, 31.3, 133.7]  # no whole number of ticks per period
     exact = linear_loop.responses(act.params, act.controller, act.dt, freqs)
@@ -77,6 +79,9 @@ def test_stall_force_is_what_the_current_limit_and_relief_valves_allow(act, spec
 
 
 def test_dynamic_stiffness_rises_at_low_frequency_and_dips_at_the_hydraulic_resonance(act, spec):
+    """With the plain PID (hold_band 0): inside the hold band the integral stands still, and
+    the 2 kN sine's motion at 0.05 Hz lies in it (docs/datasheet.md)."""
+    act = replace(act, controller=replace(act.controller, hold_band=0.0))
     lin = replace(act, model="linear")
     p = act.params
     # the oil springs of both chambers against the moving mass, the pump's rotor held still
