@@ -19,6 +19,7 @@ from eha_sim.tools.study import dask_client
 
 def run_tune(tune_file, out, scheduler=None, workers=None, params_file=None,
              scenarios_file=None, echo=print) -> dict:
+    echo(f"tune {tune_file}: checking it on the starting gains' runs", flush=True)
     t = Tuning.load(tune_file, params_file, scenarios_file)
     echo(f"tuning {list(t.gains)} for {t.objective} over {len(t.plants)} plant(s), "
          f"{t.maxiter} generations of {t.popsize * len(t.gains)}", flush=True)
