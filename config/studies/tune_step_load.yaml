@@ -12,3 +12,13 @@ maxiter: 8                      # generations
 popsize: 5                      # candidates per gain and generation
 seed: 1
 # robust: {study: tolerance.yaml, samples: 4}   # optional: the mean over a Monte Carlo set of plants
+# Robustness: gains that break one of these cost a penalty, whatever their metrics, and
+# `eha tune` refuses to write a file when the best gains still break one.
+hold:                           # both PIDs at rest holding these loads (scenario hold)
+  scenario: hold
+  loads: [-10000.0, 5000.0, 10000.0]
+  peak_to_peak: 1.0e-5          # m, at most, from its settle_time on, and no slip at the end
+margins:                        # the linear loop, fixed and gain-variable at standstill
+  sensitivity_peak: 2.2         # at most
+  gain_margin_db: 6.0           # at least
+  phase_margin_deg: 30.0        # at least

@@ -3,7 +3,11 @@ objective over one or several scenarios, optionally over a Monte Carlo set of pl
 
 The objective of gains g is sum over scenarios and metrics of w * m(g) / m(g0), averaged over
 the plants, g0 the params file's gains: 1 per weight at the start, whatever the metrics' units.
-A run that fails or never settles costs PENALTY. The optimiser is scipy's
+A run that fails or never settles costs PENALTY. Gains that break a robustness bound of the
+tune file (`margins`: the linear loop's sensitivity peak, gain and phase margins with each law,
+the gain-variable one at standstill; `hold`: a hold scenario under each of its loads, every run
+at rest) cost PENALTY per weight and per broken bound, whatever their metrics. The optimiser is
+scipy's
 differential_evolution (global, bounded, derivative-free: the metrics of a nonlinear loop are
 not smooth in the gains), its population started at g0 and evaluated by a map the caller
 gives (Dask's in the tool).
@@ -19,8 +23,9 @@ from typing import Any
 import numpy as np
 from scipy.optimize import differential_evolution
 
+from eha_sim.experiments import linear_loop
 from eha_sim.experiments.metrics import run_metrics
-from eha_sim.experiments.scenarios import Scenario, load_scenarios
+from eha_sim.experiments.scenarios import Scenario, controller_config, load_scenarios
 from eha_sim.experiments.study import (
     CONTROLLER_KEYS,
     PLANT_KEYS,
@@ -29,9 +34,13 @@ from eha_sim.experiments.study import (
     base_values,
     read_mapping,
 )
+from eha_sim.model.params import load_params
 from eha_sim.model.rules import check_keys
 
-TUNE_KEYS = ("objective", "gains", "robust", "maxiter", "popsize", "seed")
+TUNE_KEYS = ("objective", "gains", "robust", "hold", "margins", "maxiter", "popsize", "seed")
+# margins: key -> (what it bounds in linear_loop.margins, the bound's side: +1 at most, -1 at least)
+MARGINS = {"sensitivity_peak": ("sensitivity_peak", 1), "gain_margin_db": ("gain_margin_db", -1),
+           "phase_margin_deg": ("phase_margin_deg", -1)}
 PENALTY = 1e3  # per weight: a failed or unsettled run
 
 
@@ -45,6 +54,9 @@ class Tuning:
     popsize: int
     seed: int
     params_file: str | None = None
+    holds: tuple[Scenario, ...] = ()  # a hold scenario under each load of `hold`
+    hold_peak_to_peak: float = math.inf  # m, at most, from its settle_time on (no slip at the end)
+    margins: tuple[tuple[str, float], ...] = ()  # (MARGINS key, bound)
 
     @classmethod
     def load(cls, path: Path | str, params_file=None, scenarios_file=None) -> Tuning:
@@ -79,13 +91,16 @@ class Tuning:
             study = Study.load(path.parent / robust["study"], params_file, scenarios_file)
             plants = tuple({k: v for k, v in x.items() if k in PLANT_KEYS}
                            for x in study.inputs()[: robust["samples"]])
+        holds, peak_to_peak = _holds(doc.get("hold"), known)
+        margins = _margins(doc.get("margins"))
         ints = {k: doc.get(k, d) for k, d in (("maxiter", 10), ("popsize", 6), ("seed", 0))}
         for k, v in ints.items():
             if type(v) is not int or v < (0 if k == "seed" else 1):
                 raise StudyError(f"{k}={v!r}: must be a whole number >= {0 if k == 'seed' else 1}")
         t = cls({n: dict(w) for n, w in doc["objective"].items()},
                 {n: known[n] for n in doc["objective"]}, gains, plants, **ints,
-                params_file=None if params_file is None else str(params_file))
+                params_file=None if params_file is None else str(params_file), holds=holds,
+                hold_peak_to_peak=peak_to_peak, margins=margins)
         t.check_metrics()
         return t
 
@@ -96,6 +111,68 @@ class Tuning:
             if unknown:
                 raise StudyError(f"objective.{n}: unknown metric(s) {unknown}; "
                                  f"{n} measures {sorted(names[n])}")
+
+
+def _holds(spec: Any, known: dict[str, Scenario]) -> tuple[tuple[Scenario, ...], float]:
+    """`hold: {scenario: NAME, loads: [N, ...], peak_to_peak: M}`: the hold scenario under
+    each load (its load profile's value replaced), and the bound."""
+    if spec is None:
+        return (), math.inf
+    rule = "hold: must be {scenario: a hold scenario, loads: [forces in N], peak_to_peak: m > 0}"
+    if not (isinstance(spec, dict) and set(spec) == {"scenario", "loads", "peak_to_peak"}
+            and spec["scenario"] in known and known[spec["scenario"]].kind == "hold"
+            and isinstance(spec["loads"], list) and spec["loads"]
+            and all(isinstance(f, (int, float)) and not isinstance(f, bool) for f in spec["loads"])
+            and isinstance(spec["peak_to_peak"], (int, float)) and spec["peak_to_peak"] > 0):
+        raise StudyError(rule)
+    s = known[spec["scenario"]]
+    return (tuple(replace(s, load=replace(s.load, value=float(f))) for f in spec["loads"]),
+            float(spec["peak_to_peak"]))
+
+
+def _margins(spec: Any) -> tuple[tuple[str, float], ...]:
+    """`margins: {sensitivity_peak: at most, gain_margin_db: at least, phase_margin_deg: at
+    least}` (any of them)."""
+    if spec is None:
+        return ()
+    if not (isinstance(spec, dict) and spec and set(spec) <= set(MARGINS) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in spec.values())):
+        raise StudyError(f"margins: must map some of {list(MARGINS)} to numbers")
+    return tuple((k, float(v)) for k, v in spec.items())
+
+
+def robustness(t: Tuning, gains: dict[str, float]) -> dict[str, Any]:
+    """What the tune file bounds, for some gains: the linear loop's margins with each law (the
+    params file's and the first objective scenario's settings, these gains), the holds, and
+    the bounds they break (the holds are not run when a margin is broken already)."""
+    name = next(iter(t.objective))
+    s, run = t.scenarios[name], t.scenarios[name].runs[0]
+    params = load_params(t.params_file, **{k: v for k, v in {**s.plant, **run.plant}.items()
+                                           if k in PLANT_KEYS})
+    cfg = controller_config({**s.controller, **run.controller, **gains}, t.params_file)
+    laws = {"fixed": replace(cfg, mode="fixed"), "gain_variable": replace(cfg, mode="gain_variable")}
+    out: dict[str, Any] = {"margins": {law: linear_loop.margins(params, c, s.control_period)
+                                       for law, c in laws.items()}, "holds": [], "broken": []}
+    for law, m in out["margins"].items():
+        if not m["stable"]:
+            out["broken"].append(f"{law}: the linear loop is unstable")
+        for key, bound in t.margins:
+            value, side = m[MARGINS[key][0]], MARGINS[key][1]
+            if side * (value - bound) > 0 or not math.isfinite(value) and side > 0:
+                out["broken"].append(f"{law}: {key} {value:.3g} ({'at most' if side > 0 else 'at least'} "
+                                     f"{bound:g})")
+    if out["broken"]:
+        return out
+    for h in t.holds:
+        for r in h.runs:
+            m = run_metrics(h, replace(r, controller={**r.controller, **gains}), t.params_file)
+            out["holds"].append({"run": r.name, "load_n": h.load.value,
+                                 "peak_to_peak_m": m["peak_to_peak_m"], "slips_last": m["slips_last"]})
+            if m["slips_last"] or not m["peak_to_peak_m"] <= t.hold_peak_to_peak:
+                out["broken"].append(f"hold {h.load.value / 1e3:g} kN, {r.name}: "
+                                     f"{m['peak_to_peak_m'] * 1e6:.3g} um peak-to-peak, "
+                                     f"{int(m['slips_last'])} slips at the end")
+    return out
 
 
 def metrics_of(t: Tuning, name: str, gains: dict[str, float], plant: dict[str, float]) -> dict:
@@ -138,6 +215,10 @@ class Objective:
         return dict(zip(self.t.gains, map(float, x), strict=True))
 
     def __call__(self, x) -> float:
+        broken = len(robustness(self.t, self.gains(x))["broken"]) if (
+            self.t.holds or self.t.margins) else 0
+        if broken:  # fragile: worse than any robust gains, the more so the more it breaks
+            return PENALTY * sum(w for ws in self.t.objective.values() for w in ws.values()) * broken
         costs = raw_costs(self.t, self.gains(x))
         total = 0.0
         for (name, metric), value in costs.items():
@@ -167,6 +248,8 @@ def tune(t: Tuning, mapper=map, echo=None) -> dict[str, Any]:
     result = differential_evolution(
         f, list(t.gains.values()), x0=x0, maxiter=t.maxiter, popsize=t.popsize, seed=t.seed,
         polish=False, updating="deferred", workers=mapper, callback=progress, tol=1e-3)
-    return {"gains": f.gains(result.x), "objective_before": sum(
+    best = f.gains(result.x)
+    return {"gains": best, "objective_before": sum(
                 w for weights in t.objective.values() for w in weights.values()),
-            "objective_after": float(result.fun), "evaluations": int(result.nfev), "start": start}
+            "objective_after": float(result.fun), "evaluations": int(result.nfev), "start": start,
+            "robustness": {"start": robustness(t, start), "tuned": robustness(t, best)}}

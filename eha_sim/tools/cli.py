@@ -216,6 +216,11 @@ def cmd_tune(args: argparse.Namespace) -> int:
     print(f"objective {r['objective_before']:.4f} -> {r['objective_after']:.4f} in "
           f"{r['evaluations']} evaluations; gains " + ", ".join(
               f"{k} {r['start'][k]:.5g} -> {v:.5g}" for k, v in r["gains"].items()))
+    if r["robustness"]["tuned"]["broken"]:
+        print("refused: no gains within the bounds keep the tune file's margins and holds "
+              "(tuned: " + "; ".join(r["robustness"]["tuned"]["broken"]) + "); nothing written",
+              file=sys.stderr)
+        return 1
     failed = 0
     for name, checked in r["claims"].items():
         for text, ok in checked:

@@ -25,12 +25,29 @@ def run_tune(tune_file, out, scheduler=None, workers=None, params_file=None,
          f"{t.maxiter} generations of {t.popsize * len(t.gains)}", flush=True)
     with dask_client(scheduler, workers) as client:
         result = tune(t, lambda f, xs: client.gather(client.map(f, list(xs), pure=False)), echo)
+    for when, r in result["robustness"].items():
+        echo(f"{when}: " + describe(r), flush=True)
+    result["claims"] = {}
+    if result["robustness"]["tuned"]["broken"]:
+        return result  # refused: no candidate kept every bound; no file written
     out = Path(out)
     write_ros_file(params_file, out, "eha_controller", result["gains"],
                    "Written by `eha tune`: the params file with the tuned eha_controller gains.")
-    result["claims"] = {}
     for name, s in t.scenarios.items():  # from the written file, as it is, with the tuned gains
         # over what the scenario itself sets
         s = replace(s, controller={**s.controller, **result["gains"]})
         result["claims"][name] = claims(s, evaluate(s, run_scenario(s, out)))
     return result
+
+
+def describe(r: dict) -> str:
+    """One line of robustness figures: each law's margins, the holds, what is broken."""
+    parts = [f"{law.replace('_', '-')}: sensitivity peak {m['sensitivity_peak']:.2f}, gain margin "
+             f"{m['gain_margin_db']:.1f} dB, phase margin {m['phase_margin_deg']:.0f} deg"
+             for law, m in r["margins"].items()]
+    if r["holds"]:
+        worst = max(r["holds"], key=lambda h: h["peak_to_peak_m"])
+        parts.append(f"holds: {len(r['holds'])} runs, worst {worst['peak_to_peak_m'] * 1e6:.3g} um "
+                     f"peak-to-peak ({worst['run']}, {worst['load_n'] / 1e3:g} kN), "
+                     f"{int(sum(h['slips_last'] for h in r['holds']))} slips at the end")
+    return "; ".join(parts) + ("; BREAKS " + "; ".join(r["broken"]) if r["broken"] else "")

@@ -13,21 +13,45 @@ from ros_helpers import ros_context
 
 from eha_controller.controller_node import ControllerNode
 from eha_sim.experiments.scenarios import controller_config
+from eha_sim.model.params import config_dir, write_ros_file
 
 EHA = str(Path(sys.executable).with_name("eha"))
 
 
+def tune(tmp_path, out, *args) -> subprocess.CompletedProcess:
+    """eha tune on the example's objective and bounds, 4 generations of 15."""
+    doc = yaml.safe_load((config_dir() / "studies" / "tune_step_load.yaml").read_text())
+    spec = tmp_path / "tune.yaml"
+    spec.write_text(yaml.safe_dump({**doc, "maxiter": 4, "popsize": 5, "seed": 1}, sort_keys=False))
+    return subprocess.run([EHA, "tune", str(spec), "--out", str(out), "--workers", "2", *args],
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.slow("an optimisation over closed-loop runs")
+def test_a_fragile_start_is_repaired_or_refused(tmp_path):
+    """From kp 60 000 (the gain-variable loop's sensitivity peak at standstill 3.2, over the
+    bound of 2.2) the tuner returns gains that keep every bound, or writes nothing."""
+    fragile = tmp_path / "fragile.yaml"
+    write_ros_file(None, fragile, "eha_controller", {"kp": 60000.0}, "a fragile start")
+    tuned = tmp_path / "tuned.yaml"
+    r = tune(tmp_path, tuned, "--params", str(fragile))
+    start = next(ln for ln in r.stdout.splitlines() if ln.startswith("start: "))
+    assert "BREAKS gain_variable: sensitivity_peak" in start, r.stdout
+    if r.returncode == 0:  # repaired
+        after = next(ln for ln in r.stdout.splitlines() if ln.startswith("tuned: "))
+        assert "BREAKS" not in after and tuned.exists(), r.stdout
+        assert controller_config({}, tuned).kp < 60000.0
+    else:  # refused
+        assert r.returncode == 1 and "refused" in r.stderr and not tuned.exists(), r.stderr
+
+
 @pytest.mark.slow("an optimisation over closed-loop runs")
 def test_tuning_the_step_and_load_lowers_its_objective_and_keeps_the_claims(tmp_path):
-    spec = tmp_path / "tune.yaml"
-    spec.write_text(yaml.safe_dump({
-        "objective": {"step_load": {"itae": 1.0, "load_deviation_m": 1.0, "overshoot_pct": 0.2}},
-        "gains": {"kp": [2e4, 1.2e5], "ki": [0.0, 2e5], "kd": [0.0, 2e3]},
-        "maxiter": 4, "popsize": 5, "seed": 1}, sort_keys=False))
     tuned = tmp_path / "tuned.yaml"
-    r = subprocess.run([EHA, "tune", str(spec), "--out", str(tuned), "--workers", "2"],
-                       capture_output=True, text=True, timeout=600)
+    r = tune(tmp_path, tuned)
     assert r.returncode == 0, r.stdout + r.stderr
+    assert "BREAKS" not in r.stdout, r.stdout  # the start and the tuned gains keep every bound
+    assert "start: fixed: sensitivity peak 1.33" in r.stdout and "\ntuned: fixed: " in r.stdout
     before, after = map(float, re.search(r"objective ([\d.]+) -> ([\d.]+)", r.stdout).groups())
     assert before == pytest.approx(2.2) and after < before
     assert r.stdout.count(": holds") == 2  # the paper's claims, from the written file

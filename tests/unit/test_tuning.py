@@ -5,7 +5,7 @@ import pytest
 import yaml
 
 from eha_sim.experiments.study import StudyError
-from eha_sim.experiments.tuning import Objective, Tuning, raw_costs, start_gains
+from eha_sim.experiments.tuning import Objective, Tuning, raw_costs, robustness, start_gains
 from eha_sim.model.params import config_dir
 
 START = {"kp": 40000.0, "ki": 20000.0, "kd": 600.0}
@@ -61,6 +61,39 @@ def test_the_start_is_the_scenario_s_own_gains_inside_the_bounds(tmp_path):
     ({"speed": 2}, "unknown tune key(s) ['speed']"),
 ])
 def test_a_bad_tune_file_names_the_key_and_the_rule(tmp_path, change, words):
+    with pytest.raises(StudyError) as err:
+        tuning(tmp_path, **change)
+    assert words in str(err.value)
+
+
+ROBUST = {"hold": {"scenario": "hold", "loads": [-10000.0, 5000.0], "peak_to_peak": 1e-5},
+          "margins": {"sensitivity_peak": 2.2, "gain_margin_db": 6.0, "phase_margin_deg": 30.0}}
+
+
+def test_fragile_gains_cost_a_penalty_and_robust_ones_their_metrics(tmp_path):
+    """The default gains keep every bound (margins with both laws, at rest under both loads);
+    kp 48 000 raises the gain-variable loop's sensitivity peak at standstill to 2.4 and is
+    penalised above any robust candidate, whatever its step-and-load metrics."""
+    t = tuning(tmp_path, **ROBUST)
+    start = robustness(t, START)
+    assert start["broken"] == [] and len(start["holds"]) == 4  # 2 loads x (fixed, gain_variable)
+    assert all(h["slips_last"] == 0 and h["peak_to_peak_m"] <= 1e-5 for h in start["holds"])
+    assert start["margins"]["gain_variable"]["sensitivity_peak"] == pytest.approx(2.02, abs=0.01)
+    fragile = robustness(t, {**START, "kp": 48000.0})
+    (broken,) = fragile["broken"]
+    assert broken.startswith("gain_variable: sensitivity_peak 2.3") and "(at most 2.2)" in broken
+    assert fragile["holds"] == []  # not run once a margin is broken
+    f = Objective(t, raw_costs(t, START))
+    assert f(x(t, **START)) == pytest.approx(1.5, rel=1e-12)
+    assert f(x(t, **{**START, "kp": 48000.0})) >= 1e3 * 1.5
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"hold": {"scenario": "step_load", "loads": [1e3], "peak_to_peak": 1e-5}}, "hold: must be"),
+    ({"hold": {"scenario": "hold", "loads": [], "peak_to_peak": 1e-5}}, "hold: must be"),
+    ({"margins": {"phase": 30}}, "margins: must map some of ['sensitivity_peak'"),
+])
+def test_a_bad_robustness_section_is_refused(tmp_path, change, words):
     with pytest.raises(StudyError) as err:
         tuning(tmp_path, **change)
     assert words in str(err.value)
