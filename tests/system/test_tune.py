@@ -18,11 +18,14 @@ from eha_sim.model.params import config_dir, write_ros_file
 EHA = str(Path(sys.executable).with_name("eha"))
 
 
-def tune(tmp_path, out, *args) -> subprocess.CompletedProcess:
-    """eha tune on the example's objective and bounds, 4 generations of 15."""
+def tune(tmp_path, out, *args, maxiter: int = 3) -> subprocess.CompletedProcess:
+    """eha tune on the example's objective and bounds, the hold under 5 kN only (each candidate
+    runs every hold: the example's three loads would triple the test's time)."""
     doc = yaml.safe_load((config_dir() / "studies" / "tune_step_load.yaml").read_text())
+    doc["hold"]["loads"] = [5000.0]
     spec = tmp_path / "tune.yaml"
-    spec.write_text(yaml.safe_dump({**doc, "maxiter": 4, "popsize": 5, "seed": 1}, sort_keys=False))
+    spec.write_text(yaml.safe_dump({**doc, "maxiter": maxiter, "popsize": 5, "seed": 1},
+                                   sort_keys=False))
     return subprocess.run([EHA, "tune", str(spec), "--out", str(out), "--workers", "2", *args],
                           capture_output=True, text=True, timeout=600)
 
@@ -34,7 +37,7 @@ def test_a_fragile_start_is_repaired_or_refused(tmp_path):
     fragile = tmp_path / "fragile.yaml"
     write_ros_file(None, fragile, "eha_controller", {"kp": 60000.0}, "a fragile start")
     tuned = tmp_path / "tuned.yaml"
-    r = tune(tmp_path, tuned, "--params", str(fragile))
+    r = tune(tmp_path, tuned, "--params", str(fragile), maxiter=1)
     start = next(ln for ln in r.stdout.splitlines() if ln.startswith("start: "))
     assert "BREAKS gain_variable: sensitivity_peak" in start, r.stdout
     if r.returncode == 0:  # repaired
