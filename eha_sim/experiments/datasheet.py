@@ -179,6 +179,7 @@ class Actuator:
 # A fundamental of the position below this is no motion: the piston stays stuck in its
 # friction and only creeps (its gain is kept, its phase says nothing)
 MOTION_FLOOR = 1e-7  # m
+LOAD_START = 0.1  # s: a steady load (accuracy, holds) is applied then, the setpoint held
 
 
 # --- one measurement each ------------------------------------------------------------
@@ -281,7 +282,7 @@ def threshold(act: Actuator, spec: Spec, mode: str) -> dict:
 def accuracy(act: Actuator, spec: Spec) -> dict:
     """Positioning accuracy under a steady load: setpoint held, accuracy_load applied at
     0.1 s; the error of the last second of accuracy_time (mean and largest)."""
-    tr = act.run(Profile(), Profile(kind="step", start=0.1, value=spec.accuracy_load),
+    tr = act.run(Profile(), Profile(kind="step", start=LOAD_START, value=spec.accuracy_load),
                  spec.accuracy_time)
     last = tr.window(spec.accuracy_time - 1.0, spec.accuracy_time)
     err = tr["setpoint"][last] - tr["position"][last]
@@ -293,9 +294,10 @@ def hold(act: Actuator, spec: Spec, mode: str, load: float) -> dict:
     """Holding a steady load: setpoint 0, `load` from 0.1 s, hold_time long; whether the loop
     then rests or hunts (metrics.holding: peak-to-peak from hold_settle_time on, the slips of
     the last hold_last seconds)."""
-    tr = act.run(Profile(), Profile(kind="step", start=0.1, value=load), spec.hold_time, mode=mode)
+    load_step = Profile(kind="step", start=LOAD_START, value=load)
+    tr = act.run(Profile(), load_step, spec.hold_time, mode=mode)
     return {"test": "hold", "mode": mode, "load_n": load,
-            **holding(tr, 0.1, spec.hold_settle_time, spec.hold_time - spec.hold_last,
+            **holding(tr, LOAD_START, spec.hold_settle_time, spec.hold_time - spec.hold_last,
                       spec.hold_slip_speed)}
 
 

@@ -12,11 +12,13 @@ taken at standstill (K_v = 1 + K_1 on its scaled terms), its small-signal limit,
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import control
 import numpy as np
 
 from eha_controller import PidConfig
+from eha_controller.pid import MODES
 from eha_sim.model.assembled import StateIndex
 from eha_sim.model.params import EhaParams
 from eha_sim.solvers.linear import LinearEhaPlant
@@ -82,6 +84,11 @@ def margins(params: EhaParams, cfg: PidConfig, dt: float, at_speed: bool = False
             "sensitivity_peak": float(np.max(1.0 / np.abs(1.0 + h))),
             "crossover_hz": float(f[gain_cross[0]]) if len(gain_cross) else math.nan,
             "stable": stable}
+
+
+def law_margins(params: EhaParams, cfg: PidConfig, dt: float) -> dict[str, dict[str, float]]:
+    """`margins` of cfg's gains with each law: "fixed", and "gain_variable" at standstill."""
+    return {mode: margins(params, replace(cfg, mode=mode), dt) for mode in MODES}
 
 
 def _stable(sys: control.StateSpace) -> bool:

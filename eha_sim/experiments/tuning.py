@@ -150,9 +150,8 @@ def robustness(t: Tuning, gains: dict[str, float]) -> dict[str, Any]:
     params = load_params(t.params_file, **{k: v for k, v in {**s.plant, **run.plant}.items()
                                            if k in PLANT_KEYS})
     cfg = controller_config({**s.controller, **run.controller, **gains}, t.params_file)
-    laws = {"fixed": replace(cfg, mode="fixed"), "gain_variable": replace(cfg, mode="gain_variable")}
-    out: dict[str, Any] = {"margins": {law: linear_loop.margins(params, c, s.control_period)
-                                       for law, c in laws.items()}, "holds": [], "broken": []}
+    out: dict[str, Any] = {"margins": linear_loop.law_margins(params, cfg, s.control_period),
+                           "holds": [], "broken": []}
     for law, m in out["margins"].items():
         if not m["stable"]:
             out["broken"].append(f"{law}: the linear loop is unstable")

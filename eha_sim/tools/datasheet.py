@@ -124,11 +124,10 @@ def linear_summary(act: Actuator, curves, sines: list[dict]) -> dict:
 def margins(act: Actuator) -> dict[str, dict]:
     """The loop's margins with the fixed PID and with the gain-variable law at standstill
     (K_v = 1 + K_1) and at speed (K_v = 1), on the params file's gains."""
-    fixed, variable = (replace(act.controller, mode=m) for m in ("fixed", "gain_variable"))
-    return {"fixed": linear_loop.margins(act.params, fixed, act.dt),
-            "gain_variable_standstill": linear_loop.margins(act.params, variable, act.dt),
-            "gain_variable_at_speed": linear_loop.margins(act.params, variable, act.dt,
-                                                          at_speed=True)}
+    laws = linear_loop.law_margins(act.params, act.controller, act.dt)
+    return {"fixed": laws["fixed"], "gain_variable_standstill": laws["gain_variable"],
+            "gain_variable_at_speed": linear_loop.margins(
+                act.params, replace(act.controller, mode="gain_variable"), act.dt, at_speed=True)}
 
 
 def _measured(ax_gain, ax_phase, pts: list[dict], key: str, label: str, loglog: bool) -> None:

@@ -129,3 +129,19 @@ def test_a_study_on_the_default_params_file_runs_anew_once_it_is_edited(tmp_path
     text = (conf / "eha.yaml").read_text()
     (conf / "eha.yaml").write_text(text.replace("kp: 40000.0", "kp: 41000.0", 1))
     assert not set(ids) & {run_id(s, i, x) for i, x in enumerate(s.inputs())}
+
+
+def test_histogram_bins_give_each_level_of_a_quantised_metric_its_own_bar():
+    """A rise time counted in 1 ms ticks (3 levels) gets one bin centred on each level, a
+    constant metric one bin around it, a spread metric 30 equal bins over its range."""
+    from eha_sim.tools.study import BINS, bins
+
+    ticks = [0.052] * 98 + [0.053, 0.055]
+    edges = bins(ticks)
+    counts, _ = np.histogram(ticks, edges)
+    assert list(counts) == [98, 1, 1]
+    assert all(edges[i] < level < edges[i + 1] for i, level in enumerate((0.052, 0.053, 0.055)))
+    one = bins([2.0] * 5)
+    assert len(one) == 2 and one[0] < 2.0 < one[1]
+    spread = bins(list(np.linspace(0.0, 1.0, 100)))
+    assert len(spread) == BINS + 1 and spread[0] == 0.0 and spread[-1] == 1.0
