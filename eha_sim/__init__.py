@@ -5,7 +5,9 @@ Dependencies run one way, B after A may import A: model, solvers, experiments (t
 eha_msgs_py (the contract, which imports none of them) <- bags <- nodes <- tools
 (tests/unit/test_layers.py)."""
 
-from eha_sim.model import EhaParams, ParameterError, load_params
-from eha_sim.solvers import EhaPlant, IntegrationError, PlantState
+from eha_sim.lazy import exports
 
-__all__ = ["EhaParams", "EhaPlant", "IntegrationError", "ParameterError", "PlantState", "load_params"]
+__all__, __getattr__ = exports(__name__, {
+    "eha_sim.model": ("EhaParams", "ParameterError", "load_params"),
+    "eha_sim.solvers": ("EhaPlant", "IntegrationError", "PlantState"),
+})

@@ -3,11 +3,11 @@ reading, writing and checking them (io), recovering a cut MCAP file (recovery) a
 reference bags of the paper's scenarios in bags/ (reference)."""
 
 
-from eha_sim.bags.io import BagError, BagWriter, bag_index, check_recorded, read_messages, read_raw
-from eha_sim.bags.recovery import recover
-from eha_sim.bags.reference import bags_dir, load_run, trajectories
+from eha_sim.lazy import exports
 
-__all__ = [
-    "BagError", "BagWriter", "bag_index", "bags_dir", "check_recorded", "load_run", "read_messages",
-    "read_raw", "recover", "trajectories",
-]
+__all__, __getattr__ = exports(__name__, {
+    "eha_sim.bags.io": ("BagError", "BagWriter", "bag_index", "check_recorded", "read_messages",
+                        "read_raw"),
+    "eha_sim.bags.recovery": ("recover",),
+    "eha_sim.bags.reference": ("bags_dir", "load_run", "trajectories"),
+})

@@ -3,19 +3,12 @@ controller (closed_loop), the paper's scenarios of config/scenarios.yaml (scenar
 measures and claims (metrics)."""
 
 
-from eha_sim.experiments.closed_loop import Trajectory, run_closed_loop
-from eha_sim.experiments.metrics import MEASURES, claims, evaluate
-from eha_sim.experiments.profiles import Profile
-from eha_sim.experiments.scenarios import (
-    Run,
-    Scenario,
-    build,
-    controller_config,
-    load_scenarios,
-    run_scenario,
-)
+from eha_sim.lazy import exports
 
-__all__ = [
-    "MEASURES", "Profile", "Run", "Scenario", "Trajectory", "build", "claims", "controller_config",
-    "evaluate", "load_scenarios", "run_closed_loop", "run_scenario",
-]
+__all__, __getattr__ = exports(__name__, {
+    "eha_sim.experiments.closed_loop": ("Trajectory", "run_closed_loop"),
+    "eha_sim.experiments.metrics": ("MEASURES", "claims", "evaluate"),
+    "eha_sim.experiments.profiles": ("Profile",),
+    "eha_sim.experiments.scenarios": ("Run", "Scenario", "build", "controller_config",
+                                      "load_scenarios", "run_scenario"),
+})

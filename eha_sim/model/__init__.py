@@ -5,19 +5,10 @@ chambers and the piston (jack), the Stribeck friction (friction) and the assembl
 right-hand side (assembled), compiled by numba where installed (_jit). numpy only."""
 
 
-from eha_sim.model.assembled import N_STATES, StateIndex, initial_state, rhs
-from eha_sim.model.params import (
-    EhaParams,
-    ParameterError,
-    ParamIndex,
-    config_dir,
-    load_params,
-    pack,
-    read_ros_params,
-    read_section,
-)
+from eha_sim.lazy import exports
 
-__all__ = [
-    "EhaParams", "N_STATES", "ParamIndex", "ParameterError", "StateIndex", "config_dir",
-    "initial_state", "load_params", "pack", "read_ros_params", "read_section", "rhs",
-]
+__all__, __getattr__ = exports(__name__, {
+    "eha_sim.model.assembled": ("N_STATES", "StateIndex", "initial_state", "rhs"),
+    "eha_sim.model.params": ("EhaParams", "ParamIndex", "ParameterError", "config_dir",
+                             "load_params", "pack", "read_ros_params", "read_section"),
+})

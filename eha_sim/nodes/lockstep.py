@@ -15,7 +15,11 @@ from __future__ import annotations
 from eha_msgs_py.receipt import RecorderTable
 
 FORCE_HORIZON_NS = 1_000_000_000  # forces announced further ahead are refused
-HELLO_S = 2.0  # a recorder in the graph says it is matched within this, or is left out
+# A recorder in the graph says it is matched within this, or is left out (and misses the
+# ticks before it matches). Its side of discovery can lag the plant's: on an idle 2-core
+# machine 4 starts in 10 took 2.0-2.4 s for the recorder to see the plant's publisher, longer
+# under load; a tick 0 sent before that does not reach it.
+HELLO_S = 10.0
 
 
 class Inputs:

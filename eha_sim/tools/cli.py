@@ -102,17 +102,23 @@ def cmd_ros(args: argparse.Namespace) -> int:
             tr, rtf, held = run_over_ros(s, run, args.params, record=record)
             silent = held.pop("silent")
             lacking = missing(held, silent)
-            metrics[run.name] = MEASURES[s.kind](s, tr)
             ref = headless[run.name]
             k = np.rint(tr["t"] / s.control_period).astype(int)  # tick of each received sample
-            diff = float(np.nanmax(np.abs(tr["position"] - ref["position"][k])))  # NaN: dropped
-            print(f"  {run.name}: " + "; ".join(_fmt(k, v) for k, v in metrics[run.name].items()))
-            print(f"  {run.name}: {len(k)} of {len(ref['t'])} ticks received, {rtf:.2f}x real time; "
-                  f"max |x_ros - x_headless| = {diff:.3g} m")
+            complete = len(k) == len(ref["t"]) - silent.get("probe", 0)
+            if complete:  # the measures of a run with ticks missing would not be the run's
+                metrics[run.name] = MEASURES[s.kind](s, tr)
+                print(f"  {run.name}: " + "; ".join(_fmt(k, v) for k, v in metrics[run.name].items()))
+            diff = float(np.nanmax(np.abs(tr["position"] - ref["position"][k]))) if len(k) else np.nan
+            first = f", the first at {tr['t'][0]:.3f} s" if len(k) and not complete else ""
+            print(f"  {run.name}: {len(k)} of {len(ref['t'])} ticks received{first}, {rtf:.2f}x real "
+                  f"time; max |x_ros - x_headless| = {diff:.3g} m")  # NaN: dropped
             print(f"  {run.name}: held of the plant's {held['plant']} ticks: " + ", ".join(
                 f"{t.removeprefix('/eha/')} {n}" for t, n in held.items() if t != "plant")
                   + f"; missing: {lacking or 'none'}")
-            failed += bool(lacking) or len(k) != len(ref["t"]) - silent.get("probe", 0)
+            failed += bool(lacking) or not complete
+        if len(metrics) < len(s.runs):
+            print(f"  {_source(s)}: not checked: a run over ROS lacks ticks")
+            continue
         for text, ok in claims(s, metrics):
             failed += not ok
             print(f"  {_source(s)}: {text}: {'holds' if ok else 'DOES NOT HOLD'}")

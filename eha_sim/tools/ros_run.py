@@ -196,7 +196,8 @@ def run_over_ros(s: Scenario, run: Run, params_file=None, timeout: float = 300.0
                     raise RuntimeError(f"node(s) {dead} exited early: {logs}")
             else:
                 raise TimeoutError(f"{s.name}/{run.name}: no end of run within {timeout} s")
-            rtf = s.duration / (probe.last_wall - probe.first_wall)
+            wall = (probe.last_wall or 0.0) - (probe.first_wall or 0.0)
+            rtf = s.duration / wall if wall > 0 else float("nan")
             # the recorder's receipt says when it holds the last tick (the handshake lets it
             # be up to WINDOW ticks behind); its stop then writes what it holds
             end = time.monotonic() + RECORDER_END_S

@@ -45,13 +45,20 @@ def test_realtime_plant_survives_a_killed_controller():
             assert abs(x[-1][1]) < 1.0  # motor braked to a stop (rad/s)
             assert plant.poll() is None  # still up
             ctrl = start("controller_node", *ctrl_args)
-            deadline = time.monotonic() + 20  # start-up and discovery of the new process
-            while status()["watchdog"] == "active" and time.monotonic() < deadline:
-                spin_for(ex, 0.2)
-            spin_for(ex, 1.5)
-            st = status()
-            assert st["watchdog"] == "ok" and st["level"] != "ERROR", st
-            assert abs(x[-1][0] - 0.005) < 1e-4  # at the setpoint again
+            # the new process's start-up and discovery take 5 s beside two busy loops, longer
+            # on a slower machine: the wait is for the outcome, the deadline only a backstop
+            t0, seen = time.monotonic(), []
+
+            def back():
+                st = status()
+                if not seen or seen[-1][1:3] != (st["watchdog"], st["watchdog_trips_count"]):
+                    seen.append((round(time.monotonic() - t0, 1), st["watchdog"],
+                                 st["watchdog_trips_count"]))
+                return st["watchdog"] == "ok" and abs(x[-1][0] - 0.005) < 1e-4
+
+            assert spin_for(ex, 90, back), ("no recovery (s after restart, watchdog, trips)",
+                                            seen, output(ctrl))
+            assert status()["level"] != "ERROR", status()
     finally:
         codes = stop(plant, ctrl)
     assert codes[0] == 0, output(plant)

@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("eha_sim", "eha_controller", "eha_msgs_py")
 # layer -> the module prefixes in it (the longest prefix decides)
 LAYERS = {
-    "model": ("eha_sim.model",),
+    "model": ("eha_sim.model", "eha_sim.lazy"),
     "law": ("eha_controller.pid", "eha_controller.timeline", "eha_controller.shaping"),
     "solvers": ("eha_sim.solvers",),
     "experiments": ("eha_sim.experiments",),
@@ -65,6 +65,8 @@ def imports(path: Path, text: str | None = None) -> set[str]:
                 base = ".".join(parts[:len(parts) - node.level + 1] + [base]).strip(".")
             out.add(base)
             out |= {f"{base}.{a.name}" for a in node.names}  # `from pkg import module`
+        elif isinstance(node, ast.Call) and getattr(node.func, "id", None) == "exports":
+            out |= {k.value for k in node.args[1].keys}  # a package's lazy exports (lazy.py)
     return out
 
 
@@ -105,3 +107,6 @@ def test_the_rule_sees_wrong_imports():
     assert layer_of("eha_sim.newmodule") is None  # a module outside every room has no layer
     model = imports(ROOT / "eha_sim" / "model" / "x.py", "def f():\n    from ..nodes import plant_node\n")
     assert "eha_sim.nodes.plant_node" in model and "nodes" not in ALLOWED["model"]
+    lazy = imports(ROOT / "eha_sim" / "model" / "__init__.py",
+                   'exports(__name__, {"eha_sim.tools.cli": ("main",)})\n')
+    assert layer_of(next(iter(ours(lazy)))) == "tools"  # a lazy export is an import too

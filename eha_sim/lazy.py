@@ -1,0 +1,19 @@
+"""Exports a package imports on first use (PEP 562): a node that needs one rule module does
+not load numba and scipy with the package (0.6 s of every process's start)."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+
+
+def exports(package: str, where: dict[str, tuple[str, ...]]) -> tuple[list[str], Callable]:
+    """(__all__, __getattr__) of `package` for the names of each module in `where`."""
+    module_of = {name: module for module, names in where.items() for name in names}
+
+    def __getattr__(name: str):
+        if name not in module_of:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        return getattr(importlib.import_module(module_of[name]), name)
+
+    return sorted(module_of), __getattr__
