@@ -9,7 +9,7 @@ import yaml
 
 from eha_msgs_py import topics
 from eha_msgs_py.dropouts import FRAMES, TOPIC_CHANNEL, Silences, faults_of, unsent_values
-from eha_sim.bags.io import BagError, check_grid, check_recorded, read_messages
+from eha_sim.bags.io import BagError, bag_index, check_grid, check_recorded, read_messages
 from eha_sim.experiments.closed_loop import Trajectory
 from eha_sim.experiments.scenarios import Scenario, load_scenarios
 from eha_sim.experiments.ticks import GridError, place, place_holes, tick_period
@@ -36,16 +36,26 @@ def run_bag_name(scenario: str, run: str) -> str:
 
 def load_run(folder: Path | str, scenario: str, run: str) -> Trajectory:
     """One run from a folder of bags: a recording of `eha ros --record`, or the reference bags."""
-    folder = Path(folder)
-    s = load_scenarios()[scenario]
-    single = folder / run_bag_name(scenario, run)
-    if single.is_dir():
-        return trajectories(single, s)[""]
-    for name, spec in bag_specs().items():
-        if spec["scenario"] == scenario and run in spec["runs"]:
-            runs = trajectories(folder / name, s)
-            return runs["" if len(spec["runs"]) == 1 else run]
-    raise BagError(f"{folder}: no bag of {scenario}/{run}")
+    return load_runs(folder, scenario, [run])[run]
+
+
+def load_runs(folder: Path | str, scenario: str, runs) -> dict[str, Trajectory]:
+    """Runs of one scenario by name (`load_run`), each bag read once."""
+    folder, s, out = Path(folder), load_scenarios()[scenario], {}
+    for run in runs:
+        if run in out:
+            continue
+        single = folder / run_bag_name(scenario, run)
+        if single.is_dir():
+            out[run] = trajectories(single, s)[""]
+            continue
+        name, spec = next(((n, sp) for n, sp in bag_specs().items()
+                           if sp["scenario"] == scenario and run in sp["runs"]), (None, None))
+        if spec is None:
+            raise BagError(f"{folder}: no bag of {scenario}/{run}")
+        got = trajectories(folder / name, s)
+        out.update({r: got["" if len(spec["runs"]) == 1 else r] for r in spec["runs"]})
+    return {r: out[r] for r in runs}
 
 
 def trajectories(path: Path | str, s: Scenario | None = None, holes: bool = False
@@ -74,7 +84,8 @@ def trajectories(path: Path | str, s: Scenario | None = None, holes: bool = Fals
     check_recorded(path)
     samples: dict[str, list[tuple[str, str, int, object]]] = {}  # run -> (topic, base, ns, msg)
     silences: dict[str, Silences] = {}
-    for topic, bag_ns, msg in read_messages(path):
+    wanted = [t for t in bag_index(path)[0] if topics.contract_name(t) in _READ | {topics.INJECTED_FAULTS}]
+    for topic, bag_ns, msg in read_messages(path, wanted):
         # a merged bag has /RUN/eha/..., one recorded in a namespace /NS/eha/...
         run, base = topics.namespace_of(topic).strip("/"), topics.contract_name(topic)
         if base == topics.INJECTED_FAULTS:

@@ -16,7 +16,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from eha_sim.bags.reference import bags_dir, load_run  # noqa: E402
+from eha_sim.bags.reference import bags_dir, load_run, load_runs  # noqa: E402
 from eha_sim.experiments.closed_loop import Trajectory  # noqa: E402
 from eha_sim.experiments.metrics import fault_of  # noqa: E402
 from eha_sim.experiments.scenarios import load_scenarios  # noqa: E402
@@ -83,7 +83,7 @@ def make_figures(out: Path | str, bags: Path | str | None = None) -> list[Path]:
     _position(ax, step, "Fig. 14: 10 mm step, 10 kN load at 2.5 s")
     files.append(_save(fig, out / "fig14_position.png"))
 
-    ref = {r: load_run(bags, "refeeding", r) for r in ("linear", "with_refeeding")}
+    ref = load_runs(bags, "refeeding", ("linear", "with_refeeding"))
     for key, run, title in (("fig15", "linear", "Fig. 15: conventional linear model"),
                             ("fig16", "with_refeeding", "Fig. 16: with the refeeding circuit")):
         fig, ax = plt.subplots(figsize=(7, 4))
@@ -94,8 +94,7 @@ def make_figures(out: Path | str, bags: Path | str | None = None) -> list[Path]:
     _pressures(axes[1], ref["with_refeeding"], "Fig. 16: with the refeeding circuit")
     files.append(_save(fig, out / "fig15_16_pressures_side_by_side.png"))
 
-    fixed = load_run(bags, "friction_compensation", "fixed")
-    gv = load_run(bags, "friction_compensation", "gain_variable")
+    fixed, gv = load_runs(bags, "friction_compensation", ("fixed", "gain_variable")).values()
     v_ramp = load_scenarios()["low_velocity"].metrics["ramp_speed"]
     fig, ax = plt.subplots(figsize=(7, 4))
     _velocity(ax, fixed, "Fig. 17: friction-induced oscillation, fixed PID", v_ramp)
@@ -115,7 +114,7 @@ def make_figures(out: Path | str, bags: Path | str | None = None) -> list[Path]:
     _tracking(axes[:, 1], gv, "Fig. 20: gain-variable PID")
     files.append(_save(fig, out / "fig19_20_tracking_side_by_side.png"))
 
-    leak = {r: load_run(bags, "internal_leakage", r) for r in ("healthy", "leaking")}
+    leak = load_runs(bags, "internal_leakage", ("healthy", "leaking"))
     start = fault_of(load_scenarios()["internal_leakage"]).start
     fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     _fault(axes, leak, start, "Pump internal leakage growing to x10 under the 10 kN load")

@@ -10,20 +10,7 @@ from eha_sim.tools import report
 from eha_sim.tools.report import make_figures
 
 
-def test_figures_from_the_reference_bags(tmp_path):
-    files = make_figures(tmp_path)
-    names = sorted(f.name for f in files)
-    assert names == sorted([
-        "fig14_position.png", "fig15_pressure_linear.png", "fig16_pressure_with_refeeding.png",
-        "fig15_16_pressures_side_by_side.png", "fig17_velocity.png",
-        "fig17_velocity_side_by_side.png", "fig19_tracking.png", "fig20_tracking.png",
-        "fig19_20_tracking_side_by_side.png", "fault_internal_leakage.png"])
-    for f in files:
-        data = f.read_bytes()
-        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, f
-
-
-def test_every_axis_has_a_unit_and_every_plot_a_legend(tmp_path, monkeypatch):
+def test_figures_from_the_reference_bags_each_axis_with_a_unit_each_plot_a_legend(tmp_path, monkeypatch):
     seen = {}
     save = report._save
 
@@ -32,8 +19,16 @@ def test_every_axis_has_a_unit_and_every_plot_a_legend(tmp_path, monkeypatch):
         return save(fig, path)
 
     monkeypatch.setattr(report, "_save", inspect)
-    make_figures(tmp_path)
-    assert len(seen) == 10
+    files = make_figures(tmp_path)
+    names = sorted(f.name for f in files)
+    assert names == sorted(seen) == sorted([
+        "fig14_position.png", "fig15_pressure_linear.png", "fig16_pressure_with_refeeding.png",
+        "fig15_16_pressures_side_by_side.png", "fig17_velocity.png",
+        "fig17_velocity_side_by_side.png", "fig19_tracking.png", "fig20_tracking.png",
+        "fig19_20_tracking_side_by_side.png", "fault_internal_leakage.png"])
+    for f in files:
+        data = f.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, f
     unit = re.compile(r"\((s|mm|um|mm/s|rad/s|MPa, absolute)\)$")
     for name, axes in seen.items():
         two = name.startswith(("fig19", "fig20", "fault"))
