@@ -168,5 +168,8 @@ class Actuator:
             self.applied_pub.publish(contract.applied_message(*self.applied, stamp_ns, self.joints))
         self.applied = None
 
-    def check_subscribers(self) -> None:
-        self.optional = [pub.get_subscription_count() > 0 for pub in self.pubs[1:]]
+    def check_subscribers(self, recording: bool = False) -> None:
+        """Which optional topics to send: those with a subscriber, all of them while a
+        recorder is in the handshake (its subscriptions reach the plant's side of discovery
+        one by one, up to seconds apart: a tick not sent is lost to it)."""
+        self.optional = [recording or pub.get_subscription_count() > 0 for pub in self.pubs[1:]]

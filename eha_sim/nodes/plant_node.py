@@ -192,7 +192,7 @@ class PlantNode(Node):
 
     def check_subscribers(self) -> None:
         for a in self.actuators:
-            a.check_subscribers()
+            a.check_subscribers(bool(self.recorders.holds))
 
     def state_subscribers(self) -> int:
         """Subscribers of eha/joint_states matched by its publisher (the fewest of the actuators)."""

@@ -123,3 +123,18 @@ def test_lockstep_with_real_sensors_equals_headless_with_the_same_seed():
     assert np.array_equal(tr["p1"], headless["measured_p1"])
     assert np.array_equal(tr["voltage"][:-1], headless["voltage"][:-1])
     assert not np.array_equal(tr["position"], headless["position"])  # measured, not true
+
+
+def test_a_recorder_in_the_handshake_is_sent_every_state_topic():
+    """A recorder's subscriptions reach the plant's side of discovery one by one (seen: a bag
+    7 motor currents short of its ticks under load): from its first receipt on, the plant
+    sends every optional state topic, whatever subscriptions it has matched; without a
+    recorder, only those with a subscriber."""
+    from eha_msgs_py import contract
+
+    with ros_context() as (ctx, _):
+        plant = PlantNode(context=ctx)
+        a = plant.actuators[0]
+        assert a.optional == [False] * 4  # pressures and current: no subscriber, not sent
+        plant.mode._on_receipt(contract.receipt_message("/a_recorder", 0))
+        assert a.optional == [True] * 4

@@ -85,6 +85,8 @@ def custom_data(bag) -> dict:
 def assert_every_tick_once(bag):
     got = bag_messages(bag)
     every = [k * 1_000_000 for k in range(TICKS)]
+    data = custom_data(bag)  # first: a loss DDS showed (sequence numbers) or one never sent
+    assert data["eha.lost_messages"] == {} and data["eha.joined_after"] == {}, data
     for topic in TICK_TOPICS:
         assert [t for t, _ in got[topic]] == every, topic  # each tick, once, in order
     assert len(got["/eha/motor_current"]) == TICKS
@@ -92,8 +94,6 @@ def assert_every_tick_once(bag):
     assert set(every[::10]) <= set(clocks) and clocks == sorted(set(clocks)), clocks
     forces = got["/eha/external_force"]
     assert len(set(forces)) == len(forces)  # an announcement repeated is filtered out
-    data = custom_data(bag)
-    assert data["eha.lost_messages"] == {} and data["eha.joined_after"] == {}, data
 
 
 def test_a_stopped_recorder_makes_lockstep_wait_and_loses_nothing(tmp_path):

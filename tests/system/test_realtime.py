@@ -16,6 +16,8 @@ RUN_S = 10.0
 
 @pytest.mark.slow("10 s of real time")
 def test_plant_holds_1khz_for_10s_with_the_controller():
+    """Over 10 s from the first status that counts a command (the ticks before the controller
+    has discovered the plant, up to 2.2 s of them, are not its to answer)."""
     procs = [start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.005"),
              start("plant_node", "clock_mode:=realtime")]
     states = []
@@ -25,20 +27,23 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
             ex.add_node(probe)
             contract.subscription(probe, contract.JOINT_STATES,
                                   lambda d: states.append(contract.piston_measurement(d)[1]), raw=True)
-            t_end = None
+            first = t_end = None
             deadline = time.monotonic() + RUN_S + 60
             while time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.05)
-                if t_end is None and states:
+                status = probe.status.get("eha_plant: status", {})
+                if first is None and int(status.get("voltage_count", 0)) > 0:
+                    first = status
                     t_end = time.monotonic() + RUN_S + 1.5  # + one diagnostics period
                 if t_end and time.monotonic() > t_end:
                     break
-            status = probe.status["eha_plant: status"]
     finally:
         codes = stop(*procs)
     assert codes == [0, 0], [output(p) for p in procs]
-    ticks = int(status["ticks"])
-    assert ticks >= RUN_S * 1000 * 0.98               # the rate held for 10 s of wall time
+    assert first is not None, "no voltage command counted"
+    ticks = int(status["ticks"]) - int(first["ticks"])
+    assert ticks >= RUN_S * 1000 * 0.98, (first, status)  # the rate held for 10 s of wall time
     assert abs(float(status["period_mean_ms"]) - 1.0) < 0.02, str(status)
-    assert int(status["voltage_count"]) > 0.9 * ticks  # the controller answered the ticks
-    assert abs(states[-1] - 0.005) < 2e-4            # and moved the piston to its setpoint
+    answered = int(status["voltage_count"]) - int(first["voltage_count"])
+    assert answered > 0.9 * ticks, (first, status)  # the controller answered the ticks
+    assert abs(states[-1] - 0.005) < 2e-4  # and moved the piston to its setpoint
