@@ -10,6 +10,7 @@ from collections.abc import Callable
 def exports(package: str, where: dict[str, tuple[str, ...]]) -> tuple[list[str], Callable]:
     """(__all__, __getattr__) of `package` for the names of each module in `where`."""
     module_of = {name: module for module, names in where.items() for name in names}
+    assert len(module_of) == sum(map(len, where.values())), f"{package}: a name exported twice"
 
     def __getattr__(name: str):
         if name not in module_of:

@@ -9,5 +9,5 @@ __all__, __getattr__ = exports(__name__, {
     "eha_sim.bags.io": ("BagError", "BagWriter", "bag_index", "check_recorded", "read_messages",
                         "read_raw"),
     "eha_sim.bags.recovery": ("recover",),
-    "eha_sim.bags.reference": ("bags_dir", "load_run", "trajectories"),
+    "eha_sim.bags.reference": ("bags_dir", "load_run", "load_runs", "trajectories"),
 })

@@ -18,6 +18,7 @@ from eha_sim.model.params import config_dir
 _PRESSURES = {t: c for t, c in TOPIC_CHANNEL.items() if t != topics.MOTOR_CURRENT}
 _READ = {topics.JOINT_STATES, *_PRESSURES, topics.VOLTAGE_COMMAND, topics.EXTERNAL_FORCE,
          topics.APPLIED_INPUT}
+_TAKEN = _READ | {topics.INJECTED_FAULTS}  # what trajectories() reads of a bag
 
 
 def bag_specs(path: Path | str | None = None) -> dict[str, dict]:
@@ -54,7 +55,12 @@ def load_runs(folder: Path | str, scenario: str, runs) -> dict[str, Trajectory]:
         if spec is None:
             raise BagError(f"{folder}: no bag of {scenario}/{run}")
         got = trajectories(folder / name, s)
-        out.update({r: got["" if len(spec["runs"]) == 1 else r] for r in spec["runs"]})
+        for r in spec["runs"]:
+            key = "" if len(spec["runs"]) == 1 else r
+            if key in got:
+                out.setdefault(r, got[key])
+        if run not in out:
+            raise BagError(f"{folder / name}: no run {run} in this bag")
     return {r: out[r] for r in runs}
 
 
@@ -84,7 +90,7 @@ def trajectories(path: Path | str, s: Scenario | None = None, holes: bool = Fals
     check_recorded(path)
     samples: dict[str, list[tuple[str, str, int, object]]] = {}  # run -> (topic, base, ns, msg)
     silences: dict[str, Silences] = {}
-    wanted = [t for t in bag_index(path)[0] if topics.contract_name(t) in _READ | {topics.INJECTED_FAULTS}]
+    wanted = [t for t in bag_index(path)[0] if topics.contract_name(t) in _TAKEN]
     for topic, bag_ns, msg in read_messages(path, wanted):
         # a merged bag has /RUN/eha/..., one recorded in a namespace /NS/eha/...
         run, base = topics.namespace_of(topic).strip("/"), topics.contract_name(topic)

@@ -4,10 +4,10 @@ Tick k may be stepped once, for every actuator the node hosts, (1) its voltage c
 t_k has come, (2) with wait_for_load, its load node's announcement reaches t_k (a force
 stamped t_j means "F from tick j on"), and (3) every recorder holds tick k + 1 - WINDOW
 (eha_msgs_py/receipt.py). Tick 0 is sent once the nodes started before the plant are
-discovered (discovery_time), every recorder in the graph has said it is matched and every
-subscriber of a state topic in the graph is matched by the plant's publisher (HELLO_S more at
-most: a tick 0 sent before that is not delivered to it). The node feeds it what arrives and
-publishes what it allows; the times are monotonic seconds.
+discovered (discovery_time), every recorder in the graph has said it is matched (HELLO_S
+more at most) and every subscriber of a state topic in the graph is matched by the plant's
+publisher (MATCH_S more at most: a tick 0 sent before that is not delivered to it). The
+node feeds it what arrives and publishes what it allows; the times are monotonic seconds.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ FORCE_HORIZON_NS = 1_000_000_000  # forces announced further ahead are refused
 # machine 4 starts in 10 took 2.0-2.4 s for the recorder to see the plant's publisher, longer
 # under load; a tick 0 sent before that does not reach it.
 HELLO_S = 10.0
+MATCH_S = 2.0  # a subscriber the graph shows is matched within this, or may miss tick 0
 
 
 class Inputs:
@@ -114,14 +115,12 @@ class Lockstep:
     def may_start(self, waited: float, unheard: int, unmatched: int = 0) -> bool:
         """Whether tick 0 may go, `waited` s after the start, with `unheard` recorders in the
         graph that have not said they are matched and `unmatched` subscribers of the state
-        topics the plant's publishers have not matched yet; past HELLO_S it goes without them
-        (`left_out` is set for recorders)."""
-        if waited < self.discovery_time:
+        topics the plant's publishers have not matched yet; past HELLO_S (recorders) or
+        MATCH_S (subscribers) it goes without them (`left_out` is set for recorders)."""
+        waited -= self.discovery_time
+        if waited < 0 or unheard > 0 and waited < HELLO_S or unmatched > 0 and waited < MATCH_S:
             return False
-        if unheard > 0 or unmatched > 0:
-            if waited < self.discovery_time + HELLO_S:
-                return False
-            self.left_out = self.left_out or unheard > 0
+        self.left_out = self.left_out or unheard > 0
         return True
 
     def fresh_waited(self) -> bool:

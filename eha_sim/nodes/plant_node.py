@@ -7,7 +7,8 @@ lockstep the plant owns simulated time and steps when the handshake allows it (l
 in real time a thread steps it every 1/rate s of wall time (realtime.py).
 
 The pressure and current topics are published only while somebody subscribes (checked with
-the republish timer), which keeps the per-tick message count low.
+the republish timer) or a recorder is in the lockstep handshake, which keeps the per-tick
+message count low.
 """
 
 from __future__ import annotations

@@ -109,7 +109,7 @@ def cmd_ros(args: argparse.Namespace) -> int:
                 metrics[run.name] = MEASURES[s.kind](s, tr)
                 print(f"  {run.name}: " + "; ".join(_fmt(k, v) for k, v in metrics[run.name].items()))
             diff = float(np.nanmax(np.abs(tr["position"] - ref["position"][k]))) if len(k) else np.nan
-            first = f", the first at {tr['t'][0]:.3f} s" if len(k) and not complete else ""
+            first = f" ({tr['t'][0]:.3f} to {tr['t'][-1]:.3f} s)" if len(k) and not complete else ""
             print(f"  {run.name}: {len(k)} of {len(ref['t'])} ticks received{first}, {rtf:.2f}x real "
                   f"time; max |x_ros - x_headless| = {diff:.3g} m")  # NaN: dropped
             print(f"  {run.name}: held of the plant's {held['plant']} ticks: " + ", ".join(

@@ -94,7 +94,8 @@ def make_figures(out: Path | str, bags: Path | str | None = None) -> list[Path]:
     _pressures(axes[1], ref["with_refeeding"], "Fig. 16: with the refeeding circuit")
     files.append(_save(fig, out / "fig15_16_pressures_side_by_side.png"))
 
-    fixed, gv = load_runs(bags, "friction_compensation", ("fixed", "gain_variable")).values()
+    fc = load_runs(bags, "friction_compensation", ("fixed", "gain_variable"))
+    fixed, gv = fc["fixed"], fc["gain_variable"]
     v_ramp = load_scenarios()["low_velocity"].metrics["ramp_speed"]
     fig, ax = plt.subplots(figsize=(7, 4))
     _velocity(ax, fixed, "Fig. 17: friction-induced oscillation, fixed PID", v_ramp)

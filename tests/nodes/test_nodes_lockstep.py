@@ -131,6 +131,7 @@ def test_a_recorder_in_the_handshake_is_sent_every_state_topic():
     sends every optional state topic, whatever subscriptions it has matched; without a
     recorder, only those with a subscriber."""
     from eha_msgs_py import contract
+    from eha_msgs_py.receipt import GONE_NS
 
     with ros_context() as (ctx, _):
         plant = PlantNode(context=ctx)
@@ -138,3 +139,6 @@ def test_a_recorder_in_the_handshake_is_sent_every_state_topic():
         assert a.optional == [False] * 4  # pressures and current: no subscriber, not sent
         plant.mode._on_receipt(contract.receipt_message("/a_recorder", 0))
         assert a.optional == [True] * 4
+        plant.mode._on_receipt(contract.receipt_message("/a_recorder", GONE_NS))  # it left
+        plant.check_subscribers()  # (the republish timer's)
+        assert a.optional == [False] * 4

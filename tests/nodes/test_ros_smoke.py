@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 
 def test_rclpy_creates_a_node_and_publishes_to_itself():
     import rclpy
@@ -34,7 +36,17 @@ def test_rclpy_creates_a_node_and_publishes_to_itself():
 
 def test_cores_do_not_import_rclpy():
     code = ("import sys, eha_sim, eha_controller, eha_sim.experiments, eha_sim.bags, eha_sim.nodes, "
-            "eha_sim.tools.cli, eha_sim.tools.bench;"
+            "eha_sim.model, eha_sim.tools.cli, eha_sim.tools.bench;"
+            "[getattr(m, n) for m in (eha_sim, eha_sim.model, eha_sim.experiments, eha_sim.bags) "
+            "for n in m.__all__];"  # the lazy exports loaded too
             "print('rclpy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+@pytest.mark.parametrize("module", ["eha_controller.controller_node", "eha_sim.nodes.load_node"])
+def test_the_controller_and_the_load_node_start_without_the_model(module):
+    """They need the rules, not the compiled model: no numba, no scipy (0.6 s of a start)."""
+    code = f"import sys, {module}; print(sorted({{'numba', 'scipy'}} & set(sys.modules)))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

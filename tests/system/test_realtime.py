@@ -27,13 +27,16 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
             ex.add_node(probe)
             contract.subscription(probe, contract.JOINT_STATES,
                                   lambda d: states.append(contract.piston_measurement(d)[1]), raw=True)
-            first = t_end = None
+            first = t_end = first_at = None
+            status, at = {}, 0.0  # the latest status and when it came (monotonic s)
             deadline = time.monotonic() + RUN_S + 60
             while time.monotonic() < deadline:
                 ex.spin_once(timeout_sec=0.05)
-                status = probe.status.get("eha_plant: status", {})
+                latest = probe.status.get("eha_plant: status", status)
+                if latest is not status:
+                    status, at = latest, time.monotonic()
                 if first is None and int(status.get("voltage_count", 0)) > 0:
-                    first = status
+                    first, first_at = status, at
                     t_end = time.monotonic() + RUN_S + 1.5  # + one diagnostics period
                 if t_end and time.monotonic() > t_end:
                     break
@@ -42,7 +45,8 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
     assert codes == [0, 0], [output(p) for p in procs]
     assert first is not None, "no voltage command counted"
     ticks = int(status["ticks"]) - int(first["ticks"])
-    assert ticks >= RUN_S * 1000 * 0.98, (first, status)  # the rate held for 10 s of wall time
+    wall = at - first_at  # between the two statuses' arrivals
+    assert wall >= RUN_S and ticks >= (wall - 0.05) * 1000 * 0.98, (wall, first, status)
     assert abs(float(status["period_mean_ms"]) - 1.0) < 0.02, str(status)
     answered = int(status["voltage_count"]) - int(first["voltage_count"])
     assert answered > 0.9 * ticks, (first, status)  # the controller answered the ticks

@@ -44,7 +44,8 @@ def test_realtime_plant_survives_a_killed_controller():
             assert st["level"] == "ERROR" and st["watchdog"] == "active", st
             assert abs(x[-1][1]) < 1.0  # motor braked to a stop (rad/s)
             assert plant.poll() is None  # still up
-            ctrl = start("controller_node", *ctrl_args)
+            # another setpoint: the piston's reaching it is the new controller's doing
+            ctrl = start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.008")
             # the new process's start-up and discovery take 5 s beside two busy loops, longer
             # on a slower machine: the wait is for the outcome, the deadline only a backstop
             t0, seen = time.monotonic(), []
@@ -54,7 +55,7 @@ def test_realtime_plant_survives_a_killed_controller():
                 if not seen or seen[-1][1:3] != (st["watchdog"], st["watchdog_trips_count"]):
                     seen.append((round(time.monotonic() - t0, 1), st["watchdog"],
                                  st["watchdog_trips_count"]))
-                return st["watchdog"] == "ok" and abs(x[-1][0] - 0.005) < 1e-4
+                return st["watchdog"] == "ok" and abs(x[-1][0] - 0.008) < 1e-4
 
             assert spin_for(ex, 90, back), ("no recovery (s after restart, watchdog, trips)",
                                             seen, output(ctrl))

@@ -62,3 +62,29 @@ def test_a_bag_recorded_in_two_namespaces_reads_as_one_run_per_actuator(tmp_path
     tr = trajectories(tmp_path / "b")
     assert sorted(tr) == ["left", "right"]
     assert tr["left"]["position"][2] == 0.01 + 2e-6 and tr["right"]["position"][0] == -0.005
+
+
+def test_load_runs_reads_a_bag_once_for_its_runs_and_names_a_run_it_lacks(tmp_path):
+    """The reference bag of two runs gives both (as load_run does one by one); a copy of it
+    with one run left out gives that one and says which it lacks; a run no bag holds is a
+    BagError naming it."""
+    import numpy as np
+
+    from eha_sim.bags.reference import bags_dir, load_run, load_runs
+
+    both = load_runs(bags_dir(), "refeeding", ("linear", "with_refeeding"))
+    one = load_run(bags_dir(), "refeeding", "linear")
+    assert list(both) == ["linear", "with_refeeding"]
+    assert np.array_equal(both["linear"]["p1"], one["p1"])
+    w = BagWriter(tmp_path / "refeeding")
+    for topic, msgtype, t_ns, data in read_raw(bags_dir() / "refeeding"):
+        if topic.startswith("/linear/"):
+            if topic not in w.counts:
+                w.add_topic(topic, msgtype)
+            w.write(topic, t_ns, data)
+    w.close()
+    assert np.array_equal(load_runs(tmp_path, "refeeding", ["linear"])["linear"]["p1"], one["p1"])
+    with pytest.raises(BagError, match="no run with_refeeding in this bag"):
+        load_runs(tmp_path, "refeeding", ["with_refeeding"])
+    with pytest.raises(BagError, match="no bag of refeeding/nope"):
+        load_runs(tmp_path, "refeeding", ["nope"])

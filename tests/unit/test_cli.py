@@ -151,7 +151,7 @@ def test_fit_refuses_a_bag_without_what_it_needs_with_exit_2(tmp_path):
 
 def test_eha_ros_says_which_run_lacks_ticks_and_checks_no_claim(monkeypatch, capsys):
     """A probe that matched the plant late holds the run from 3 s on: the run is reported
-    incomplete (exit 1, what it got, from when), its measures and the claims are not computed
+    incomplete (exit 1, what it got, over what span), its measures and the claims are not computed
     on the rest (before: a numpy error on an empty pre-load window, exit 2)."""
     import eha_sim.tools.ros_run as ros_run
     from eha_sim.experiments import load_scenarios, run_scenario
@@ -169,6 +169,6 @@ def test_eha_ros_says_which_run_lacks_ticks_and_checks_no_claim(monkeypatch, cap
     monkeypatch.setattr(ros_run, "run_over_ros", over_ros)
     assert main(["ros", "step_load"]) == 1
     out = capsys.readouterr().out
-    assert "2001 of 5001 ticks received, the first at 3.000 s" in out, out
+    assert "2001 of 5001 ticks received (3.000 to 5.000 s)" in out, out
     assert "missing: {'probe': 3000}" in out and "not checked: a run over ROS lacks ticks" in out
     assert "rise_time" not in out and "holds" not in out

@@ -1,7 +1,7 @@
 """The plant's lockstep handshake and real-time ticker, without ROS."""
 
 from eha_msgs_py.receipt import WINDOW, RecorderTable
-from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, HELLO_S, Lockstep
+from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, HELLO_S, MATCH_S, Lockstep
 from eha_sim.nodes.realtime import Ticker
 
 DT = 1_000_000  # ns
@@ -76,7 +76,8 @@ def test_tick_0_waits_for_discovery_recorders_and_matching_within_bounds():
     assert not lock.may_start(3.0, 0, 0)
     assert lock.may_start(3.6, 0, 0) and not lock.left_out
     assert not lock.may_start(3.6, 1, 0) and not lock.may_start(3.6, 0, 2)
-    assert lock.may_start(3.5 + HELLO_S, 0, 2) and not lock.left_out  # goes on unmatched
+    assert lock.may_start(3.5 + MATCH_S, 0, 2) and not lock.left_out  # goes on unmatched
+    assert not lock.may_start(3.5 + MATCH_S, 1, 2)  # a recorder gets longer to say so
     assert lock.may_start(3.5 + HELLO_S, 1, 0) and lock.left_out  # a recorder left out
 
 
