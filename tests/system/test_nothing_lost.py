@@ -131,7 +131,10 @@ def test_a_stopped_recorder_makes_lockstep_wait_and_loses_nothing(tmp_path):
 
 
 def test_a_blocked_bag_writer_makes_lockstep_wait(tmp_path, monkeypatch):
-    """The recorder in this process, its bag writer blocking 0.5 s once mid-run."""
+    """The recorder in this process, its bag writer blocking 2 s once mid-run: the plant runs
+    on until it is WINDOW ticks ahead of the last receipt, then holds simulated time for the
+    rest (under two busy loops a 0.5 s block gave a 0.394 s hold: the window is used up in
+    less time the slower the ticks, so the hold's bound is half the block, not near it)."""
     import rclpy
     from rclpy.context import Context
 
@@ -140,11 +143,12 @@ def test_a_blocked_bag_writer_makes_lockstep_wait(tmp_path, monkeypatch):
 
     write = BagWriter.write
     calls = {"n": 0}
+    BLOCK_S = 2.0
 
     def blocking(self, topic, t_ns, data):
         calls["n"] += 1
         if calls["n"] == 8000:  # about 1 s into the run
-            time.sleep(0.5)
+            time.sleep(BLOCK_S)
         write(self, topic, t_ns, data)
 
     monkeypatch.setattr(BagWriter, "write", blocking)
@@ -175,7 +179,7 @@ def test_a_blocked_bag_writer_makes_lockstep_wait(tmp_path, monkeypatch):
         rec.destroy_node()
         rclpy.try_shutdown(context=ctx)
     assert calls["n"] > 8000
-    assert longest_hold(log) > 0.4  # the blocked writer made simulated time wait
+    assert longest_hold(log) > BLOCK_S / 2  # the blocked writer made simulated time wait
     assert_every_tick_once(bag)
 
 
