@@ -101,12 +101,14 @@ class Sequence:
         self.last, self.last_ns = seq, t_ns
         return missed
 
-    def unrepaired(self, end_ns: int | None, tick_ns: int | None) -> int:
+    def unrepaired(self, end_ns: int | None, tick_ns: int | None, silent=None) -> int:
         """The ticks up to `end_ns` (the last tick its publisher sent, ns) after the last one
-        seen: missed at the end of a run, where no later message shows the gap."""
+        seen: missed at the end of a run, where no later message shows the gap (but for the
+        ticks `silent(ns)` says the publisher did not send: a sensor dropout to the end)."""
         if end_ns is None or not tick_ns or self.last is None or end_ns <= self.last_ns:
             return 0
-        return round((end_ns - self.last_ns) / tick_ns)
+        ticks = range(self.last_ns + tick_ns, end_ns + tick_ns // 2, tick_ns)
+        return sum(1 for t in ticks if silent is None or not silent(t))
 
 
 class RecorderTable:

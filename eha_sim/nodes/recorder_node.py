@@ -337,7 +337,8 @@ class RecorderNode(Node):
             missed = seq.lost if seq is not None and topic not in self.untracked else 0
             if seq is not None and topic in contract.TICK_TOPICS:
                 end = self.plant_ends.get(namespace_of(self.bag_name[topic]))
-                missed += seq.unrepaired(end, self.receipt.tick_ns)
+                missed += seq.unrepaired(end, self.receipt.tick_ns,
+                                         lambda ns, t=topic: self.silences.silent(t, ns))
             if missed + dropped:
                 out[self.bag_name[topic]] = missed + dropped
         return out

@@ -84,3 +84,4 @@ def test_ticks_after_the_last_seen_up_to_the_plant_s_last_are_missed_at_the_end(
     assert s.unrepaired(None, MS) == 0 and s.unrepaired(MS, MS) == 0  # the end not known, or seen
     assert s.unrepaired(4 * MS, MS) == 3  # ticks 2, 3 and 4 never came
     assert s.unrepaired(4 * MS, None) == 0  # no tick period known yet
+    assert s.unrepaired(4 * MS, MS, lambda ns: ns >= 3 * MS) == 1  # 3 and 4 not sent: a dropout
