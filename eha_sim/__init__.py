@@ -7,7 +7,7 @@ eha_msgs_py (the contract, which imports none of them) <- bags <- nodes <- tools
 
 from eha_sim.lazy import exports
 
-__all__, __getattr__ = exports(__name__, {
+__all__, __getattr__, __dir__ = exports(__name__, {
     "eha_sim.model": ("EhaParams", "ParameterError", "load_params"),
     "eha_sim.solvers": ("EhaPlant", "IntegrationError", "PlantState"),
 })

@@ -7,8 +7,8 @@ import importlib
 from collections.abc import Callable
 
 
-def exports(package: str, where: dict[str, tuple[str, ...]]) -> tuple[list[str], Callable]:
-    """(__all__, __getattr__) of `package` for the names of each module in `where`."""
+def exports(package: str, where: dict[str, tuple[str, ...]]) -> tuple[list[str], Callable, Callable]:
+    """(__all__, __getattr__, __dir__) of `package` for the names of each module in `where`."""
     module_of = {name: module for module, names in where.items() for name in names}
     assert len(module_of) == sum(map(len, where.values())), f"{package}: a name exported twice"
 
@@ -17,4 +17,9 @@ def exports(package: str, where: dict[str, tuple[str, ...]]) -> tuple[list[str],
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
         return getattr(importlib.import_module(module_of[name]), name)
 
-    return sorted(module_of), __getattr__
+    names = sorted(module_of)
+
+    def __dir__() -> list[str]:
+        return sorted(set(names) | set(importlib.import_module(package).__dict__))
+
+    return names, __getattr__, __dir__

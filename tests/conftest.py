@@ -60,6 +60,19 @@ def _ordered(items, workers):
     return realtime + ros[:first] + pure + ros[first:]
 
 
+_ROOM = pytest.StashKey()
+
+
+@pytest.fixture
+def realtime_over(request):
+    """Call it when a `realtime` test's wall-clock part is over (its nodes stopped): what it
+    does after (a fit, a report) runs beside the other tests."""
+    def release():
+        if (room := request.node.stash.get(_ROOM, None)) is not None:
+            fcntl.flock(room, fcntl.LOCK_UN)
+    return release
+
+
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     """Under pytest-xdist a test marked `realtime` runs with no test of tests/nodes or
@@ -67,7 +80,8 @@ def pytest_runtest_protocol(item, nextitem):
     2-core machine is what it promises beside a CPU-bound process (a pure test, or busy loops
     of the tests' own making), not beside another test's node processes and DDS traffic. A
     readers-writer lock on files of this run, with a turnstile so that a waiting real-time
-    test is not starved; the pure tests take no part in it."""
+    test is not starved; the pure tests take no part in it. A real-time test whose wall-clock
+    part is over gives the room back early (`realtime_over`)."""
     uid = os.environ.get("PYTEST_XDIST_TESTRUNUID")
     if uid is None or not item.get_closest_marker("ros"):  # nothing beside it, or pure
         return (yield)
@@ -80,6 +94,7 @@ def pytest_runtest_protocol(item, nextitem):
         fcntl.flock(room, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
         if alone:
             fcntl.flock(turn, fcntl.LOCK_UN)
+        item.stash[_ROOM] = room
         try:
             return (yield)
         finally:

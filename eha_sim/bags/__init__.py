@@ -5,7 +5,7 @@ reference bags of the paper's scenarios in bags/ (reference)."""
 
 from eha_sim.lazy import exports
 
-__all__, __getattr__ = exports(__name__, {
+__all__, __getattr__, __dir__ = exports(__name__, {
     "eha_sim.bags.io": ("BagError", "BagWriter", "bag_index", "check_recorded", "read_messages",
                         "read_raw"),
     "eha_sim.bags.recovery": ("recover",),

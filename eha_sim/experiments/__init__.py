@@ -5,7 +5,7 @@ measures and claims (metrics)."""
 
 from eha_sim.lazy import exports
 
-__all__, __getattr__ = exports(__name__, {
+__all__, __getattr__, __dir__ = exports(__name__, {
     "eha_sim.experiments.closed_loop": ("Trajectory", "run_closed_loop"),
     "eha_sim.experiments.metrics": ("MEASURES", "claims", "evaluate"),
     "eha_sim.experiments.profiles": ("Profile",),

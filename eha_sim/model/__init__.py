@@ -7,7 +7,7 @@ right-hand side (assembled), compiled by numba where installed (_jit). numpy onl
 
 from eha_sim.lazy import exports
 
-__all__, __getattr__ = exports(__name__, {
+__all__, __getattr__, __dir__ = exports(__name__, {
     "eha_sim.model.assembled": ("N_STATES", "StateIndex", "initial_state", "rhs"),
     "eha_sim.model.params": ("EhaParams", "ParamIndex", "ParameterError", "config_dir",
                              "load_params", "pack", "read_ros_params", "read_section"),

@@ -133,12 +133,31 @@ def test_a_recorder_in_the_handshake_is_sent_every_state_topic():
     from eha_msgs_py import contract
     from eha_msgs_py.receipt import GONE_NS
 
+    class Spy:  # a publisher that counts what it is given to send
+        def __init__(self, pub):
+            self.pub, self.sent = pub, 0
+
+        def publish(self, msg):
+            self.sent += 1
+            self.pub.publish(msg)
+
+        def __getattr__(self, name):
+            return getattr(self.pub, name)
+
     with ros_context() as (ctx, _):
         plant = PlantNode(context=ctx)
         a = plant.actuators[0]
-        assert a.optional == [False] * 4  # pressures and current: no subscriber, not sent
+        spies = a.pubs[1:] = [Spy(p) for p in a.pubs[1:]]
+        ticks = iter(range(0, 10**9, 10**6))
+
+        def sent_in_a_tick():
+            before = [s.sent for s in spies]
+            plant.publish_state(next(ticks))
+            return [s.sent - b for s, b in zip(spies, before, strict=True)]
+
+        assert sent_in_a_tick() == [0] * 4  # pressures and current: no subscriber, not sent
         plant.mode._on_receipt(contract.receipt_message("/a_recorder", 0))
-        assert a.optional == [True] * 4
+        assert sent_in_a_tick() == [1] * 4
         plant.mode._on_receipt(contract.receipt_message("/a_recorder", GONE_NS))  # it left
         plant.check_subscribers()  # (the republish timer's)
-        assert a.optional == [False] * 4
+        assert sent_in_a_tick() == [0] * 4

@@ -97,7 +97,7 @@ def test_a_fit_of_a_recorded_plant_recovers_its_changed_parameters(tmp_path):
 
 @pytest.mark.realtime("a real-time plant recorded on the wall clock")
 @pytest.mark.slow("a real-time run recorded, then the fit's least squares on it")
-def test_a_fit_of_a_real_time_recording_recovers_its_changed_parameters(tmp_path):
+def test_a_fit_of_a_real_time_recording_recovers_its_changed_parameters(tmp_path, realtime_over):
     """The plant in real time, the controller on its own sine, the load node's 10 kN step and
     the recorder, all on the wall clock: the controller's answer comes too late for some ticks
     (the plant steps on the command before), and the bag's /eha/applied_input says what each
@@ -139,6 +139,7 @@ def test_a_fit_of_a_real_time_recording_recovers_its_changed_parameters(tmp_path
             >= n for topic, n in ((contract.JOINT_STATES, ticks), (contract.APPLIED_INPUT, ticks - 1))))
     finally:
         codes = stop(*procs)
+        realtime_over()  # the fit is not timed
     assert codes == [0] * len(procs), [output(p) for p in procs]
     sent = {}
     for topic, _, msg in read_messages(bag, [contract.VOLTAGE_COMMAND, contract.APPLIED_INPUT]):

@@ -4,6 +4,8 @@ contract (eha_msgs_py) imports nothing of eha_sim or eha_controller; the nodes i
 tool."""
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -110,3 +112,12 @@ def test_the_rule_sees_wrong_imports():
     lazy = imports(ROOT / "eha_sim" / "model" / "__init__.py",
                    'exports(__name__, {"eha_sim.tools.cli": ("main",)})\n')
     assert layer_of(next(iter(ours(lazy)))) == "tools"  # a lazy export is an import too
+
+
+def test_a_lazy_package_lists_its_exports_without_loading_them():
+    """dir() shows a package's lazy exports (as completion in a shell reads them) and loads
+    none of their modules: numba stays out until a name is used."""
+    code = ("import sys, eha_sim; d = dir(eha_sim); print('load_params' in d, 'EhaPlant' in d, "
+            "'numba' in sys.modules, eha_sim.load_params.__module__)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", "True", "False", "eha_sim.model.params"]
