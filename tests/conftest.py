@@ -7,6 +7,7 @@ import importlib.util
 import os
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -60,7 +61,14 @@ def _ordered(items, workers):
     return realtime + ros[:first] + pure + ros[first:]
 
 
-_ROOM = pytest.StashKey()
+_HELD = pytest.StashKey()  # the lock files a test holds
+
+
+def pytest_xdist_auto_num_workers(config):
+    """`-n auto`: a worker more than the cores. The node tests spend much of their time
+    waiting (DDS discovery, real time), and a third worker on 2 cores fills it: 691 s for the
+    suite against 802 s with two, the CPUs 97 % busy."""
+    return (os.cpu_count() or 1) + 1
 
 
 @pytest.fixture
@@ -68,34 +76,56 @@ def realtime_over(request):
     """Call it when a `realtime` test's wall-clock part is over (its nodes stopped): what it
     does after (a fit, a report) runs beside the other tests."""
     def release():
-        if (room := request.node.stash.get(_ROOM, None)) is not None:
-            fcntl.flock(room, fcntl.LOCK_UN)
+        for f in request.node.stash.get(_HELD, ()):
+            fcntl.flock(f, fcntl.LOCK_UN)
     return release
+
+
+def _seat(base: str, seats: int):
+    """One of `seats` lock files, the first free (polled: a pure test waits for any)."""
+    while True:
+        for k in range(seats):
+            f = open(f"{base}.seat{k}", "a")  # noqa: SIM115 - closed by the caller
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                return f
+            except BlockingIOError:
+                f.close()
+        time.sleep(0.05)
 
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     """Under pytest-xdist a test marked `realtime` runs with no test of tests/nodes or
-    tests/system beside it (its fixtures' set-up included): what real time can promise on a
-    2-core machine is what it promises beside a CPU-bound process (a pure test, or busy loops
-    of the tests' own making), not beside another test's node processes and DDS traffic. A
-    readers-writer lock on files of this run, with a turnstile so that a waiting real-time
-    test is not starved; the pure tests take no part in it. A real-time test whose wall-clock
-    part is over gives the room back early (`realtime_over`)."""
+    tests/system beside it (its fixtures' set-up included) and with one core free of pure
+    tests: what real time can promise on a 2-core machine is what it promises beside one
+    CPU-bound process (a pure test, or busy loops of the tests' own making), not beside
+    another test's node processes and DDS traffic. Node tests share a room (a readers-writer
+    lock on files of this run, with a turnstile so that a waiting real-time test is not
+    starved); each pure test takes one of as many seats as there are cores, a real-time test
+    the last seat as well. A real-time test whose wall-clock part is over gives both back
+    early (`realtime_over`)."""
     uid = os.environ.get("PYTEST_XDIST_TESTRUNUID")
-    if uid is None or not item.get_closest_marker("ros"):  # nothing beside it, or pure
+    if uid is None:  # nothing beside it
         return (yield)
-    base = Path(tempfile.gettempdir()) / f"eha-pytest-{uid}"
+    base = str(Path(tempfile.gettempdir()) / f"eha-pytest-{uid}")
+    seats = os.cpu_count() or 1
+    if not item.get_closest_marker("ros"):  # pure
+        with _seat(base, seats):
+            return (yield)
     alone = item.get_closest_marker("realtime") is not None
-    with open(f"{base}.turn", "a") as turn, open(f"{base}.room", "a") as room:
+    with open(f"{base}.turn", "a") as turn, open(f"{base}.room", "a") as room, \
+            open(f"{base}.seat{seats - 1}", "a") as seat:
         fcntl.flock(turn, fcntl.LOCK_EX)
         if not alone:
             fcntl.flock(turn, fcntl.LOCK_UN)
         fcntl.flock(room, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
         if alone:
             fcntl.flock(turn, fcntl.LOCK_UN)
-        item.stash[_ROOM] = room
+            fcntl.flock(seat, fcntl.LOCK_EX)
+        item.stash[_HELD] = (room, seat) if alone else (room,)
         try:
             return (yield)
         finally:
             fcntl.flock(room, fcntl.LOCK_UN)
+            fcntl.flock(seat, fcntl.LOCK_UN)

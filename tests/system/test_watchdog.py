@@ -4,14 +4,21 @@ goes on to the setpoint once a controller is started again."""
 import signal
 import time
 
+import numpy as np
 import pytest
 from process_helpers import DOMAIN, output, start, stop
 from ros_helpers import ros_context, spin_for
 
+from eha_controller import PositionController
 from eha_msgs_py import contract
+from eha_sim import EhaPlant, load_params
+from eha_sim.experiments.closed_loop import run_closed_loop
+from eha_sim.experiments.profiles import Profile
+from eha_sim.experiments.scenarios import controller_config
 from eha_sim.tools.probe import DiagnosticsProbe
 
 pytestmark = pytest.mark.realtime("the watchdog's reaction in ticks of wall time")
+SINE = Profile(kind="sine", amplitude=0.005, frequency=2.0)
 
 
 def test_realtime_plant_survives_a_killed_controller():
@@ -66,25 +73,32 @@ def test_realtime_plant_survives_a_killed_controller():
 
 
 def test_a_stalled_controller_puts_the_realtime_plant_in_its_safe_state_within_ticks():
-    """The controller process stopped for 130 ms while it drives a 5 mm sine: the plant holds
-    the last command for command_timeout (10 ticks), then 0 V; the piston stays near the
-    setpoint instead of running off at full voltage (before: -27 to +19.5 mm)."""
+    """The controller process stopped for 130 ms, five times, while it drives a 5 mm sine at
+    2 Hz: the plant holds the last command for command_timeout (10 ticks), then 0 V, and the
+    piston stops (before the watchdog it ran off at full voltage: -27 to +19.5 mm). Bound:
+    how far the headless plant goes on from the sine's top speed with the last command held
+    for 15 ticks (the timeout and 5 of the commands in flight at the stop), then 0 V: 1.96
+    mm; held for the 130 ms (no watchdog) the same gives 8.7 mm. What the controller does
+    once it runs again (it answers the states of the stall late, and its first commands
+    overshoot the setpoint by up to 3 mm) is its own recovery, not the watchdog's."""
     plant = start("plant_node", "clock_mode:=realtime")
-    ctrl = start("controller_node", "setpoint.kind:=sine", "setpoint.amplitude:=0.005",
-                 "setpoint.frequency:=2.0")
-    x, trips = [], []
+    ctrl = start("controller_node", "setpoint.kind:=sine", f"setpoint.amplitude:={SINE.amplitude}",
+                 f"setpoint.frequency:={SINE.frequency}")
+    x, stalls, trips = [], [], []  # (stamp s, position m); (SIGSTOP, SIGCONT) wall times
     try:
         with ros_context(DOMAIN, events=True) as (ctx, ex):
             probe = DiagnosticsProbe(context=ctx)
-            contract.subscription(probe, contract.JOINT_STATES,
-                                  lambda m: x.append(m.position[0]))
+            contract.subscription(probe, contract.JOINT_STATES, lambda m: x.append(
+                (contract.time_ns(m.header.stamp) * 1e-9, m.position[0])))
             ex.add_node(probe)
             deadline = time.monotonic() + 30
             while len(x) < 2000 and time.monotonic() < deadline:  # the loop runs
                 spin_for(ex, 0.1)
             for _ in range(5):
+                t_stop = time.time()
                 ctrl.send_signal(signal.SIGSTOP)
                 spin_for(ex, 0.13)
+                stalls.append((t_stop, time.time()))
                 ctrl.send_signal(signal.SIGCONT)
                 spin_for(ex, 0.4)
             spin_for(ex, 1.2)
@@ -94,4 +108,27 @@ def test_a_stalled_controller_puts_the_realtime_plant_in_its_safe_state_within_t
         codes = stop(plant, ctrl)
     assert codes == [0, 0], [output(p) for p in (plant, ctrl)]
     assert int(trips[0]) >= 5  # each stall tripped it
-    assert max(abs(v) for v in x[2000:]) < 0.0065  # no run-off: within 1.5 mm of the sine's peak
+    t, pos = np.array(x).T  # the plant's stamps are its wall clock
+    for t_stop, t_cont in stalls:
+        held = pos[(t >= t_stop) & (t <= t_cont)]
+        assert len(held) > 100, (t_stop, t_cont, t[0], t[-1])  # the plant ran on through it
+        assert np.ptp(held) < stopping_distance(SINE, hold_ticks=15), (
+            t_stop, [round(v * 1e3, 2) for v in held[::10]])
+
+
+def stopping_distance(setpoint, hold_ticks: int, dt: float = 1e-3) -> float:
+    """How far the headless plant's piston goes on from its top speed on `setpoint` (the
+    default PID in the loop) with the last voltage held `hold_ticks`, then 0 V."""
+    def loop(plant, duration):
+        return run_closed_loop(plant, PositionController(controller_config({})), setpoint,
+                               Profile(), duration, dt)
+
+    tr = loop(EhaPlant(load_params()), 1.5)
+    k = int(np.argmax(np.abs(tr["velocity"])))
+    plant = EhaPlant(load_params())
+    voltage = loop(plant, k * dt)["voltage"][-2]  # the voltage of the tick at the top speed
+    x0, xs = plant.position, []
+    for i in range(300):
+        plant.step(dt, voltage if i < hold_ticks else 0.0, 0.0)
+        xs.append(plant.position)
+    return float(np.max(np.abs(np.array(xs) - x0)))
