@@ -47,7 +47,8 @@ def _ordered(items, workers):
     """Within each kind the tests marked `slow` first, so that the workers end together. Under
     pytest-xdist's worksteal, which gives each worker a run of the list at the start, the first
     worker starts with the `realtime` tests and the second with the pure ones (tests/unit,
-    which take no lock: `pytest_runtest_protocol`), so that the two run side by side."""
+    which take no room lock: `pytest_runtest_protocol`), so that they run side by side; the
+    others start on node tests."""
     def slow_first(group):
         return sorted(group, key=lambda item: item.get_closest_marker("slow") is None)  # stable
 
@@ -61,23 +62,26 @@ def _ordered(items, workers):
     return realtime + ros[:first] + pure + ros[first:]
 
 
-_HELD = pytest.StashKey()  # the lock files a test holds
+_ROOM = pytest.StashKey()  # the room lock file a node test holds
+_CORES = len(os.sched_getaffinity(0))
 
 
+@pytest.hookimpl(optionalhook=True)
 def pytest_xdist_auto_num_workers(config):
-    """`-n auto`: a worker more than the cores. The node tests spend much of their time
-    waiting (DDS discovery, real time), and a third worker on 2 cores fills it: 691 s for the
-    suite against 802 s with two, the CPUs 97 % busy."""
-    return (os.cpu_count() or 1) + 1
+    """`-n auto`: a worker more than the cores (PYTEST_XDIST_AUTO_NUM_WORKERS overrides it):
+    the node tests spend much of their time waiting on DDS discovery and real time, which
+    another worker fills (docs/performance.md)."""
+    return None if "PYTEST_XDIST_AUTO_NUM_WORKERS" in os.environ else _CORES + 1
 
 
 @pytest.fixture
 def realtime_over(request):
     """Call it when a `realtime` test's wall-clock part is over (its nodes stopped): what it
-    does after (a fit, a report) runs beside the other tests."""
+    does after (a fit, a report) runs beside the node tests. It keeps its seat, as a pure test
+    does: a real-time test after it still has one core free of CPU-bound tests."""
     def release():
-        for f in request.node.stash.get(_HELD, ()):
-            fcntl.flock(f, fcntl.LOCK_UN)
+        if (room := request.node.stash.get(_ROOM, None)) is not None:
+            fcntl.flock(room, fcntl.LOCK_UN)
     return release
 
 
@@ -85,7 +89,7 @@ def _seat(base: str, seats: int):
     """One of `seats` lock files, the first free (polled: a pure test waits for any)."""
     while True:
         for k in range(seats):
-            f = open(f"{base}.seat{k}", "a")  # noqa: SIM115 - closed by the caller
+            f = open(f"{base}.seat{k}", "a")  # closed by the caller
             try:
                 fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 return f
@@ -103,13 +107,13 @@ def pytest_runtest_protocol(item, nextitem):
     another test's node processes and DDS traffic. Node tests share a room (a readers-writer
     lock on files of this run, with a turnstile so that a waiting real-time test is not
     starved); each pure test takes one of as many seats as there are cores, a real-time test
-    the last seat as well. A real-time test whose wall-clock part is over gives both back
+    the last seat as well. A real-time test whose wall-clock part is over gives the room back
     early (`realtime_over`)."""
     uid = os.environ.get("PYTEST_XDIST_TESTRUNUID")
     if uid is None:  # nothing beside it
         return (yield)
     base = str(Path(tempfile.gettempdir()) / f"eha-pytest-{uid}")
-    seats = os.cpu_count() or 1
+    seats = _CORES
     if not item.get_closest_marker("ros"):  # pure
         with _seat(base, seats):
             return (yield)
@@ -123,7 +127,7 @@ def pytest_runtest_protocol(item, nextitem):
         if alone:
             fcntl.flock(turn, fcntl.LOCK_UN)
             fcntl.flock(seat, fcntl.LOCK_EX)
-        item.stash[_HELD] = (room, seat) if alone else (room,)
+        item.stash[_ROOM] = room
         try:
             return (yield)
         finally:

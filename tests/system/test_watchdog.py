@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 import pytest
-from process_helpers import DOMAIN, output, start, stop
+from process_helpers import DOMAIN, PARAMS, output, start, stop
 from ros_helpers import ros_context, spin_for
 
 from eha_controller import PositionController
@@ -15,6 +15,7 @@ from eha_sim import EhaPlant, load_params
 from eha_sim.experiments.closed_loop import run_closed_loop
 from eha_sim.experiments.profiles import Profile
 from eha_sim.experiments.scenarios import controller_config
+from eha_sim.model.params import read_ros_params
 from eha_sim.tools.probe import DiagnosticsProbe
 
 pytestmark = pytest.mark.realtime("the watchdog's reaction in ticks of wall time")
@@ -72,24 +73,27 @@ def test_realtime_plant_survives_a_killed_controller():
     assert codes[0] == 0, output(plant)
 
 
-def test_a_stalled_controller_puts_the_realtime_plant_in_its_safe_state_within_ticks():
+def test_a_stalled_controller_puts_the_realtime_plant_in_its_safe_state_within_ticks(realtime_over):
     """The controller process stopped for 130 ms, five times, while it drives a 5 mm sine at
-    2 Hz: the plant holds the last command for command_timeout (10 ticks), then 0 V, and the
-    piston stops (before the watchdog it ran off at full voltage: -27 to +19.5 mm). Bound:
-    how far the headless plant goes on from the sine's top speed with the last command held
-    for 15 ticks (the timeout and 5 of the commands in flight at the stop), then 0 V: 1.96
-    mm; held for the 130 ms (no watchdog) the same gives 8.7 mm. What the controller does
-    once it runs again (it answers the states of the stall late, and its first commands
-    overshoot the setpoint by up to 3 mm) is its own recovery, not the watchdog's."""
+    2 Hz: the plant holds the last command for command_timeout (10 ticks), then applies 0 V,
+    and the piston stops instead of running off at the last command's voltage. Allowed: 5
+    ticks more for the commands in flight at the stop; how far the piston goes on is bounded
+    by the headless plant's own stopping distance with the last command held that long, then
+    0 V, the worst over the sine's phases (held for the whole 130 ms the same gives several
+    times that). What the controller does once it runs again (it answers the states of the
+    stall late, and its first commands overshoot the setpoint by up to 3 mm) is its own
+    recovery, not the watchdog's."""
     plant = start("plant_node", "clock_mode:=realtime")
     ctrl = start("controller_node", "setpoint.kind:=sine", f"setpoint.amplitude:={SINE.amplitude}",
                  f"setpoint.frequency:={SINE.frequency}")
-    x, stalls, trips = [], [], []  # (stamp s, position m); (SIGSTOP, SIGCONT) wall times
+    x, applied, stalls, trips = [], [], [], []  # (stamp s, m), (stamp s, V); (SIGSTOP, SIGCONT) s
     try:
         with ros_context(DOMAIN, events=True) as (ctx, ex):
             probe = DiagnosticsProbe(context=ctx)
             contract.subscription(probe, contract.JOINT_STATES, lambda m: x.append(
                 (contract.time_ns(m.header.stamp) * 1e-9, m.position[0])))
+            contract.subscription(probe, contract.APPLIED_INPUT, lambda m: applied.append(
+                (contract.time_ns(m.header.stamp) * 1e-9, m.effort[-1])))
             ex.add_node(probe)
             deadline = time.monotonic() + 30
             while len(x) < 2000 and time.monotonic() < deadline:  # the loop runs
@@ -106,29 +110,36 @@ def test_a_stalled_controller_puts_the_realtime_plant_in_its_safe_state_within_t
     finally:
         ctrl.send_signal(signal.SIGCONT)
         codes = stop(plant, ctrl)
+        realtime_over()
     assert codes == [0, 0], [output(p) for p in (plant, ctrl)]
     assert int(trips[0]) >= 5  # each stall tripped it
-    t, pos = np.array(x).T  # the plant's stamps are its wall clock
+    cfg = read_ros_params(PARAMS, "eha_plant")
+    dt = 1.0 / cfg["rate"]
+    hold = round(cfg["command_timeout"] / dt) + 5
+    bound = stopping_distance(SINE, hold, dt)
+    t, pos = np.array(x).T  # the plant's stamps are its wall clock, as time.time()
+    t_in, volts = np.array(applied).T
     for t_stop, t_cont in stalls:
         held = pos[(t >= t_stop) & (t <= t_cont)]
         assert len(held) > 100, (t_stop, t_cont, t[0], t[-1])  # the plant ran on through it
-        assert np.ptp(held) < stopping_distance(SINE, hold_ticks=15), (
-            t_stop, [round(v * 1e3, 2) for v in held[::10]])
+        safe = volts[(t_in >= t_stop + hold * dt) & (t_in <= t_cont)]
+        assert len(safe) > 50 and not safe.any(), (t_stop, safe)
+        assert np.ptp(held) < bound, (t_stop, bound, [round(v * 1e3, 2) for v in held[::10]])
 
 
-def stopping_distance(setpoint, hold_ticks: int, dt: float = 1e-3) -> float:
-    """How far the headless plant's piston goes on from its top speed on `setpoint` (the
-    default PID in the loop) with the last voltage held `hold_ticks`, then 0 V."""
-    def loop(plant, duration):
-        return run_closed_loop(plant, PositionController(controller_config({})), setpoint,
-                               Profile(), duration, dt)
-
-    tr = loop(EhaPlant(load_params()), 1.5)
-    k = int(np.argmax(np.abs(tr["velocity"])))
-    plant = EhaPlant(load_params())
-    voltage = loop(plant, k * dt)["voltage"][-2]  # the voltage of the tick at the top speed
-    x0, xs = plant.position, []
-    for i in range(300):
-        plant.step(dt, voltage if i < hold_ticks else 0.0, 0.0)
-        xs.append(plant.position)
-    return float(np.max(np.abs(np.array(xs) - x0)))
+def stopping_distance(setpoint, hold_ticks: int, dt: float) -> float:
+    """How far the headless plant's piston goes on from a tick of the default PID's loop on
+    the sine `setpoint` with that tick's voltage held `hold_ticks`, then 0 V (at rest 50 ticks
+    after it): the most over every 10th tick of one period after the first second."""
+    plant, pid = EhaPlant(load_params()), PositionController(controller_config({}))
+    run_closed_loop(plant, pid, setpoint, Profile(), 1.0, dt)
+    worst = 0.0
+    for _ in range(round(1.0 / (setpoint.frequency * dt * 10))):
+        branch = EhaPlant(load_params(), initial=plant.state)  # at this tick
+        voltage = run_closed_loop(plant, pid, setpoint, Profile(), 10 * dt, dt)["voltage"][0]
+        x0, xs = branch.position, []
+        for i in range(hold_ticks + 100):
+            branch.step(dt, voltage if i < hold_ticks else 0.0, 0.0)
+            xs.append(branch.position)
+        worst = max(worst, float(np.max(np.abs(np.array(xs) - x0))))
+    return worst
