@@ -16,6 +16,7 @@ import contextlib
 import math
 import os
 import signal
+import sys
 import threading
 import time
 from pathlib import Path
@@ -163,6 +164,38 @@ def interruptible():
             signal.signal(sig, handler)
 
 
+@contextlib.contextmanager
+def ctrl_c_kept():
+    """Ctrl-C raises KeyboardInterrupt as by default and is remembered too: one raised where
+    Python swallows it (in a ctypes callback, as numba loading its compiled code from the
+    cache is) still ends the block, when it returns, and its "Exception ignored" traceback is
+    not printed. Where SIGINT is ignored (a background job) it stays ignored."""
+    came = threading.Event()
+    previous = signal.getsignal(signal.SIGINT)
+    main = threading.current_thread() is threading.main_thread()
+    if previous is not signal.default_int_handler or not main:
+        yield
+        return
+
+    def handler(signum, frame):
+        came.set()
+        raise KeyboardInterrupt
+
+    def unraisable(info):
+        if not isinstance(info.exc_value, KeyboardInterrupt):
+            hook(info)
+
+    hook, sys.unraisablehook = sys.unraisablehook, unraisable
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        sys.unraisablehook = hook
+    if came.is_set():
+        raise KeyboardInterrupt
+
+
 BINS = 30
 
 
@@ -244,7 +277,8 @@ def _markdown(study: Study, result: dict) -> str:
 def run_study(study_file, out, scheduler=None, workers=None, params_file=None,
               scenarios_file=None, echo=print) -> dict:
     echo(f"study {study_file}: checking it, then the nominal run (nothing varied)", flush=True)
-    study = Study.load(study_file, params_file, scenarios_file)
+    with ctrl_c_kept():  # the nominal run: the first to load the compiled model
+        study = Study.load(study_file, params_file, scenarios_file)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     before, now = run_rows(study, out, scheduler, workers, echo)
