@@ -150,7 +150,7 @@ def test_histogram_bins_give_each_level_of_a_quantised_metric_its_own_bar():
 def test_a_ctrl_c_swallowed_in_a_ctypes_callback_still_ends_the_nominal_run(monkeypatch):
     """Python drops an exception raised in a ctypes callback ("Exception ignored on calling
     ctypes callback function"); numba loads its cached code through one, so a Ctrl-C that
-    lands there was lost and the study went on. Within ctrl_c_kept it ends the block."""
+    lands there is lost by default. Within ctrl_c_kept it ends the block."""
     import ctypes
     import os
     import signal
