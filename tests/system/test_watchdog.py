@@ -65,13 +65,14 @@ def test_realtime_plant_survives_a_killed_controller():
                                  st["watchdog_trips_count"]))
                 return st["watchdog"] == "ok" and abs(x[-1][0] - 0.008) < 1e-4
 
-            graph = {t: (probe.count_publishers(t), probe.count_subscribers(t))
-                     for t in (contract.JOINT_STATES, contract.VOLTAGE_COMMAND)}
+            def graph():  # (publishers, subscribers) of the state and voltage topics
+                return {t: (probe.count_publishers(t), probe.count_subscribers(t))
+                        for t in (contract.JOINT_STATES, contract.VOLTAGE_COMMAND)}
+
+            at_restart = graph()
             assert spin_for(ex, 90, back), (
                 "no recovery (s after restart, watchdog, trips)", seen, output(ctrl),
-                "graph (publishers, subscribers) at the restart and now", graph,
-                {t: (probe.count_publishers(t), probe.count_subscribers(t)) for t in graph},
-                status(), output(plant))
+                "graph at the restart and now", at_restart, graph(), status(), output(plant))
             assert status()["level"] != "ERROR", status()
     finally:
         codes = stop(plant, ctrl)
