@@ -33,6 +33,16 @@ def test_realtime_plant_survives_a_killed_controller():
             contract.subscription(probe, contract.JOINT_STATES,
                                   lambda m: x.append((m.position[0], m.velocity[1])))
             ex.add_node(probe)
+            history = []  # (s since the plant's start, sim s, level, watchdog, commands taken)
+            t_start = time.monotonic()
+
+            def on_status(msg):
+                for s in msg.status:
+                    if s.name == "eha_plant: status":
+                        v = {kv.key: kv.value for kv in s.values}
+                        history.append((round(time.monotonic() - t_start, 2), v["sim_time_s"],
+                                        s.level, v["watchdog"], v["voltage_count"]))
+            contract.subscription(probe, contract.DIAGNOSTICS, on_status, contract.QOS_KEEP)
 
             def status():
                 return probe.status.get("eha_plant: status", {})
@@ -47,22 +57,24 @@ def test_realtime_plant_survives_a_killed_controller():
             assert status()["level"] != "ERROR", (status(), output(plant), output(ctrl))
             ctrl.send_signal(signal.SIGKILL)
             ctrl.wait(timeout=10)
-            spin_for(ex, 2.5)  # > command_timeout + a diagnostics period
-            st = status()
-            assert st["level"] == "ERROR" and st["watchdog"] == "active", st
+            history.append((round(time.monotonic() - t_start, 2), "killed"))
+            # The trip shows within command_timeout and a diagnostics period, unless the
+            # killed reader's shared-memory port holds the plant first (3 kills in 93): Fast
+            # DDS's health check of it takes 1 s with the GIL held, every plant thread stopped,
+            # and once /diagnostics stayed away 3 s more (docs/nodes.md). 10 s: a backstop
+            assert spin_for(ex, 10, lambda: status().get("watchdog") == "active"), (
+                str(status()), history)
+            assert status()["level"] == "ERROR"
             assert abs(x[-1][1]) < 1.0  # motor braked to a stop (rad/s)
             assert plant.poll() is None  # still up
             # another setpoint: the piston's reaching it is the new controller's doing
             ctrl = start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.008")
             # the new process's start-up and discovery take 5 s beside two busy loops, longer
             # on a slower machine: the wait is for the outcome, the deadline only a backstop
-            t0, seen = time.monotonic(), []
+            history.append((round(time.monotonic() - t_start, 2), "restarted"))
 
             def back():
                 st = status()
-                if not seen or seen[-1][1:3] != (st["watchdog"], st["watchdog_trips_count"]):
-                    seen.append((round(time.monotonic() - t0, 1), st["watchdog"],
-                                 st["watchdog_trips_count"]))
                 return st["watchdog"] == "ok" and abs(x[-1][0] - 0.008) < 1e-4
 
             def graph():  # (publishers, subscribers) of the state and voltage topics
@@ -71,7 +83,7 @@ def test_realtime_plant_survives_a_killed_controller():
 
             at_restart = graph()
             assert spin_for(ex, 90, back), (
-                "no recovery (s after restart, watchdog, trips)", seen, output(ctrl),
+                "no recovery", history, output(ctrl),
                 "graph at the restart and now", at_restart, graph(), status(), output(plant))
             assert status()["level"] != "ERROR", status()
     finally:
