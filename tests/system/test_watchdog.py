@@ -22,6 +22,15 @@ pytestmark = pytest.mark.realtime("the watchdog's reaction in ticks of wall time
 SINE = Profile(kind="sine", amplitude=0.005, frequency=2.0)
 
 
+RESTARTED = ("setpoint.kind:=step", "setpoint.value:=0.008")
+
+
+def cut_off(probe) -> bool:
+    """Whether the controller running now has said it got no state, or said nothing at all."""
+    st = probe.status.get("eha_controller: status")
+    return st is None or st["states_count"] == "0"
+
+
 def test_realtime_plant_survives_a_killed_controller():
     ctrl_args = ("setpoint.kind:=step", "setpoint.value:=0.005")
     plant = start("plant_node", "clock_mode:=realtime", "command_timeout:=0.3")
@@ -68,7 +77,8 @@ def test_realtime_plant_survives_a_killed_controller():
             assert abs(x[-1][1]) < 1.0  # motor braked to a stop (rad/s)
             assert plant.poll() is None  # still up
             # another setpoint: the piston's reaching it is the new controller's doing
-            ctrl = start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.008")
+            probe.status.pop("eha_controller: status", None)  # the killed one's
+            ctrl = start("controller_node", *RESTARTED)
             # the new process's start-up and discovery take 5 s beside two busy loops, longer
             # on a slower machine: the wait is for the outcome, the deadline only a backstop
             history.append((round(time.monotonic() - t_start, 2), "restarted"))
@@ -82,7 +92,16 @@ def test_realtime_plant_survives_a_killed_controller():
                         for t in (contract.JOINT_STATES, contract.VOLTAGE_COMMAND)}
 
             at_restart = graph()
-            assert spin_for(ex, 90, back), (
+            recovered = spin_for(ex, 30, back)
+            if not recovered and cut_off(probe):
+                # Fast DDS, not the plant: a node started after a SIGKILLed one got no data
+                # though matched in 6 of 388 restarts here (docs/nodes.md); as users
+                # are told, it is started once more
+                history.append((round(time.monotonic() - t_start, 2), "cut off: restarted again"))
+                stop(ctrl)
+                ctrl = start("controller_node", *RESTARTED)
+                recovered = spin_for(ex, 60, back)
+            assert recovered, (
                 "no recovery", history, output(ctrl),
                 "graph at the restart and now", at_restart, graph(), status(), output(plant))
             assert status()["level"] != "ERROR", status()
