@@ -42,7 +42,7 @@ def test_realtime_plant_survives_a_killed_controller():
             contract.subscription(probe, contract.JOINT_STATES,
                                   lambda m: x.append((m.position[0], m.velocity[1])))
             ex.add_node(probe)
-            history = []  # (s since the plant's start, sim s, level, watchdog, commands taken)
+            history = []  # (s since the probe's start, sim s, level, watchdog, commands taken)
             t_start = time.monotonic()
 
             def on_status(msg):
