@@ -20,7 +20,8 @@ from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section
-from eha_sim.experiments.profiles import Profile
+from eha_msgs_py.silence import SilentInputs
+from eha_sim.experiments.profiles import Profile, profile_texts
 from eha_sim.model.params import node_section, texts
 from eha_sim.model.rules import check_rules
 
@@ -47,14 +48,19 @@ class ControllerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("eha_controller", **kwargs)
         self.warn_once = WarnOnce(self.get_logger())
+        section, notes = node_section("eha_controller")
+        setpoint_notes, setpoint_rules = profile_texts(SETPOINT, "m")
         self.values, self.unknown_parameters = declare_section(
-            self, *node_section("eha_controller"), texts({**CONTROLLER_NODE_RULES, **PID_RULES}))
+            self, section, {**notes, **setpoint_notes},
+            {**texts({**CONTROLLER_NODE_RULES, **PID_RULES}), **setpoint_rules})
         self.shaper: CommandShaper | None = None
         self._apply(self.values)
         self.controller = PositionController(_law(self.values))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pub = contract.publisher(self, contract.VOLTAGE_COMMAND)
-        contract.subscription(self, contract.JOINT_STATES, self._on_state, raw=True)
+        self.silence = SilentInputs()
+        self.silence.subscribe(self, contract.subscription, contract.JOINT_STATES, self._on_state,
+                               raw=True)
         contract.subscription(self, contract.POSITION_COMMAND, self._on_command)
         self.command: float | None = None
         self.timeline = Timeline()
@@ -142,8 +148,10 @@ class ControllerNode(Node):
             self._acted = None
         if verdict == "new" or self._acted is None:
             self.shaper.reset(x)
-        # the step since the state last acted on (over a dropped frame: both ticks)
-        dt = self.period if verdict == "new" or self._acted is None else (ns - self._acted) * 1e-9
+        # the step since the state last acted on (over a dropped frame: both ticks; over a
+        # stall: one period, bumpless)
+        dt = self.period if verdict == "new" or self._acted is None else \
+            self.controller.step_over((ns - self._acted) * 1e-9, self.period)
         self._acted = ns
         t = ns * 1e-9
         if self.setpoint_profile.kind != "off":
@@ -159,13 +167,15 @@ class ControllerNode(Node):
         self._pub.publish(self._last_msg)
 
     def status(self) -> Status:
-        level = WARN if self.counts["rejected"] else OK
+        silent = self.silence.silent()
+        level = WARN if self.counts["rejected"] or silent else OK
         values = {"mode": self.controller.config.mode, "kv": f"{self.controller.kv:.3f}",
                   "setpoint": self.setpoint_profile.kind if self.setpoint_profile.kind != "off"
                   else f"topic {self.command}",
                   "unknown_parameters": ",".join(self.unknown_parameters) or "none",
+                  "silent_inputs": "; ".join(silent) or "none",
                   **{f"{k}_count": v for k, v in self.counts.items()}}
-        return level, "running", values
+        return level, "silent input: " + "; ".join(silent) if silent else "running", values
 
 
 def main(args=None) -> int:

@@ -37,6 +37,8 @@ PID_RULES: dict[str, Rule] = {
     "hold_speed": (number(lambda x: x >= 0), ">= 0 m/s"),
     "hold_delay": (number(lambda x: x >= 0), ">= 0 s"),
 }
+STALL_S = 0.05  # s: a gap between measurements longer than this and than STALL_PERIODS
+STALL_PERIODS = 5  # control periods is a stall (step_over)
 SETPOINT = "setpoint"
 CONTROLLER_NODE_KEYS = (*CONTROLLER_NODE_RULES, SETPOINT)
 
@@ -121,6 +123,18 @@ class PositionController:
         self._resting = 0.0  # s the setpoint has not changed
         self.kv = 1.0
         self.holding = False  # this tick: in the band at standstill of a resting setpoint
+
+    def step_over(self, gap: float, period: float) -> float:
+        """The step (s) the next update takes over `gap` s since the measurement last acted
+        on (period: the control period): the gap itself over a dropped frame or a few; over
+        a stall (more than STALL_S and STALL_PERIODS periods: a stopped controller or plant)
+        one period, with the derivative started afresh, so the loop resumes without the
+        integral taking the whole gap as one step, nor the derivative the distance moved
+        meanwhile (bumpless)."""
+        if gap <= max(STALL_S, STALL_PERIODS * period):
+            return gap
+        self._last_meas, self._deriv = None, 0.0
+        return period
 
     def update(self, setpoint: float, position: float, velocity: float, dt: float) -> float:
         """Voltage command for this tick; dt in s (a non-positive dt holds the integral)."""

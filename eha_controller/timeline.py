@@ -17,6 +17,11 @@ STALE_NS = 20_000_000  # twice the plant's default command_timeout
 WALL_CLOCK_NS = 3600 * 10**9  # a stamp within this of the wall clock is on it
 
 
+def on_wall_clock(stamp_ns: int, now_ns: int) -> bool:
+    """A stamp within WALL_CLOCK_NS of the wall clock's now is of it (else simulated time)."""
+    return abs(now_ns - stamp_ns) < WALL_CLOCK_NS
+
+
 def stale(stamp_ns: int, now_ns: int) -> bool:
     """A state stamped on the wall clock (a real-time plant) that arrives more than STALE_NS
     after its stamp: the plant has moved on (a controller back from a stall answers the newest

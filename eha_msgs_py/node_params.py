@@ -105,19 +105,22 @@ def coerce(value: Any, default: Any) -> Any:
 
 
 def descriptor(description: str, rule: str, default: Any, read_only: bool) -> ParameterDescriptor:
-    """A ParameterDescriptor; a rule `>= x`, `> x` (a float from x up) or `an integer >= n`, or
-    `within [a, b]`, becomes its range (ROS ranges are closed: `> 0` is checked by the rule)."""
+    """A ParameterDescriptor; a rule `>= x`, `> x` (a float from x up; `... and <= y`: to y) or
+    `an integer >= n`, or `within [a, b]`, becomes its range (ROS ranges are closed: `> 0` is
+    checked by the rule)."""
     d = ParameterDescriptor(description=description, additional_constraints=rule,
                             read_only=read_only)
-    low = re.match(r"(?:an integer )?>=? (-?[\d.e+-]+)", rule)
+    low = re.match(r"(?:an integer )?>=? (-?[\d.e+-]+)(?: and <=? (-?[\d.e+-]+))?", rule)
     within = re.match(r"within \[(-?[\d.e+-]+), (-?[\d.e+-]+)\]", rule)
     if isinstance(default, bool):
         pass
     elif isinstance(default, float) and (within or low):
-        lo, hi = (float(within[1]), float(within[2])) if within else (float(low[1]), sys.float_info.max)
+        lo, hi = (float(within[1]), float(within[2])) if within else (
+            float(low[1]), float(low[2]) if low[2] else sys.float_info.max)
         d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi)]
     elif isinstance(default, int) and low:
-        d.integer_range = [IntegerRange(from_value=int(float(low[1])), to_value=2**62, step=1)]
+        hi = int(float(low[2])) if low[2] else 2**62
+        d.integer_range = [IntegerRange(from_value=int(float(low[1])), to_value=hi, step=1)]
     return d
 
 

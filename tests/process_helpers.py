@@ -19,18 +19,18 @@ PARAMS = str(config_dir() / "eha.yaml")
 DOMAIN = int(os.environ["ROS_DOMAIN_ID"]) + 1
 
 
-def start(name, *overrides, log=None, preexec=None, ns=None, params=True):
+def start(name, *overrides, log=None, preexec=None, ns=None, params=True, env=None):
     """A node process from its installed command, with the params file (`params`: True for
-    config/eha.yaml, or a path) and in namespace `ns` (`-r __ns:=`); its output to the file
-    `log`, else to a temporary file (never an unread pipe: a full pipe blocks the node).
-    `output(p)` reads it."""
+    config/eha.yaml, or a path) and in namespace `ns` (`-r __ns:=`), `env` added to the
+    environment; its output to the file `log`, else to a temporary file (never an unread
+    pipe: a full pipe blocks the node). `output(p)` reads it."""
     params_file = PARAMS if params is True else str(params) if params else None
     args = [executable(name), "--ros-args"] + (["--params-file", params_file] if params_file else [])
     if ns:
         args += ["-r", f"__ns:={ns}"]
     for o in overrides:
         args += ["-p", o]
-    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN)}
+    env = {**os.environ, "ROS_DOMAIN_ID": str(DOMAIN), **(env or {})}
     out = open(log, "w+") if log else tempfile.TemporaryFile("w+")  # noqa: SIM115 - lives with the process
     p = subprocess.Popen(args, stdout=out, stderr=subprocess.STDOUT, text=True, env=env,
                          preexec_fn=preexec)

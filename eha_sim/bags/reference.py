@@ -12,7 +12,7 @@ from eha_msgs_py.dropouts import FRAMES, TOPIC_CHANNEL, Silences, faults_of, uns
 from eha_sim.bags.io import BagError, bag_index, check_grid, check_recorded, read_messages
 from eha_sim.experiments.closed_loop import Trajectory
 from eha_sim.experiments.scenarios import Scenario, load_scenarios
-from eha_sim.experiments.ticks import GridError, place, place_holes, tick_period
+from eha_sim.experiments.ticks import GridError, anchor, place, place_holes, tick_period
 from eha_sim.model.params import config_dir
 
 _PRESSURES = {t: c for t, c in TOPIC_CHANNEL.items() if t != topics.MOTOR_CURRENT}
@@ -71,7 +71,7 @@ def trajectories(path: Path | str, s: Scenario | None = None, holes: bool = Fals
     Columns: t (s) and t_ns (the stamps as they are, integer ns), position, velocity,
     motor_angle, motor_speed from /eha/joint_states, the pressures, voltage (the command
     answering each state), force (the load in force at each tick, held from its stamp) with
-    force_age_ns (how old the force sample held there is) and, given the scenario, its
+    force_age_ns (how old the force sample held there is, -1 before the first) and, given the scenario, its
     setpoint; where the bag has what the plant applied (/eha/applied_input: a real-time plant
     steps on a command that came late, the watchdog's 0 V, a held one), applied_voltage and
     applied_force (NaN at the rows it does not cover). Every message is taken at its
@@ -121,7 +121,7 @@ def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario |
     applied: dict[int, tuple[float, float]] = {}  # tick -> (V, N) applied from it on
     try:
         period = period or (tick_period(states) if len(states) > 1 else 1)
-        t0 = states[0]
+        t0 = anchor(states, period) if states else 0
         for topic, msgs in by_topic.items():
             if msgs[0][0] == topics.EXTERNAL_FORCE:  # announced ahead: held from its stamp on
                 forces += [(ns, msg.wrench.force.x) for _, ns, msg in msgs]
@@ -161,7 +161,7 @@ def _trajectory(path, got, silences: Silences, period: int | None, s: Scenario |
         at = np.searchsorted([a for a, _ in forces], stamps, side="right") - 1
         data["force"] = np.where(at >= 0, np.array([f for _, f in forces])[np.maximum(at, 0)], 0.0)
         sampled = np.array([a for a, _ in forces], dtype=np.int64)[np.maximum(at, 0)]
-        data["force_age_ns"] = np.where(at >= 0, data["t_ns"] - sampled, 0)
+        data["force_age_ns"] = np.where(at >= 0, data["t_ns"] - sampled, -1)
     if applied:
         _take_applied(data, [applied.get(k) for k in ticks])
     if s is not None:

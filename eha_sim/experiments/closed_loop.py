@@ -118,7 +118,8 @@ def _measured_loop(plant: EhaPlant, controller: PositionController, setpoint: Pr
             break
         sp = setpoint(tk)
         if all(m[c] is not None for c in PISTON_CHANNELS):
-            step = dt if answered is None else (k - answered) * dt_ns * 1e-9
+            step = dt if answered is None else controller.step_over(
+                (k - answered) * dt_ns * 1e-9, dt)
             voltage = controller.update(sp, m["position"], m["velocity"], step)
             answered = k
         force = load(tk)

@@ -29,7 +29,7 @@ from scipy.signal import savgol_filter
 from scipy.sparse import lil_matrix
 from scipy.stats import t as student_t
 
-from eha_sim.experiments.ticks import GridError, place_holes, tick_period
+from eha_sim.experiments.ticks import GridError, anchor, place_holes, tick_period
 from eha_sim.model.assembled import N_STATES, StateIndex
 from eha_sim.model.friction import friction_force
 from eha_sim.model.jack import end_stop_force
@@ -84,7 +84,7 @@ class Record:
         recorded there) is NaN in every column but the force, which is held. NaN marks what
         a tick lacks (a measurement, a command): the fit leaves it out (`Replay`). A signal
         with no value at any tick (a drive without a velocity sensor) is not recorded."""
-        data = _applied(data)
+        raw, data = data, _applied(data)
         data = {k: v for k, v in data.items() if k in ("t", "t_ns") or not np.isnan(
             np.asarray(v, dtype=float)).all()}
         missing = [k for k in NEEDED if k not in data]
@@ -114,13 +114,10 @@ class Record:
         held = np.maximum.accumulate(np.where(np.isfinite(force), np.arange(n), 0))
         force = np.nan_to_num(force[held])  # held over the ticks without a row
         measured = {k: grid(k) for k in SIGMA if k in data}
-        # held every N ticks, a sample is 0..N-1 ticks old (a lost sample now and then is
-        # no lower rate)
-        age = np.asarray(data.get("force_age_ns", [0]), dtype=float) * 1e-9 / dt
         return cls(np.arange(n) * dt, grid("voltage"), force, measured,
                    grid("p_acc") if "p_acc" in data else None,
                    grid("current") if "current" in data else None,
-                   int(round(np.percentile(age, 99))) + 1)
+                   _sampled_every(raw, dt) if _holds_samples(data) else 1)
 
     @property
     def dt(self) -> float:
@@ -135,6 +132,28 @@ class Record:
                 "dropout": lost}
 
 
+def _sampled_every(data: dict, dt: float) -> int:
+    """Ticks between the load's samples: the median interval between their stamps (each row's
+    stamp less the age of the sample it holds, force_age_ns; -1: none), so a lost sample now
+    and then, a late start or samples off the tick grid are no other rate."""
+    if "force_age_ns" not in data:
+        return 1
+    age = np.asarray(data["force_age_ns"], dtype=np.int64)
+    t_ns = np.asarray(data["t_ns"], dtype=np.int64) if "t_ns" in data else \
+        np.round(np.asarray(data["t"], dtype=float) * 1e9).astype(np.int64)
+    stamps = np.unique((t_ns - age)[age >= 0])
+    if len(stamps) < 2:
+        return 1
+    return max(1, int(round(float(np.median(np.diff(stamps))) * 1e-9 / dt)))
+
+
+def _holds_samples(data: dict) -> bool:
+    """Whether more than 1 % of the rows hold a sample of the load, not the force the plant
+    said it applied (/eha/applied_input, which leaves out the last row)."""
+    age = np.asarray(data.get("force_age_ns", [-1]))
+    return np.count_nonzero(age >= 0) > 0.01 * len(age)
+
+
 def _applied(data: dict) -> dict:
     """The inputs the plant applied (applied_voltage, applied_force), where the record has
     them, instead of the commands and the load's samples (which a real-time plant's ticks
@@ -147,7 +166,7 @@ def _applied(data: dict) -> dict:
     out = dict(data)
     out["voltage"] = np.where(have, u, data.get("voltage", np.full(n, np.nan)))
     out["force"] = np.where(have, f, data.get("force", np.zeros(n)))
-    out["force_age_ns"] = np.where(have, 0, data.get("force_age_ns", np.zeros(n, np.int64)))
+    out["force_age_ns"] = np.where(have, -1, data.get("force_age_ns", np.full(n, -1, np.int64)))
     return out
 
 
@@ -160,7 +179,7 @@ def _ticks(stamps_ns) -> tuple[np.ndarray, float]:
         return np.arange(len(stamps)), 1.0
     try:
         period = tick_period(stamps)
-        ticks = place_holes(stamps, stamps[0], period, "a state's stamp")
+        ticks = place_holes(stamps, anchor(stamps, period), period, "a state's stamp")
     except GridError as exc:
         raise FitError(f"the record's ticks: {exc}") from None
     kept = ticks[ticks >= 0]

@@ -66,3 +66,20 @@ class Profile:
                 rise = min(rise, self.value) if self.value > 0 else max(rise, self.value)
             return self.offset + rise
         return self.offset + self.amplitude * math.sin(2 * math.pi * self.frequency * (t - self.start))
+
+
+def profile_texts(prefix: str, unit: str) -> tuple[dict[str, str], dict[str, str]]:
+    """(descriptions, rules) of the ROS parameters `prefix.<field>` of a profile in `unit`, as
+    `ros2 param describe` shows them."""
+    notes = {"kind": "the profile: off (offset at all times), step, ramp or sine",
+             "start": "s: when the step, ramp or sine begins",
+             "value": f"{unit}: the step's size; the ramp's end, offset + value (0: no end)",
+             "offset": f"{unit}: the value before start, and what the ramp and sine start from",
+             "slope": f"{unit}/s: the ramp's rate",
+             "amplitude": f"{unit}: the sine's amplitude",
+             "frequency": "Hz: the sine's frequency"}
+    rules = {k: f"finite ({u})" for k, u in (("start", "s"), ("value", unit), ("offset", unit),
+                                            ("slope", f"{unit}/s"), ("amplitude", unit))}
+    rules.update(kind=f"one of {KINDS}", frequency=">= 0 Hz")
+    return ({f"{prefix}.{k}": v for k, v in notes.items()},
+            {f"{prefix}.{k}": v for k, v in rules.items()})

@@ -3,9 +3,11 @@
 A drive stamps each sample with its own clock (a wall clock at 1.7e9 s, or simulated time from
 0); seconds as a float64 keep only 0.24 us at that epoch, so all arithmetic here is in integer
 nanoseconds from the first stamp. The tick period is the one given, or the median step between
-stamps refined by a straight line through them; each stamp goes to the nearest tick of that
-grid, and one farther than JITTER of a tick from it is refused as jitter (a hole in the ticks is
-a gap, which the readers say apart).
+stamps refined by a straight line through them; the grid's tick 0 is the first stamp's, moved
+to put the median stamp on its tick (`anchor`: a jittered first stamp does not shift the grid
+under the others); each stamp goes to the nearest tick of that grid, and one farther than
+JITTER of a tick from it is refused as jitter (a hole in the ticks is a gap, which the readers
+say apart).
 """
 
 from __future__ import annotations
@@ -35,6 +37,14 @@ def tick_period(stamps_ns) -> int:
     if k[-1] > 0:  # a few % off would misplace the far ticks if they were rounded against it
         step = round(float(np.dot(k - k.mean(), rel - rel.mean()) / np.dot(k - k.mean(), k - k.mean())))
     return step
+
+
+def anchor(stamps_ns, period_ns: int) -> int:
+    """The time (ns) of the tick grid's tick 0, the first stamp's tick: the first stamp moved
+    by the median offset of all stamps from the grid through it."""
+    s = np.asarray(stamps_ns, dtype=np.int64)
+    _, off = on_grid(s, int(s[0]), period_ns)
+    return int(s[0]) + round(float(np.median(off)))
 
 
 def on_grid(stamps_ns, t0_ns: int, period_ns: int) -> tuple[np.ndarray, np.ndarray]:

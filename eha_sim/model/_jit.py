@@ -34,11 +34,13 @@ try:
     from numba import njit as _njit
 
     numba.config.CACHE_DIR = str(_cache_dir())
+    COMPILED = not numba.config.DISABLE_JIT  # whether the model runs compiled
 
     def jit(fn):
         return _njit(cache=True, fastmath=False)(fn)
 
 except ImportError:  # pragma: no cover - numba is an install requirement
+    COMPILED = False
 
     def jit(fn):
         return fn

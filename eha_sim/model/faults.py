@@ -13,7 +13,7 @@ Written as text (a ROS string-array parameter, a scenario), a fault is
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -109,11 +109,14 @@ class Fault:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> Fault:
+        unknown = sorted(set(values) - set(KEYS) - {"start_by_default"})
+        if unknown:
+            raise FaultError(f"fault {values.get('name', values)}: unknown key(s) {unknown}; a "
+                             f"fault has {', '.join(KEYS)}")
         try:
             return cls(**values)
         except TypeError as exc:
-            raise FaultError(f"fault {values}: {exc}; a fault has name, size, start, ramp, end"
-                             ) from None
+            raise FaultError(f"fault {values}: {exc}; a fault has {', '.join(KEYS)}") from None
 
     @classmethod
     def parse(cls, text: str, default_start: float = 0.0) -> Fault:
@@ -135,6 +138,9 @@ class Fault:
     def text(self) -> str:
         end = f" end={self.end:g}" if math.isfinite(self.end) else ""
         return f"{self.name} size={self.size:g} start={self.start:g} ramp={self.ramp:g}{end}"
+
+
+KEYS = tuple(f.name for f in fields(Fault) if f.compare)  # a fault's keys, as given
 
 
 def parse_faults(items, default_start: float = 0.0) -> list[Fault]:

@@ -42,7 +42,7 @@ PLANT_NODE_RULES: dict[str, Rule] = {
     "wait_for_load": (is_bool, "true or false"),
     "stop_time": (number(lambda x: x >= 0), ">= 0 s"),
     "model": (lambda x: x in PLANT_MODELS, f"one of {PLANT_MODELS}"),
-    "initial_position": (number(math.isfinite), "finite (m)"),
+    "initial_position": (number(math.isfinite), "within the stroke, -stroke/2 to stroke/2 (m)"),
     "republish_period": (number(lambda x: x > 0), "> 0 s"),
     "start_subscribers": (integer(0), "an integer >= 0"),
     "clock_divider": (integer(1), "an integer >= 1"),

@@ -15,10 +15,10 @@ from dataclasses import replace
 from eha_msgs_py import contract, dropouts
 from eha_sim.model.faults import FaultError, FaultState
 from eha_sim.model.sensors import true_values
+from eha_sim.nodes.watchdog import Watchdog
 from eha_sim.solvers import IntegrationError
 
 RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
-RELEASE_LOG_S = 0.5  # commands back after a safe state this long is logged
 
 
 class Actuator:
@@ -36,11 +36,10 @@ class Actuator:
         self.voltage = 0.0
         self.voltage_ns: int | None = None  # the stamp of the command in force (the state it answers)
         self.force = 0.0
-        self.last_command = time.monotonic()
-        self.watchdog = False  # real time: no voltage command for longer than command_timeout
-        self.tripped_at = self.trip_logged_at = -math.inf  # monotonic s
+        self.watchdog = Watchdog(node.cfg["command_timeout"]
+                                 if node.cfg["clock_mode"] == "realtime" else 0.0)
         self.counts = {"voltage": 0, "force": 0, "rejected": 0, "clamped": 0, "stale": 0,
-                       "retried_ticks": 0, "watchdog_trips": 0, "other_clock": 0,
+                       "retried_ticks": 0, "other_clock": 0,
                        "late_command": 0}
         self.pubs = [contract.publisher(node, t, actuator=name) for t in contract.STATE_TOPICS]
         self.optional = [True] * 4  # the pressure and current topics have subscribers
@@ -76,12 +75,7 @@ class Actuator:
             return
         self.counts["voltage"] += 1
         self.voltage, self.voltage_ns = u, t_ns
-        self.last_command = time.monotonic()
-        if self.watchdog:
-            self.watchdog = False
-            if self.last_command - self.tripped_at > RELEASE_LOG_S:  # an outage, not a stall
-                self.node.get_logger().info(f"{self.topic(contract.VOLTAGE_COMMAND)}: commands "
-                                            "are back: watchdog released")
+        self.watchdog.command(time.monotonic())
         mode.try_step()
 
     def _on_force(self, msg) -> None:
@@ -103,7 +97,7 @@ class Actuator:
     def step(self, dt: float) -> str:
         """One tick with the command in force (0 V while the watchdog holds); if the integrator
         fails, the tick again in RETRY_SPLIT parts. Returns why it failed ('' if it did not)."""
-        u = 0.0 if self.watchdog else self.voltage
+        u = 0.0 if self.watchdog.active else self.voltage
         self.applied = (u, self.force)
         try:
             self.plant.step(dt, u, self.force)

@@ -20,10 +20,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from eha_msgs_py import contract
-from eha_msgs_py.diagnostics import OK, Status, publish_status
+from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section
-from eha_sim.experiments.profiles import Profile
+from eha_msgs_py.silence import SilentInputs
+from eha_sim.experiments.profiles import Profile, profile_texts
 from eha_sim.model.params import node_section, texts
 from eha_sim.model.rules import check_rules, number
 
@@ -39,8 +40,10 @@ RULES = {"rate": (number(lambda x: 0 < x <= 1e5), "> 0 and <= 100000 Hz"),
 class LoadNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("eha_load", **kwargs)
+        section, notes = node_section("eha_load")
+        profile_notes, profile_rules = profile_texts("profile", "N")
         self.values, self.unknown_parameters = declare_section(
-            self, *node_section("eha_load"), texts(RULES))
+            self, section, {**notes, **profile_notes}, {**texts(RULES), **profile_rules})
         self.profile = Profile.under(self.values, "profile")
         rate = check_rules(self.values, RULES)["rate"]
         self.period_ns = round(1e9 / rate)
@@ -59,7 +62,8 @@ class LoadNode(Node):
         self._wall_timer = None
         self._matched = 0  # subscribers of the force matched (wall clock: checked each period)
         self._held_until = 0.0  # monotonic s: no wall-clock force before, a new plant is matched
-        contract.subscription(self, contract.CLOCK, self._on_clock)
+        self.silence = SilentInputs()
+        self.silence.subscribe(self, contract.subscription, contract.CLOCK, self._on_clock)
         self.create_timer(0.5, self._decide, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"{self.profile.kind} force profile on {self._pub.topic_name}:"
@@ -105,6 +109,10 @@ class LoadNode(Node):
                   else f"{self._announced_ns * 1e-9:.3f}",
                   "unknown_parameters": ",".join(self.unknown_parameters) or "none",
                   **{f"{k}_count": v for k, v in self.counts.items()}}
+        silent = self.silence.silent()
+        values["silent_inputs"] = "; ".join(silent) or "none"
+        if silent:
+            return WARN, "silent input: " + "; ".join(silent), values
         waiting = follows == "clock" and not self.counts["clock"]
         return OK, "waiting for /clock from the plant" if waiting else "running", values
 

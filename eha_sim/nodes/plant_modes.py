@@ -18,10 +18,9 @@ import time
 
 from eha_msgs_py import contract
 from eha_msgs_py.start_gate import StartGate
-from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, Lockstep
-from eha_sim.nodes.realtime import Ticker, realtime_priority
+from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, MATCH_S, Lockstep
+from eha_sim.nodes.realtime import READING_S, GridStamps, Ticker, realtime_priority
 
-LOG_EVERY_S = 10.0  # real time: a watchdog trip is logged at most this often (all are counted)
 INPUT_TOPICS = {"voltage": contract.VOLTAGE_COMMAND, "load": contract.EXTERNAL_FORCE}
 
 
@@ -201,6 +200,7 @@ class RealtimeMode:
     def __init__(self, node) -> None:
         self.node = node
         self.ticker = Ticker(node.dt)
+        self.grid = GridStamps(node.dt)
         self.ticks = 0
         # the stamp (ns, the node's clock) of simulated time 0, as of the latest tick: what
         # the ground truth's fault times are shifted by (lockstep stamps are simulated time)
@@ -247,11 +247,15 @@ class RealtimeMode:
         sys.setswitchinterval(5e-5)
         realtime_priority(threading.get_native_id())
         node = self.node
+        self._await_subscribers()
         while not self._stop.is_set() and not node.stopped:
-            late = self.ticker.wait()
+            self.ticker.wait()
             # the state is stamped with its tick's deadline, as a drive stamps the instant it
             # samples (a tick computed late is late, not at another time): on the tick grid
-            stamp = node.get_clock().now().nanoseconds - round(late * 1e9)
+            stamp, step = self.grid.stamp(self.ticker.index, self._clock_reading())
+            if step:
+                node.get_logger().warning(f"the clock stepped by {step * 1e-9:+.3f} s: states "
+                                          "are stamped on it from this tick on")
             node.counts["overruns"] = self.ticker.overruns
             now = time.monotonic()
             for a in node.actuators:
@@ -267,21 +271,59 @@ class RealtimeMode:
             if first:  # the truth sent at start guessed it
                 node.publish_truth()
 
+    def _clock_reading(self) -> int | None:
+        """The node's clock at the tick's deadline (ns), read between two readings of the
+        ticker's clock; None if those lie more than READING_S apart (the thread was held) in
+        each of three tries (for the first tick: the closest of them)."""
+        best = None
+        for _ in range(3):
+            before = self.ticker.since_deadline()
+            now = self.node.get_clock().now().nanoseconds
+            after = self.ticker.since_deadline()
+            if best is None or after - before < best[0]:
+                best = (after - before, now - round(0.5 * (before + after) * 1e9))
+            if after - before <= READING_S:
+                return best[1]
+        return best[1] if self.grid.origin_ns is None else None
+
+    def _await_subscribers(self) -> None:
+        """Tick 0 waits for start_subscribers subscribers of the state (held for half a
+        republish period, `StartGate`) and every subscriber the graph knows matched (MATCH_S
+        at most, as in lockstep, then with a WARN), so a recorder started before the plant
+        has it from tick 0."""
+        node, need = self.node, self.node.cfg["start_subscribers"]
+        if need == 0:
+            return
+        node.get_logger().info(f"tick 0 waits for {need} subscriber(s) of the state")
+        gate, matched_by = StartGate(0.5 * node.cfg["republish_period"]), None
+        while not self._stop.wait(0.01):
+            if not gate.open(node.state_subscribers() >= need):
+                matched_by = None
+                continue
+            matched_by = matched_by or time.monotonic() + MATCH_S
+            unmatched = node.unmatched_subscribers()
+            if not unmatched or time.monotonic() > matched_by:
+                break
+        else:
+            return
+        if unmatched:
+            node.warn_once("unmatched", f"{unmatched} subscriber(s) of the state topics not "
+                           "matched yet: they may miss the first ticks")
+        node.get_logger().info(f"tick 0: {need} subscriber(s) of the state matched after "
+                               f"{time.monotonic() - node.t_start:.2f} s")
+        node.t_start = time.monotonic()
+
     def _check_watchdog(self, a, now: float) -> None:
-        """No command for command_timeout (a few ticks, as a drive's command timeout) -> the
-        safe state (0 V: the shorted winding brakes the motor) until commands return, ERROR on
-        /diagnostics while it lasts; logged the first time, then at most every LOG_EVERY_S.
-        (In lockstep time stops instead: the plant waits.)"""
-        timeout = self.node.cfg["command_timeout"]
-        if timeout and not a.watchdog and now - a.last_command > timeout:
-            a.watchdog, a.tripped_at = True, now
-            a.counts["watchdog_trips"] += 1
-            if now - a.trip_logged_at > LOG_EVERY_S:
-                a.trip_logged_at = now
-                self.node.get_logger().error(
-                    f"no voltage command on {a.topic(contract.VOLTAGE_COMMAND)} for {timeout:g} s: "
-                    "safe state (0 V, motor braked by its shorted winding) until commands return "
-                    f"({a.counts['watchdog_trips']} time(s) so far; counted on /diagnostics)")
+        """The actuator's watchdog (watchdog.py) on this tick: a trip that begins is logged,
+        and commands back after an outage."""
+        said = a.watchdog.check(now, a.plant.time)
+        if said is None:
+            return
+        text = f"{a.topic(contract.VOLTAGE_COMMAND)}: {said[1]}"
+        if said[0] == "error":  # (an rclpy log call has one severity per line)
+            self.node.get_logger().error(text)
+        else:
+            self.node.get_logger().info(text)
 
     def holds(self) -> tuple[int, float]:
         return 0, 0.0

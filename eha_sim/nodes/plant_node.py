@@ -24,6 +24,7 @@ from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section, refuse_changes, split
 from eha_msgs_py.receipt import RecorderTable
 from eha_sim.model import EhaParams, initial_state, pack, sensors
+from eha_sim.model._jit import COMPILED
 from eha_sim.model.faults import Fault, FaultError, parse_faults
 from eha_sim.model.params import (
     PLANT_NODE_KEYS,
@@ -36,10 +37,14 @@ from eha_sim.model.rules import check_rules
 from eha_sim.model.sensors import Sensors, sensor_specs
 from eha_sim.nodes.actuator import Actuator
 from eha_sim.nodes.plant_modes import LockstepMode, RealtimeMode
+from eha_sim.nodes.realtime import LATE_SHARE, LATE_WINDOW
 from eha_sim.solvers import make_plant
 
 # Conditions reported as WARN on /diagnostics (the others are normal operation).
 WARN_CONDITIONS = {"end_stop", "cavitation", "relief_open"}
+NOT_COMPILED = ("model not compiled (numba not installed, or NUMBA_DISABLE_JIT=1): it runs as "
+                "plain Python, several times slower, and a real-time plant overruns; install "
+                "numba")
 
 
 class PlantNode(Node):
@@ -77,22 +82,44 @@ class PlantNode(Node):
         self.counts = {"overruns": 0}
         self.last_stamp_ns: int | None = None  # the stamp of the last state sent (not again)
         self.stopped = self.failed = False
+        self.ready_s = self._warm_up(y0)
         self.t_start = time.monotonic()
         self.mode = LockstepMode(self) if lockstep else RealtimeMode(self)
         publish_statuses(self, self.statuses, self.mode.stamp)
         self.check_subscribers()
         self.get_logger().info(self.describe())
+        if not COMPILED:
+            self.get_logger().warning(NOT_COMPILED)
         self.mode.start()
+
+    def _warm_up(self, y0) -> float:
+        """One tick of a plant of its own before tick 0: numba's compiled model loaded from
+        its cache, or compiled on the first start after an install (seconds), before the
+        first tick rather than in it. Returns the seconds it took."""
+        t0 = time.monotonic()
+        plant = make_plant(self.cfg["model"], self.params, y0)
+        plant.step(self.dt, 0.0, 0.0)
+        _ = plant.state, plant.conditions  # (what the status timer calls)
+        return time.monotonic() - t0
 
     # --- injected faults ------------------------------------------------------------
 
     def _set_faults(self, texts) -> str:
         """`faults` set while running: each entry without a start starts on the next tick
-        (one unchanged keeps its start); '' if taken, else why not (nothing changes)."""
+        (one unchanged keeps its start), a new one's start must not be past; '' if taken,
+        else why not (nothing changes)."""
         t_next = self.tick_time(self.tick + 1)
         try:
             faults = [[self._kept(f, i) for f in fs] for i, fs in enumerate(faults_per_actuator(
                 texts, [a.name for a in self.actuators], default_start=t_next))]
+            for i, fs in enumerate(faults):
+                for f in fs:  # a new start (not one in force, as printed) must not be past
+                    if f.start < t_next - 1e-9 and not any(
+                            g.name == f.name and abs(g.start - f.start) <= self.dt / 2
+                            for g in self.faults[i]):
+                        raise FaultError(f"fault {f.name}: start={f.start:g} s is past (the plant "
+                                         f"is at {t_next:.3f} s); leave start out to start it on "
+                                         "the next tick")
             for a, fs in zip(self.actuators, faults, strict=True):
                 a.check_faults(fs)
         except FaultError as exc:
@@ -138,8 +165,9 @@ class PlantNode(Node):
             how = (f"latest commands, safe state after {cfg['command_timeout']:g} s without "
                    "a voltage command")
         stop = f", stop at {cfg['stop_time']:g} s" if cfg["stop_time"] else ""
-        return (f"{cfg['model']} model, {cfg['clock_mode']} at {cfg['rate']:g} Hz{stop}: "
-                f"states on {states}; {how}")
+        ready = "compiled" if COMPILED else "NOT compiled"
+        return (f"{cfg['model']} model ({ready}, ready in {self.ready_s:.2f} s), "
+                f"{cfg['clock_mode']} at {cfg['rate']:g} Hz{stop}: states on {states}; {how}")
 
     @property
     def tick(self) -> int:
@@ -214,10 +242,20 @@ class PlantNode(Node):
 
     def status(self, a: Actuator, clocks: int = 1) -> Status:
         conditions = sorted(a.plant.conditions)
-        level, message = OK, "running" if not self.stopped else "stopped at stop_time"
+        state = "running" if not self.stopped else "stopped at stop_time"
+        level, message = OK, state
         warn = sorted(WARN_CONDITIONS & set(conditions))
-        if warn or a.counts["rejected"] or self.mode.late():
-            level, message = WARN, "running; " + (", ".join(warn) or "inputs rejected or late ticks")
+        if a.counts["rejected"]:
+            warn.append(f"{a.counts['rejected']} input(s) rejected")
+        if self.mode.late():
+            warn.append(f"late ticks (over {LATE_SHARE:.0%} of the last {LATE_WINDOW})")
+        if not COMPILED:
+            warn.append("model not compiled")
+        watch, said, watch_values = a.watchdog.report(time.monotonic())
+        if watch == "warn":
+            warn.append(said)
+        if warn:
+            level, message = WARN, f"{state}; " + ", ".join(warn)
         waits = self.mode.waiting()
         if waits is not None:
             level, message = ERROR, f"waiting for {', '.join(waits) or 'progress'}: simulated time stops"
@@ -231,15 +269,16 @@ class PlantNode(Node):
         faults = self.faults[a.index]
         if faults and level == OK:
             level, message = WARN, f"running; faults injected: {', '.join(f.name for f in faults)}"
-        if a.watchdog:
-            level, message = ERROR, "watchdog: no voltage command; safe state (0 V, motor braked)"
+        if watch == "error":
+            level, message = ERROR, said
         if self.failed:
             level, message = ERROR, "stopped: integration failed"
-        values = {"clock_mode": self.cfg["clock_mode"], "sim_time_s": f"{a.plant.time:.6f}",
+        values = {"clock_mode": self.cfg["clock_mode"], "compiled": str(COMPILED).lower(),
+                  "sim_time_s": f"{a.plant.time:.6f}",
                   "stopped": str(self.stopped).lower(),  # no more ticks
                   "sensors": a.sensors.describe(),
                   "faults": "; ".join(f.text() for f in faults) or "none",
-                  "watchdog": "active" if a.watchdog else "ok", "joints": ",".join(a.joints),
+                  **watch_values, "joints": ",".join(a.joints),
                   "state_topic": a.pubs[0].topic_name,
                   "ticks": self.tick, "conditions": ",".join(conditions) or "none",
                   "recorders": ",".join(sorted(self.recorders.holds)) or "none",

@@ -5,7 +5,8 @@ time at that frequency (Hz), `topics` selects (empty: all), `remap` renames (`ol
 `start_offset` skips the first seconds, `loop` starts again at the end. As in rosbag2 the
 /clock frequency is of wall time (at rate 2, /clock at 50 Hz steps 40 ms of bag time). Messages are
 published as they are stored (serialized), stamps untouched, streamed from disk (memory stays
-flat however long the bag).
+flat however long the bag). A jump between simulated time and the wall clock (a bag filed on
+two clocks) is played through without waiting, with a WARN.
 
 Timing follows the node's clock: on the wall clock by default; with use_sim_time it follows
 the /clock of a running lockstep plant, so a recorded setpoint stream lands on the ticks it
@@ -48,6 +49,7 @@ END_GRACE_S = 0.5  # the command exits this long after the last message
 END, LOOP = object(), object()  # the end of the bag; the end of one pass of a loop
 READ_AHEAD = 10_000  # messages read ahead of playback (about 2 s of the full contract at 1 kHz)
 START_HOLD_S = 0.25  # wait_for_subscribers: the count must hold this long before playing
+EPOCH_NS = 10**18  # a stamp from here on (2001-09-09) is of a wall clock; simulated time counts from 0
 
 
 def message_class(msgtype: str):
@@ -103,6 +105,7 @@ class PlayerNode(Node):
         self._clock_pub = self.create_publisher(Clock, contract.CLOCK, contract.QOS) if v["clock"] else None
         self._next = None  # the next message to publish, read ahead of its time
         self._at = 0  # bag time of the last message published (ns after the start)
+        self._skipped = 0  # bag time jumped over by then (a bag on two clocks)
         self.error = ""
         self._start = None
         self.finished = False
@@ -153,8 +156,18 @@ class PlayerNode(Node):
         between the passes of a loop, END after the last, the error if the bag breaks."""
         try:
             while not self._stop.is_set():
+                last, skipped = self._bag_t0, 0  # ns jumped over
                 for topic, _, ns, data in read_raw(self.bag, self.topics, start=self._bag_t0):
-                    if not self._put((self.remaps.get(topic, topic), data, ns - self._bag_t0)):
+                    if (ns >= EPOCH_NS) != (last >= EPOCH_NS):
+                        # messages filed on two clocks: played on, not waited for
+                        skipped += ns - last
+                        self.get_logger().warning(
+                            f"{topic}: the bag's time jumps {(ns - last) * 1e-9:.0f} s at "
+                            f"{(last - self._bag_t0) * 1e-9:.3f} s into it (filed on two "
+                            "clocks): played on without waiting")
+                    last = ns
+                    if not self._put((self.remaps.get(topic, topic), data, ns - self._bag_t0,
+                                      skipped)):
                         return
                 if not (self.loop and not self.sim_time and self._put(LOOP)):
                     break
@@ -186,9 +199,10 @@ class PlayerNode(Node):
                 self._next, self._start = None, None
                 self.loops += 1
                 return
-            if self._next is END or isinstance(self._next, BagError) or self._next[2] > due:
+            if self._next is END or isinstance(self._next, BagError) or \
+                    self._next[2] - self._next[3] > due:
                 break
-            topic, data, self._at = self._next
+            topic, data, self._at, self._skipped = self._next
             self._pubs[topic].publish(data)
             self.published += 1
             self._next = None
@@ -221,7 +235,7 @@ class PlayerNode(Node):
 
     def _publish_clock(self) -> None:
         if not self.finished and self._start is not None:
-            now_s = (self._bag_t0 + self._elapsed_ns()) * 1e-9
+            now_s = (self._bag_t0 + self._skipped + self._elapsed_ns()) * 1e-9
             self._clock_pub.publish(Clock(clock=contract.to_stamp(now_s)))
 
 

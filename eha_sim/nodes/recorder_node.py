@@ -1,11 +1,17 @@
 """ROS 2 node `eha_bag_recorder`: records topics into a rosbag2 bag (MCAP or sqlite3).
 
 Subscribes to the chosen topics (default: every topic of the contract) and writes the
-serialized messages without deserializing them. A message's timestamp is its header stamp
-(or, for /clock, its time): in lockstep that is the simulated tick. Unstamped messages
-(Float64) get their time of arrival on the node's clock, as `ros2 bag record` files every
-message: with use_sim_time the last /clock, which the plant sends every clock_divider ticks.
-Ctrl-C or SIGTERM closes the bag.
+serialized messages without deserializing them. Every message is filed on the plant's clock,
+whatever this node's use_sim_time says (as the load node follows it): simulated time once a
+/clock, or a state or ground truth stamped far from the wall clock, is seen (a lockstep plant),
+the wall clock once one stamped near it is (a real-time plant); what comes before is held
+(a queue's worth at most, then this node's clock) and filed then. A message's timestamp is
+its header stamp (or, for /clock, its time) where that is on the plant's clock: in lockstep
+the simulated tick. An unstamped message (Float64), or one stamped on the other clock (the
+/diagnostics of a node on the wall clock beside a lockstep plant), is filed at the plant's
+time it was sent, as `ros2 bag record` files every message: the last /clock (without one, the
+last state) before it, or its send time; the latter are counted per topic (`refiled`, WARN
+once). Ctrl-C or SIGTERM closes the bag.
 
 Nothing is lost without a word. Two threads of its own, off the executor:
 - intake: waits on the subscriptions and takes every message with its DDS publication
@@ -33,6 +39,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 
+from eha_controller.timeline import on_wall_clock
 from eha_msgs_py import contract
 from eha_msgs_py.cdr import stamp_ns
 from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_status
@@ -52,8 +59,6 @@ RECEIPT_IDLE_S = 0.5  # a receipt at least this often while alive
 RECEIPT_CAUGHT_UP_S = 0.01  # and one this soon after the queue ran empty
 SWITCH_S = 5e-4
 STOP = object()
-# A plant state stamped this far from the wall clock carries simulated time
-SIM_TIME_GAP_NS = 3600 * 10**9
 CUT_OFF_S = 3.0  # a tick topic silent this long (wall time), its publisher matched: cut off
 RULES = {
     "output": (lambda x: isinstance(x, str), "a folder name (\"\" = eha_<date>_<time>)"),
@@ -90,9 +95,9 @@ class RecorderNode(Node):
             raise self.writer
         self.get_logger().info(f"recording {topics} into {self.writer.path} ({values['storage']})")
         self._subs = []  # (topic, handle, class, stamped): taken by the intake thread only
-        self.sim_time = self.get_parameter("use_sim_time").value
-        # with simulated time, /clock is taken too (recorded or not): it dates the unstamped
-        taken = [contract.CLOCK] * (self.sim_time and contract.CLOCK not in topics) + topics
+        # /clock is taken too (recorded or not): it says a lockstep plant runs, and dates the
+        # unstamped messages and those stamped on the wall clock
+        taken = [contract.CLOCK] * (contract.CLOCK not in topics) + topics
         # the ground truth too: what the plant does not send for a dropout is not waited for;
         # and the plants' statuses: whether one stopped, or still speaks (`cut_off`)
         taken += [t for t in (contract.INJECTED_FAULTS, contract.DIAGNOSTICS) if t not in topics]
@@ -121,9 +126,12 @@ class RecorderNode(Node):
         self.stopped_plants: set[str] = set()  # namespaces whose plant said it stopped
         self.plants_heard: dict[str, float] = {}  # namespace -> monotonic time of its plant's status
         self.last_seen: dict[str, float] = {}  # tick topic -> monotonic time of its last message
-        self._clocks: collections.deque = collections.deque(maxlen=1000)  # (sent ns, /clock ns)
-        # whether the plant's stamps and this node's clock agree (checked on the first state)
-        self.clock_check = "not yet"
+        # (sent ns, plant time ns) of each /clock, or of each state while no /clock has come
+        self._clocks: collections.deque = collections.deque(maxlen=1000)
+        self._clock_seen = False
+        self.clock: str | None = None  # the plant's: "simulated" or "wall" (None: not yet seen)
+        self._held: list[tuple[str, int | None, dict, bytes]] = []  # taken before it was seen
+        self.refiled: dict[str, int] = {}  # per topic: stamped on the other clock, filed on the plant's
         # the intake thread takes the GIL within 0.5 ms (Python's default is 5 ms): an
         # unstamped message is filed on the clock when it arrives, not ticks later
         sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_S))
@@ -147,10 +155,15 @@ class RecorderNode(Node):
                 ws.wait(50_000_000)  # 50 ms: the stop flag is seen that often
                 self._take_all()
             self._take_all()  # what arrived before the stop goes into the bag too
+            if self._held:  # no plant seen
+                self._own_clock()
             self._put_stop()  # after the last message taken: the writer drains, then closes
         except Exception as exc:  # noqa: BLE001 - the thread must not end silently
             # what is queued is still written and the bag closed; no plant waits any more
             self.intake_error = f"{type(exc).__name__}: {exc}"
+            for topic, *_ in self._held:  # held, not written: counted
+                self.dropped[topic] += 1
+            self._held = []
             if self._receipt_pub is not None:
                 self._send_receipt(GONE_NS)
             self.get_logger().error(f"taking messages stopped: {self.intake_error}; the bag "
@@ -166,40 +179,88 @@ class RecorderNode(Node):
                 self._take(topic, handle, stamped, *taken)
 
     def _time_of(self, info: dict) -> int:
-        """When an unstamped message was sent, on this node's clock: the wall time it was
-        sent, or with simulated time the last /clock sent before it (as the node's clock
-        read then, but not later for the time this thread waited)."""
+        """When a message was sent, on the plant's clock: the wall time it was sent, or on
+        simulated time the last /clock (without one: state) sent before it (the first one
+        for a message sent before it; not later for the time this thread waited)."""
         sent = info.get("source_timestamp") or time.time_ns()
-        if not self.sim_time:
+        if self.clock == "wall":
             return sent
         for sent_clock, clock_ns in reversed(self._clocks):
             if sent_clock <= sent:
                 return clock_ns
-        return self.get_clock().now().nanoseconds
+        return self._clocks[0][1] if self._clocks else 0
+
+    def _file_time(self, stamp: int | None, info: dict) -> tuple[int, bool]:
+        """(the message's time in the bag, whether it is refiled): its stamp where that is on
+        the plant's clock, else (unstamped, or stamped on the other clock: refiled) when it was
+        sent on that clock."""
+        if stamp is not None and on_wall_clock(stamp, time.time_ns()) == (self.clock == "wall"):
+            return stamp, False
+        return self._time_of(info), stamp is not None
+
+    def _file(self, topic: str, filed: tuple[int, bool], data: bytes) -> None:
+        """Queue the message at its time in the bag, counting (and once saying) a refiled one."""
+        t_ns, refiled = filed
+        if refiled:
+            self.refiled[topic] = self.refiled.get(topic, 0) + 1
+            if self.refiled[topic] == 1:
+                self.get_logger().warning(
+                    f"{self.bag_name[topic]}: a message stamped on the "
+                    f"{'simulated' if self.clock == 'wall' else 'wall'} clock, the plant's is "
+                    f"the {self.clock} one: filed at the plant's time it was sent (stamp kept)")
+        self._queue_message(topic, t_ns, data)
+
+    def _see_clock(self, simulated: bool) -> None:
+        """The plant's clock is seen: what was held is filed on it."""
+        self.clock = "simulated" if simulated else "wall"
+        held, self._held = self._held, []
+        for topic, own, info, data in held:
+            self._file(topic, self._file_time(own, info), data)
+
+    def _own_clock(self) -> None:
+        """No plant seen (by the end, or in a queue's worth of messages): this node's clock."""
+        self._see_clock(bool(self.get_parameter("use_sim_time").value))
 
     def _take(self, topic: str, handle, stamped: bool, data: bytes, info: dict) -> None:
-        t_ns = stamp_ns(data) if stamped else self._time_of(info)
+        own = stamp_ns(data) if stamped else None
         if topic == contract.CLOCK:
-            self._clocks.append((info.get("source_timestamp", 0), t_ns))
+            if not self._clock_seen:  # the states dated the unstamped until now
+                self._clock_seen = True
+                self._clocks.clear()
+            self._clocks.append((info.get("source_timestamp", 0), own))
+        elif topic == contract.JOINT_STATES and not self._clock_seen:
+            # without a /clock (a drive counting from its boot) the states are the clock
+            self._clocks.append((info.get("source_timestamp", 0), own))
         elif topic == contract.INJECTED_FAULTS:
             self.silences.truth(*faults_of(deserialize_message(data, DiagnosticArray)))
         elif topic == contract.DIAGNOSTICS:
             self._plant_end(deserialize_message(data, DiagnosticArray))
+        if self.clock is None and topic in (contract.CLOCK, contract.JOINT_STATES,
+                                            contract.INJECTED_FAULTS):
+            self._see_clock(not on_wall_clock(own, time.time_ns()))  # a plant's /clock, state or ground truth
         if topic not in self._topics:
             return
         if topic in self.receipt.held:
             self.last_seen[topic] = time.monotonic()
-        if topic == contract.JOINT_STATES and self.clock_check == "not yet":
-            self._check_stamp(t_ns)
+        filed = self._file_time(own, info) if self.clock else None
         seq = self.sequences.get(topic)
         if seq is not None:
             restarts = seq.restarts
-            seq.see(info.get("publication_sequence_number"), t_ns)
+            seq.see(info.get("publication_sequence_number"), own if own is not None else (
+                filed[0] if filed else time.time_ns()))
             if seq.restarts > restarts and topic not in self.untracked and \
                     handle.get_publisher_count() > 1:  # several publishers: no one sequence
                 self.untracked.add(topic)
-        if stamped and self.receipt.is_repeat(topic, t_ns, data):
+        if stamped and self.receipt.is_repeat(topic, own, data):
             return
+        if filed is None:
+            self._held.append((topic, own, info, data))
+            if len(self._held) >= QUEUE_MESSAGES:
+                self._own_clock()
+            return
+        self._file(topic, filed, data)
+
+    def _queue_message(self, topic: str, t_ns: int, data: bytes) -> None:
         try:
             self._queue.put_nowait((topic, t_ns, data))
         except queue.Full:  # the disk is behind: real time cannot wait, so it counts
@@ -220,22 +281,6 @@ class RecorderNode(Node):
                 self.stopped_plants.add(ns)
                 if values.get("clock_mode") == "lockstep":
                     self.plant_ends[ns] = round(float(values["sim_time_s"]) * 1e9)
-
-    def _check_stamp(self, t_ns: int) -> None:
-        """Unstamped topics get this node's clock: warn once if the plant's stamps are on
-        another (simulated time on a wall-clock recorder, or the other way round)."""
-        wall_stamps = abs(time.time_ns() - t_ns) < SIM_TIME_GAP_NS
-        if wall_stamps and self.sim_time:
-            self.clock_check = ("the plant's stamps are wall-clock times, this recorder runs on "
-                                "simulated time: start it without use_sim_time")
-        elif not wall_stamps and not self.sim_time:
-            self.clock_check = ("the plant's stamps are far from this recorder's wall clock "
-                                "(simulated time?): start it with use_sim_time:=true")
-        else:
-            self.clock_check = "ok"
-            return
-        self.get_logger().warning(f"{self.clock_check}; unstamped topics (motor current, "
-                                  "position commands) are filed on this recorder's clock")
 
     # --- writer thread ----------------------------------------------------------------
 
@@ -385,8 +430,6 @@ class RecorderNode(Node):
         elif lost:
             level, message = WARN, f"recording; {sum(lost.values())} messages lost: " + ", ".join(
                 f"{t} {n}" for t, n in lost.items())
-        elif self.clock_check not in ("ok", "not yet"):
-            level, message = WARN, f"recording; {self.clock_check}"
         else:
             level, message = OK, "recording"
         mcap = list(self.writer.path.glob("*.mcap"))
@@ -398,7 +441,8 @@ class RecorderNode(Node):
             "repeats_skipped_count": sum(self.receipt.repeats.values()), "queue": self._queue.qsize(),
             "loss_not_counted_on": ",".join(sorted(self.bag_name[t] for t in self.untracked)) or "none",
             "cut_off": ",".join(cut) or "none",
-            "topics": len(self.writer.counts), "clock_check": self.clock_check,
+            "topics": len(self.writer.counts), "clock": self.clock or "not yet",
+            "refiled": json.dumps({self.bag_name[t]: n for t, n in dict(self.refiled).items()}),
             "bytes_on_disk": sum(f.stat().st_size for f in mcap) if mcap else "n/a (sqlite3)"}
 
     def _stop_threads(self) -> None:
@@ -433,6 +477,7 @@ class RecorderNode(Node):
         if not self.failed:
             for key, value in (("lost_messages", self.losses()), ("lost_spans", self.gap_spans()),
                                ("joined_after", self.joined_after()),
+                               ("refiled", {self.bag_name[t]: n for t, n in self.refiled.items()}),
                                ("repeats_skipped", {self.bag_name[t]: n for t, n
                                                     in self.receipt.repeats.items()}),
                                ("loss_not_counted_on", sorted(self.bag_name[t] for t in self.untracked)),

@@ -26,6 +26,7 @@ import numpy as np
 from eha_sim.bags.io import BagError
 from eha_sim.experiments import claims, evaluate, load_scenarios, run_scenario
 from eha_sim.model.params import ParameterError
+from eha_sim.tools.signals import ctrl_c_kept
 
 UNITS = (("_pct", "%", 1.0), ("_mps", "mm/s", 1e3), ("_m", "mm", 1e3), ("_pa", "MPa", 1e-6),
          ("_rad_s", "rad/s", 1.0), ("_s", "s", 1.0))
@@ -347,7 +348,8 @@ def main(argv: list[str] | None = None) -> int:
     ft.set_defaults(func=cmd_fit)
     args = ap.parse_args(argv)
     try:
-        return args.func(args)
+        with ctrl_c_kept():  # a Ctrl-C while numba loads the compiled model is not swallowed
+            return args.func(args)
     except (ParameterError, ValueError, OSError, BagError) as exc:
         print(f"eha: {exc}", file=sys.stderr)
         return 2

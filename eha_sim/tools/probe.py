@@ -126,3 +126,9 @@ class DiagnosticsProbe(Node):
             self.status[st.name] = {kv.key: kv.value for kv in st.values}
             self.status[st.name].update(level=LEVEL_NAMES.get(st.level, str(st.level)),
                                         message=st.message)
+
+    def silent(self, name: str) -> bool:
+        """Whether the status `name` (`eha_controller: status`) says an input of its node is
+        silent with a publisher there (`eha_msgs_py.silence`): a node cut off by the
+        middleware, to be started again (docs/nodes.md)."""
+        return self.status.get(name, {}).get("silent_inputs", "none") != "none"

@@ -4,7 +4,10 @@ recorded all along by a bag_recorder process.
 
 Prints name=value lines: soak_ticks, soak_rejected_inputs, soak_clamped_inputs,
 soak_faults_injected, soak_faults_survived (the plant alive and driven again by the restarted
-controller within RECOVER_S), soak_nonfinite_states (must be 0), soak_plant_alive,
+controller within RECOVER_S), soak_cut_off_restarts (restarted controllers that said their
+states were silent, cut off by Fast DDS, and were started once more, each then given
+RECOVER_S: docs/nodes.md),
+soak_nonfinite_states (must be 0), soak_plant_alive,
 soak_rss_start_mb and soak_rss_end_mb (of the plant process), soak_recovery_max_s (process
 start to commands back), and of the recording: soak_recorder_alive, soak_bag_closed,
 soak_recorded_messages, soak_bag_mb, soak_recording_missed (plant states published while the
@@ -31,6 +34,7 @@ KILL_EVERY_S = 20.0  # a controller SIGKILL every so often
 RECOVER_S = 30.0  # a restarted controller must be driving the plant again within this
 MEMORY_GROWTH_MB = 20.0  # what the plant or the recorder may grow by over the run
 TICK_SLACK = 2  # ticks a status and the states around it may differ by (separate threads)
+CONTROLLER = "eha_controller: status"
 
 
 def missed_states(bag: Path) -> int:
@@ -75,7 +79,7 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
     out = {"soak_ticks": 0, "soak_rejected_inputs": 0, "soak_clamped_inputs": 0,
            "soak_faults_injected": 0, "soak_faults_survived": 0, "soak_nonfinite_states": 0,
            "soak_plant_alive": 0, "soak_recorder_alive": 0, "soak_bag_closed": 0,
-           "soak_recorded_messages": 0, "soak_recording_missed": -1}
+           "soak_recorded_messages": 0, "soak_recording_missed": -1, "soak_cut_off_restarts": 0}
     with tempfile.TemporaryDirectory(prefix="eha_soak_") as tmp:
         path, bag, logs = Path(tmp) / "params.yaml", Path(tmp) / "soak_bag", Path(tmp)
         doc["eha_bag_recorder"] = {"ros__parameters": {"output": str(bag)}}  # the whole contract
@@ -132,18 +136,30 @@ def run_soak(duration: float, seed: int = 1) -> dict[str, float]:
                     procs["controller_node"].wait()
                     spin(1.5)  # past command_timeout and one diagnostics period
                     probe.status.pop("eha_plant: status", None)  # only fresh reports count
+                    probe.status.pop(CONTROLLER, None)
                     procs["controller_node"] = start_nodes(path, env, logs, names=("controller_node",))[0]
                     restarted = time.monotonic()
-                    deadline = restarted + RECOVER_S
+                    deadline, again = restarted + RECOVER_S, False
                     while time.monotonic() < deadline and status().get("watchdog") != "ok":
                         spin(0.2)
+                        if not again and plant.poll() is None and probe.silent(CONTROLLER):
+                            # cut off by the middleware (docs/nodes.md): started once more,
+                            # with RECOVER_S of its own
+                            again = True
+                            out["soak_cut_off_restarts"] += 1
+                            stop_nodes([procs["controller_node"]])
+                            spin(0.5)  # the stopped one's last statuses, then the new one's
+                            probe.status.pop(CONTROLLER, None)
+                            procs["controller_node"] = start_nodes(
+                                path, env, logs, names=("controller_node",))[0]
+                            deadline = time.monotonic() + RECOVER_S
                     if status().get("watchdog") == "ok" and plant.poll() is None:
                         out["soak_faults_survived"] += 1
                         recoveries.append(time.monotonic() - restarted)
                     next_kill = time.monotonic() + KILL_EVERY_S
             spin(1.5)
             st = status()
-            ctrl_st = status("eha_controller: status")
+            ctrl_st = status(CONTROLLER)
             out["soak_ticks"] = int(st.get("ticks", 0))
             out["soak_rejected_inputs"] = int(st.get("rejected_count", 0)) + int(
                 ctrl_st.get("rejected_count", 0))

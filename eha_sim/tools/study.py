@@ -15,9 +15,6 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-import signal
-import sys
-import threading
 import time
 from pathlib import Path
 
@@ -38,6 +35,7 @@ from eha_sim.experiments.study import (  # noqa: E402
     study_yield,
 )
 from eha_sim.tools.jsonfile import write_json  # noqa: E402
+from eha_sim.tools.signals import interruptible  # noqa: E402
 
 FLUSH_S = 1.0  # rows are written at least this often while runs finish
 POLL_S = 0.05  # s between looks at the finished runs (and at a Ctrl-C)
@@ -147,55 +145,6 @@ class StudyInterrupted(Exception):
     """Ctrl-C or SIGTERM: the runs that finished are stored, the rest is for a rerun."""
 
 
-@contextlib.contextmanager
-def interruptible():
-    """An event that Ctrl-C and SIGTERM set while the block runs (in the main thread), instead
-    of raising KeyboardInterrupt inside the Dask client, whose state an exception thrown into
-    it at any bytecode can leave unable to close."""
-    stop = threading.Event()
-    if threading.current_thread() is not threading.main_thread():
-        yield stop
-        return
-    before = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield stop
-    finally:
-        for sig, handler in before.items():
-            signal.signal(sig, handler)
-
-
-@contextlib.contextmanager
-def ctrl_c_kept():
-    """Ctrl-C raises KeyboardInterrupt as by default and is remembered too: one raised where
-    Python swallows it (in a ctypes callback, as numba loading its compiled code from the
-    cache is) still ends the block, when it returns, and its "Exception ignored" traceback is
-    not printed. Where SIGINT is ignored (a background job) it stays ignored."""
-    came = threading.Event()
-    previous = signal.getsignal(signal.SIGINT)
-    main = threading.current_thread() is threading.main_thread()
-    if previous is not signal.default_int_handler or not main:
-        yield
-        return
-
-    def handler(signum, frame):
-        came.set()
-        raise KeyboardInterrupt
-
-    def unraisable(info):
-        if not isinstance(info.exc_value, KeyboardInterrupt):
-            hook(info)
-
-    hook, sys.unraisablehook = sys.unraisablehook, unraisable
-    signal.signal(signal.SIGINT, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        sys.unraisablehook = hook
-    if came.is_set():
-        raise KeyboardInterrupt
-
-
 BINS = 30
 
 
@@ -277,8 +226,7 @@ def _markdown(study: Study, result: dict) -> str:
 def run_study(study_file, out, scheduler=None, workers=None, params_file=None,
               scenarios_file=None, echo=print) -> dict:
     echo(f"study {study_file}: checking it, then the nominal run (nothing varied)", flush=True)
-    with ctrl_c_kept():  # the nominal run: the first to load the compiled model
-        study = Study.load(study_file, params_file, scenarios_file)
+    study = Study.load(study_file, params_file, scenarios_file)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     before, now = run_rows(study, out, scheduler, workers, echo)

@@ -53,6 +53,40 @@ def test_every_node_reports_on_diagnostics(tmp_path):
     assert ctrl["level"] == "OK" and int(ctrl["states_count"]) > 0
 
 
+def test_a_node_matched_to_a_silent_publisher_says_so():
+    """A publisher matched and silent, as a node cut off by the middleware sees its plant
+    (docs/nodes.md): the controller (states) and the load node (/clock) say which input, for
+    how long and from how many publishers, at WARN; a message ends it."""
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from eha_msgs_py import contract
+
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(use_sim_time=True))
+        load = LoadNode(context=ctx, parameter_overrides=overrides(use_sim_time=True))
+        quiet = Node("quiet_plant", context=ctx)
+        states = contract.publisher(quiet, contract.JOINT_STATES)
+        clock = contract.publisher(quiet, contract.CLOCK)
+        for n in (ctrl, load, quiet):
+            ex.add_node(n)
+        ctrl.silence.after_s = load.silence.after_s = 1.0
+        spin_until(ex, lambda: ctrl.status()[0] == WARN and load.status()[0] == WARN, 15)
+        for node, topic in ((ctrl, contract.JOINT_STATES), (load, contract.CLOCK)):
+            level, message, values = node.status()
+            assert message == f"silent input: {values['silent_inputs']}", message
+            assert values["silent_inputs"].startswith(f"{topic}: nothing for "), values
+            assert values["silent_inputs"].endswith(" s from 1 publisher(s)"), values
+        states.publish(JointState(name=list(contract.JOINTS), position=[0.0, 0.0],
+                                  velocity=[0.0, 0.0], effort=[0.0, 0.0]))
+        clock.publish(Clock(clock=contract.to_stamp(1.0)))
+        spin_until(ex, lambda: ctrl.counts["states"] and load.counts["clock"], 10)
+        for node in (ctrl, load):
+            level, message, values = node.status()
+            assert (level, values["silent_inputs"]) == (OK, "none"), message
+
+
 def test_the_recorder_reports_a_failing_disk(tmp_path):
     with ros_context() as (ctx, _):
         rec = RecorderNode(context=ctx, parameter_overrides=overrides(output=str(tmp_path / "r")))
@@ -68,33 +102,122 @@ def test_the_recorder_reports_a_failing_disk(tmp_path):
     assert level == ERROR and "No space left" in message and values["lost_count"] == 3
 
 
-@pytest.mark.parametrize("sim_time, stamp_s, check", [
-    (True, 1.0, "ok"),  # lockstep plant, recorder on /clock
-    (False, None, "ok"),  # real-time plant, recorder on the wall clock
-    (False, 1.0, "far from this recorder's wall clock"),  # lockstep plant, recorder on the wall
-    (True, None, "wall-clock times, this recorder runs on simulated time"),
-])
-def test_the_recorder_says_when_its_clock_is_not_the_plants(tmp_path, sim_time, stamp_s, check):
-    """Unstamped topics are filed on the recorder's clock: a clock unlike the plant's stamps
-    is reported (WARN) on the first state."""
+@pytest.mark.parametrize("sim_time", [True, False])
+@pytest.mark.parametrize("plant", ["lockstep", "realtime"])
+def test_the_recorder_files_every_message_on_the_plants_clock(tmp_path, sim_time, plant):
+    """Whatever the recorder's use_sim_time: /diagnostics stamped on the wall clock (a node
+    started without use_sim_time) before the plant is seen are held, then filed on its clock;
+    in lockstep at the /clock before they were sent, as unstamped messages are, and counted."""
     import time
 
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
 
     from eha_msgs_py import contract
+    from eha_sim.bags.io import read_raw
 
-    js = JointState()
-    js.header.stamp = contract.to_stamp(time.time() if stamp_s is None else stamp_s)
+    def stamped(cls, t_ns):
+        msg = cls()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 10**9)
+        return serialize_message(msg)
+
+    wall = time.time_ns()
+    state_ns = 1_000_000_000 if plant == "lockstep" else wall
+    out = tmp_path / "r"
     with ros_context() as (ctx, _):
         rec = RecorderNode(context=ctx, parameter_overrides=overrides(
-            output=str(tmp_path / "r"), use_sim_time=sim_time))
-        assert rec.status()[2]["clock_check"] == "not yet"
-        rec._take(contract.JOINT_STATES, None, True, serialize_message(js), {})
-        level, message, values = rec.status()
+            output=str(out), use_sim_time=sim_time))
+        take = rec._take
+        take(contract.DIAGNOSTICS, None, True, stamped(DiagnosticArray, wall), {"source_timestamp": wall})
+        assert rec.status()[2]["clock"] == "not yet"
+        if plant == "lockstep":  # the plant's /clock, then its state
+            take(contract.CLOCK, None, True, serialize_message(Clock(clock=contract.to_stamp(1.0))),
+                 {"source_timestamp": wall + 1000})
+        take(contract.JOINT_STATES, None, True, stamped(JointState, state_ns), {})
+        take(contract.DIAGNOSTICS, None, True, stamped(DiagnosticArray, wall + 2000),
+             {"source_timestamp": wall + 2000})
+        take(contract.MOTOR_CURRENT, None, False, serialize_message(Float64()),
+             {"source_timestamp": wall + 3000})
+        level, _, values = rec.status()
         rec.destroy_node()
-    assert check in values["clock_check"]
-    assert level == (OK if check == "ok" else WARN)
+    filed = {}
+    for topic, _, t_ns, _ in read_raw(out):
+        filed.setdefault(topic, []).append(t_ns)
+    filed.pop(contract.CLOCK, None)
+    if plant == "lockstep":
+        assert values["clock"] == "simulated" and level == OK
+        assert filed == {contract.DIAGNOSTICS: [state_ns] * 2, contract.JOINT_STATES: [state_ns],
+                         contract.MOTOR_CURRENT: [state_ns]}
+        assert values["refiled"] == '{"/diagnostics": 2}'
+    else:
+        assert values["clock"] == "wall" and values["refiled"] == "{}"
+        assert filed == {contract.DIAGNOSTICS: [wall, wall + 2000], contract.JOINT_STATES: [wall],
+                         contract.MOTOR_CURRENT: [wall + 3000]}
+
+
+def test_the_recorder_learns_the_clock_without_states_and_files_by_states_without_a_clock(
+        tmp_path, monkeypatch):
+    """A recorder of the commands only learns a real-time plant's wall clock from its latched
+    ground truth; one beside states on simulated time and no /clock files the unstamped by the
+    last state sent before them; one that sees no plant in a queue's worth of messages files
+    them on its own clock rather than hold more."""
+    import time
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from eha_msgs_py import contract
+    from eha_sim.nodes import recorder_node
+
+    def stamped(cls, t_ns):
+        msg = cls()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t_ns, 10**9)
+        return serialize_message(msg)
+
+    wall = time.time_ns()
+    command = serialize_message(Float64(data=0.01))
+    runs = {"commands": [contract.POSITION_COMMAND],
+            "states": [contract.JOINT_STATES, contract.MOTOR_CURRENT],
+            "no plant": [contract.POSITION_COMMAND]}
+    filed = {}
+    with ros_context() as (ctx, _):
+        for name, topics in runs.items():
+            rec = RecorderNode(context=ctx, parameter_overrides=overrides(
+                output=str(tmp_path / name.replace(" ", "_")), topics=topics))
+            take = rec._take
+            if name == "commands":
+                take(contract.POSITION_COMMAND, None, False, command, {"source_timestamp": wall})
+                take(contract.INJECTED_FAULTS, None, True, stamped(DiagnosticArray, wall + 10), {})
+            elif name == "states":
+                for k in (1, 2):  # ticks 1 and 2 of a drive counting from its boot, 1 ms apart
+                    take(contract.JOINT_STATES, None, True, stamped(JointState, k * 10**6),
+                         {"source_timestamp": wall + k * 10**6})
+                    take(contract.MOTOR_CURRENT, None, False, command,
+                         {"source_timestamp": wall + k * 10**6 + 100})
+            else:  # held up to a queue's worth, here 3
+                monkeypatch.setattr(recorder_node, "QUEUE_MESSAGES", 3)
+                for k in range(3):
+                    take(contract.POSITION_COMMAND, None, False, command, {"source_timestamp": wall + k})
+            filed[name] = (rec.clock, sorted((t, ns) for t, _, ns, _ in read_raw_after(rec)))
+    assert filed["commands"] == ("wall", [(contract.POSITION_COMMAND, wall)])
+    assert filed["states"] == ("simulated", sorted([
+        (contract.JOINT_STATES, 10**6), (contract.MOTOR_CURRENT, 10**6),
+        (contract.JOINT_STATES, 2 * 10**6), (contract.MOTOR_CURRENT, 2 * 10**6)]))
+    assert filed["no plant"] == ("wall", [(contract.POSITION_COMMAND, wall + k) for k in range(3)])
+
+
+def read_raw_after(rec):
+    """The recorder destroyed (its bag closed), the bag's (topic, msgtype, ns, data)."""
+    from eha_sim.bags.io import read_raw
+
+    path = rec.writer.path
+    rec.destroy_node()
+    return list(read_raw(path))
 
 
 def plant_at(ctx, volts: float, force: float, ticks: int, **extra) -> PlantNode:
@@ -205,3 +328,31 @@ def test_the_recorder_says_a_tick_topic_is_cut_off_and_its_bag_is_refused(tmp_pa
         plant.destroy_node()
     with pytest.raises(BagError, match="nothing more of /eha/joint_states"):
         check_recorded(bag)
+
+
+def test_a_recent_watchdog_trip_is_said_beside_the_other_warnings():
+    """The WARN after a trip joins the others (rejected inputs here), an active trip is ERROR
+    over them: no reason hides another."""
+    import time
+
+    from eha_sim.nodes.watchdog import Watchdog
+
+    with ros_context() as (ctx, _):
+        node = plant_at(ctx, 0.0, 0.0, 1)
+        a = node.actuators[0]
+        a.watchdog = w = Watchdog(0.01)
+        now = time.monotonic()
+        w.command(now - 2.0)
+        w.check(now - 2.0, 1.0)
+        w.check(now - 1.5, 1.5)  # tripped 0.5 s after the last command
+        w.command(now - 1.2)
+        w.check(now - 1.2, 1.8)  # commands back: 0.3 s
+        a.counts["rejected"] = 1
+        level, message, values = node.status(a)
+        assert level == WARN and message == ("running; 1 input(s) rejected, watchdog tripped 1 "
+                                             "time(s), the last for 0.300 s at t=1.500 s"), message
+        w.check(now + 1.0, 3.0)  # no command since: tripped again
+        level, message, _ = node.status(a)
+        node.destroy_node()
+    assert (level, message) == (ERROR, "watchdog: no voltage command; safe state (0 V, motor "
+                                       "braked)")

@@ -154,7 +154,8 @@ def test_a_fault_set_while_running_acts_from_the_next_tick_and_bad_ones_are_refu
         assert truths[-1].status[0].name == "pump_internal_leakage"
         # bad requests: refused with the reason, nothing changes
         for texts, words in ((["pump_leak size=2"], "unknown fault"),
-                             (["friction size=-1"], "must be >= 0")):
+                             (["friction size=-1"], "must be >= 0"),
+                             (["friction size=2 start=0"], "start=0 s is past (the plant is at")):
             result = set_faults(ex, user, texts)
             assert not result.successful and words in result.reason, result.reason
         assert plant.faults[0][0].name == "pump_internal_leakage"

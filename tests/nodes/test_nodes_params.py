@@ -89,7 +89,8 @@ def test_bad_load_value_is_refused_with_reason_and_old_value_kept():
     with ros_context() as (ctx, _):
         load = LoadNode(context=ctx)
         old = load.profile
-        for name, value, reason in (("profile.frequency", -1.0, "frequency=-1.0: must be >= 0 Hz"),
+        # a value outside the range `ros2 param describe` shows is refused by rclpy, as for kp
+        for name, value, reason in (("profile.frequency", -1.0, "profile.frequency out of range Min: 0.0"),
                                     ("profile.value", "big", "expected 'Type.DOUBLE'"),
                                     ("profile.kind", "pulse", "kind='pulse'"),
                                     ("rate", 500.0, "fixed while the node runs")):

@@ -63,3 +63,39 @@ def test_an_integer_for_a_float_at_start_keeps_the_float_and_a_bad_start_value_i
             PlantNode(context=ctx, parameter_overrides=overrides(initial_position=0.2))
         with pytest.raises(ValueError, match=r"moving_mass=-1.0: must be > 0 \(kg\)"):
             PlantNode(context=ctx, parameter_overrides=overrides(moving_mass=-1.0))
+
+
+def test_a_rule_with_an_upper_bound_is_the_descriptors_range():
+    """The load node's `rate` (> 0 and <= 100000 Hz): `ros2 param describe` shows the range the
+    rule enforces, not one up to 1.8e308."""
+    from eha_msgs_py.node_params import descriptor
+    from eha_sim.nodes.load_node import RULES
+
+    d = descriptor("rate", RULES["rate"][1], 100.0, False)
+    r = d.floating_point_range[0]
+    assert (r.from_value, r.to_value) == (0.0, 1e5) and d.additional_constraints == RULES["rate"][1]
+    n = descriptor("n", "an integer >= 1 and <= 8", 2, False).integer_range[0]
+    assert (n.from_value, n.to_value) == (1, 8)
+
+
+def test_each_profile_key_has_its_own_description_and_rule():
+    """`ros2 param describe /eha_load profile.kind` lists the kinds; each profile key says what
+    it is, in the unit of its node (N for the load, m for the setpoint)."""
+    from eha_sim.experiments.profiles import KINDS
+    from eha_sim.nodes.load_node import LoadNode
+
+    with ros_context() as (ctx, ex):
+        load, ctrl = LoadNode(context=ctx), ControllerNode(context=ctx)
+        tool = Node("param_tool", context=ctx)
+        for n in (load, ctrl, tool):
+            ex.add_node(n)
+        load_params = AsyncParameterClient(tool, "eha_load")
+        ctrl_params = AsyncParameterClient(tool, "eha_controller")
+        assert load_params.wait_for_services(10) and ctrl_params.wait_for_services(10)
+        kind, value, freq = call(ex, load_params.describe_parameters(
+            ["profile.kind", "profile.value", "profile.frequency"])).descriptors
+        sp_value, = call(ex, ctrl_params.describe_parameters(["setpoint.value"])).descriptors
+    assert kind.additional_constraints == f"one of {KINDS}" and "step" in kind.description
+    assert value.description.startswith("N:") and sp_value.description.startswith("m:")
+    assert len({kind.description, value.description, freq.description}) == 3
+    assert freq.floating_point_range[0].from_value == 0.0

@@ -33,6 +33,9 @@ def frozen_heap():
     gc.unfreeze()
 
 
+@pytest.mark.realtime("a replay at the recording's own rate into readers of depth 100: an "
+                      "executor 100 ms behind loses answers (it did beside four CPU-bound "
+                      "processes on 2 cores)")
 def test_replayed_states_give_the_recorded_commands_back(frozen_heap):
     bag = bags_dir() / "step_load"
     recorded = {t: m.effort[0] for _, t, m in read_messages(bag, ["/eha/voltage_command"])}
@@ -160,6 +163,36 @@ def test_player_options_remap_offset_clock_rate_and_loop(tmp_path):
                               len(clocks))]
     steps = np.diff(first_pass)
     assert len(steps) >= 5 and (steps > 0).all() and 30e6 < np.median(steps) < 50e6, steps
+
+
+def test_a_bag_filed_on_two_clocks_plays_through_its_jump_and_finishes(tmp_path):
+    """Setpoints filed at 0-0.2 s of simulated time, then at a wall-clock epoch (a bag of
+    nodes on two clocks): the player plays the first part with its timing, jumps the 1.8e9 s
+    between them with a WARN, plays on and finishes."""
+    from eha_sim.bags.io import BagWriter
+    from eha_sim.nodes.player_node import played_out
+
+    bag = tmp_path / "two_clocks"
+    w = BagWriter(bag)
+    w.add_topic(contract.POSITION_COMMAND, "std_msgs/msg/Float64")
+    times = [k * 10**8 for k in range(3)] + [1_766_000_000 * 10**9 + k * 10**8 for k in range(3)]
+    for k, t in enumerate(times):
+        w.write(contract.POSITION_COMMAND, t, b"\x00\x01\x00\x00" + struct.pack("<d", k))
+    w.close()
+    with ros_context(events=True) as (ctx, ex):
+        from rclpy.node import Node
+
+        sink = Node("sink", context=ctx)
+        got, arrived = [], []
+        sink.create_subscription(Float64, contract.POSITION_COMMAND, lambda m: (
+            got.append(m.data), arrived.append(time.monotonic())), contract.QOS)
+        ex.add_node(sink)
+        player = PlayerNode(context=ctx, parameter_overrides=overrides(bag=str(bag), wait_for_subscribers=1))
+        ex.add_node(player)
+        spin_until(ex, lambda: played_out(player) is not None, 10)
+    assert got == [float(k) for k in range(6)] and played_out(player) == 0
+    steps = np.diff(arrived)  # 0.1 s apart on each side of the jump, none across it
+    assert (abs(steps[[0, 1, 3, 4]] - 0.1) < 0.05).all() and steps[2] < 0.05, steps
 
 
 def test_the_player_streams_a_long_bag_with_flat_memory(tmp_path):

@@ -49,6 +49,7 @@ def test_the_three_nodes_with_their_defaults_run_the_loop_with_the_load(params, 
     text = output(nodes[2], tail=20000)
     assert "[WARN]" not in text, text  # no start-up warning on a normal start
     assert "lockstep at 1000 Hz" in text  # the one line saying what it does
+    assert "model (compiled, ready in " in text  # loaded before tick 0
 
 
 @pytest.mark.realtime("a real-time plant at 1 kHz of wall time")
@@ -63,3 +64,23 @@ def test_a_realtime_plant_gets_the_load_with_the_readmes_sim_time_flags():
     assert codes == [0, 0, 0], [output(p) for p in nodes]
     assert abs(states[-1][1]) > 8e3, states[-1]
     assert statuses["eha_load: status"]["follows"] == "wall"
+
+
+def test_a_plant_without_the_compiled_model_says_so():
+    """numba disabled (as in a workspace without it): the plant warns at start and its status
+    says compiled: false."""
+    from eha_sim.nodes.plant_node import NOT_COMPILED
+
+    plant = start("plant_node", env={"NUMBA_DISABLE_JIT": "1"})
+    try:
+        with ros_context(DOMAIN) as (ctx, ex):
+            probe = DiagnosticsProbe(context=ctx)
+            ex.add_node(probe)
+            assert spin_for(ex, 30, lambda: "eha_plant: status" in probe.status), output(plant)
+            status = probe.status["eha_plant: status"]
+    finally:
+        codes = stop(plant)
+    assert codes == [0]
+    assert status["compiled"] == "false", status
+    text = output(plant, tail=20000)
+    assert "[WARN]" in text and NOT_COMPILED in text and "(NOT compiled, ready in" in text, text

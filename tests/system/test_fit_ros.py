@@ -126,7 +126,8 @@ def test_a_fit_of_a_real_time_recording_recovers_its_changed_parameters(tmp_path
             node.create_subscription(WrenchStamped, contract.EXTERNAL_FORCE, forces.append, 10)
             ex.add_node(node)
             spin_until(ex, lambda: bool(forces), 60)
-            plant = start("plant_node", "clock_mode:=realtime", "stop_time:=3.0", params=truth_file)
+            plant = start("plant_node", "clock_mode:=realtime", "stop_time:=3.0",
+                          "start_subscribers:=2", params=truth_file)  # the recorder, the controller
             procs.append(plant)
             deadline = time.monotonic() + 120
             while "stop_time" not in output(plant) and time.monotonic() < deadline:
@@ -134,13 +135,14 @@ def test_a_fit_of_a_real_time_recording_recovers_its_changed_parameters(tmp_path
             assert "stop_time" in output(plant), [output(p) for p in procs]
         ticks = int(re.search(r"reached after (\d+) ticks", output(plant))[1])
         # every state and applied input written, lost (counted) or sent before the recorder joined
-        recorder_status(lambda s: all(
+        status = recorder_status(lambda s: all(
             sum(json.loads(s.get(k, "{}")).get(topic, 0) for k in ("written", "lost", "joined_after"))
             >= n for topic, n in ((contract.JOINT_STATES, ticks), (contract.APPLIED_INPUT, ticks - 1))))
     finally:
         codes = stop(*procs)
         realtime_over()  # the fit is not timed
     assert codes == [0] * len(procs), [output(p) for p in procs]
+    assert json.loads(status.get("joined_after", "{}")).get(contract.JOINT_STATES, 0) == 0, status
     sent = {}
     for topic, _, msg in read_messages(bag, [contract.VOLTAGE_COMMAND, contract.APPLIED_INPUT]):
         sent.setdefault(topic, {})[contract.time_ns(msg.header.stamp)] = msg.effort[-1]

@@ -14,6 +14,8 @@ from eha_msgs_py import contract
 from eha_sim.nodes.plant_node import PlantNode
 from eha_sim.tools.probe import DiagnosticsProbe, StateProbe
 
+LOAD = "eha_load: status"
+
 
 @pytest.mark.slow("a load node killed and another started: two discoveries")
 def test_a_lost_load_node_stops_lockstep_time_until_one_is_back():
@@ -41,9 +43,20 @@ def test_a_lost_load_node_stops_lockstep_time_until_one_is_back():
             assert stands, seen
             assert float(seen[-1]["sim_time_s"]) < 1.2, seen
             assert contract.EXTERNAL_FORCE in seen[-1]["message"], seen
+            diag.status.pop(LOAD, None)  # the killed one's
             load = start("load_node", "use_sim_time:=true")  # a load node again
             procs[1] = load
-            assert spin_for(ex, 60, lambda: probe.complete(round(4.0e9))), [output(p) for p in procs]
+            done = lambda: probe.complete(round(4.0e9))  # noqa: E731
+            spin_for(ex, 60, lambda: done() or diag.silent(LOAD))
+            if not done() and diag.silent(LOAD):
+                # cut off by Fast DDS, as a node started in place of a SIGKILLed one can be
+                # (docs/nodes.md): it says so, and is started once more
+                stop(load)
+                spin_for(ex, 0.5)  # the stopped one's last statuses
+                diag.status.pop(LOAD, None)
+                load = procs[1] = start("load_node", "use_sim_time:=true")
+                spin_for(ex, 60, done)
+            assert done(), [output(p) for p in procs]
             tr = probe.trajectory()
         finally:
             codes = stop(*procs)

@@ -26,7 +26,7 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
             probe = DiagnosticsProbe(context=ctx)
             ex.add_node(probe)
             contract.subscription(probe, contract.JOINT_STATES,
-                                  lambda d: states.append(contract.piston_measurement(d)[1]), raw=True)
+                                  lambda d: states.append(contract.piston_measurement(d)[:2]), raw=True)
             first = t_end = first_at = None
             status, at = {}, 0.0  # the latest status and when it came (monotonic s)
             deadline = time.monotonic() + RUN_S + 60
@@ -50,4 +50,10 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
     assert abs(float(status["period_mean_ms"]) - 1.0) < 0.02, str(status)
     answered = int(status["voltage_count"]) - int(first["voltage_count"])
     assert answered > 0.9 * ticks, (first, status)  # the controller answered the ticks
-    assert abs(states[-1] - 0.005) < 2e-4  # and moved the piston to its setpoint
+    assert abs(states[-1][1] - 0.005) < 2e-4  # and moved the piston to its setpoint
+    # each state stamped with its tick's deadline: all on one 1 ms grid of the wall clock,
+    # however late the tick thread read the clock (a skipped tick is a hole in it)
+    stamps = [t for t, _ in states]
+    assert abs(stamps[0] - time.time_ns()) < 60e9
+    assert all((t - stamps[0]) % 1_000_000 == 0 for t in stamps), sorted(
+        {(t - stamps[0]) % 1_000_000 for t in stamps})[:10]

@@ -79,7 +79,15 @@ def test_nothing_lost_at_1khz(recording):
     # a tick the plant sent again is answered again with the same bytes, which the recorder
     # counts as a repeat and does not record (how many: timing, a loaded machine's)
     skipped = json.loads(meta["custom_data"]["eha.repeats_skipped"])
-    assert published["load"] == counts["/eha/external_force"] + skipped.get("/eha/external_force", 0)
+    # and what a publisher sent before the recorder matched it, which the recorder says: a
+    # load node that saw no /clock publisher within its WALL_AFTER_S (a plant slow to start
+    # on a loaded machine) sends on the wall clock until it does, perhaps before the recorder
+    # matched it (once here: eha.joined_after {"/eha/external_force": 1}); a tick topic never
+    # (tick 0 waits for the recorder)
+    joined = json.loads(meta["custom_data"]["eha.joined_after"])
+    assert set(joined) <= {"/eha/external_force"}, joined
+    assert published["load"] == (counts["/eha/external_force"] + skipped.get("/eha/external_force", 0)
+                                 + joined.get("/eha/external_force", 0)), (skipped, joined)
     assert published["controller"] == (counts["/eha/voltage_command"]
                                        + skipped.get("/eha/voltage_command", 0)), skipped
 

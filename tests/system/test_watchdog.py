@@ -16,6 +16,7 @@ from eha_sim.experiments.closed_loop import run_closed_loop
 from eha_sim.experiments.profiles import Profile
 from eha_sim.experiments.scenarios import controller_config
 from eha_sim.model.params import read_ros_params
+from eha_sim.nodes.realtime import RESYNC_TICKS
 from eha_sim.tools.probe import DiagnosticsProbe
 
 pytestmark = pytest.mark.realtime("the watchdog's reaction in ticks of wall time")
@@ -25,10 +26,13 @@ SINE = Profile(kind="sine", amplitude=0.005, frequency=2.0)
 RESTARTED = ("setpoint.kind:=step", "setpoint.value:=0.008")
 
 
+CONTROLLER = "eha_controller: status"
+
+
 def cut_off(probe) -> bool:
-    """Whether the controller running now has said it got no state, or said nothing at all."""
-    st = probe.status.get("eha_controller: status")
-    return st is None or st["states_count"] == "0"
+    """Whether the controller running now says its states are silent though the plant
+    publishes them (`eha_msgs_py.silence`), or has said nothing at all."""
+    return CONTROLLER not in probe.status or probe.silent(CONTROLLER)
 
 
 def test_realtime_plant_survives_a_killed_controller():
@@ -60,7 +64,7 @@ def test_realtime_plant_survives_a_killed_controller():
             while not (x and abs(x[-1][0] - 0.005) < 1e-4) and time.monotonic() < deadline:
                 spin_for(ex, 0.2)
             assert abs(x[-1][0] - 0.005) < 1e-4, "the first controller did not reach the setpoint"
-            # a healthy plant first (the watchdog trips while the controller is discovered)
+            # a healthy plant first (in the safe state until the first command)
             while status().get("watchdog") != "ok" and time.monotonic() < deadline:
                 spin_for(ex, 0.2)
             assert status()["level"] != "ERROR", (status(), output(plant), output(ctrl))
@@ -77,7 +81,7 @@ def test_realtime_plant_survives_a_killed_controller():
             assert abs(x[-1][1]) < 1.0  # motor braked to a stop (rad/s)
             assert plant.poll() is None  # still up
             # another setpoint: the piston's reaching it is the new controller's doing
-            probe.status.pop("eha_controller: status", None)  # the killed one's
+            probe.status.pop(CONTROLLER, None)  # the killed one's
             ctrl = start("controller_node", *RESTARTED)
             # the new process's start-up and discovery take 5 s beside two busy loops, longer
             # on a slower machine: the wait is for the outcome, the deadline only a backstop
@@ -92,16 +96,19 @@ def test_realtime_plant_survives_a_killed_controller():
                         for t in (contract.JOINT_STATES, contract.VOLTAGE_COMMAND)}
 
             at_restart = graph()
-            recovered = spin_for(ex, 30, back)
-            if not recovered and cut_off(probe):
+            spin_for(ex, 30, lambda: back() or probe.silent(CONTROLLER))
+            if not back() and cut_off(probe):
                 # Fast DDS, not the plant: a node started after a SIGKILLed one got no data
-                # though matched in 6 of 388 restarts here (docs/nodes.md); as users
-                # are told, it is started once more
-                history.append((round(time.monotonic() - t_start, 2), "cut off: restarted again"))
+                # though matched in 6 of 388 restarts here (docs/nodes.md); it says so, and
+                # as users are told, it is started once more
+                history.append((round(time.monotonic() - t_start, 2), "cut off: restarted again",
+                                probe.status.get(CONTROLLER, {}).get("message")))
                 stop(ctrl)
+                spin_for(ex, 0.5)  # the stopped one's last statuses
+                probe.status.pop(CONTROLLER, None)
                 ctrl = start("controller_node", *RESTARTED)
-                recovered = spin_for(ex, 60, back)
-            assert recovered, (
+                spin_for(ex, 60, back)
+            assert back(), (
                 "no recovery", history, output(ctrl),
                 "graph at the restart and now", at_restart, graph(), status(), output(plant))
             assert status()["level"] != "ERROR", status()
@@ -117,9 +124,8 @@ def test_a_stalled_controller_puts_the_realtime_plant_in_its_safe_state_within_t
     ticks more for the commands in flight at the stop; how far the piston goes on is bounded
     by the headless plant's own stopping distance with the last command held that long, then
     0 V, the worst over the sine's phases (held for the whole 130 ms the same gives several
-    times that). What the controller does once it runs again (it answers the states of the
-    stall late, and its first commands overshoot the setpoint by up to 3 mm) is its own
-    recovery, not the watchdog's."""
+    times that). What the controller does once it runs again is its own recovery, not the
+    watchdog's (test_a_controller_stalled_under_a_load_resumes_without_overshoot)."""
     plant = start("plant_node", "clock_mode:=realtime")
     ctrl = start("controller_node", "setpoint.kind:=sine", f"setpoint.amplitude:={SINE.amplitude}",
                  f"setpoint.frequency:={SINE.frequency}")
@@ -143,13 +149,16 @@ def test_a_stalled_controller_puts_the_realtime_plant_in_its_safe_state_within_t
                 ctrl.send_signal(signal.SIGCONT)
                 spin_for(ex, 0.4)
             spin_for(ex, 1.2)
-            trips.append(probe.status["eha_plant: status"]["watchdog_trips_count"])
+            trips.append(dict(probe.status["eha_plant: status"]))
     finally:
         ctrl.send_signal(signal.SIGCONT)
         codes = stop(plant, ctrl)
         realtime_over()
     assert codes == [0, 0], [output(p) for p in (plant, ctrl)]
-    assert int(trips[0]) >= 5  # each stall tripped it
+    after = trips[0]  # the status 1.2 s after the last stall: each trip counted, the last shown
+    assert int(after["watchdog_trips_count"]) >= 5, after
+    assert after["level"] == "WARN" and "watchdog tripped" in after["message"], after
+    assert 0 < float(after["watchdog_last_trip_s"]) < 0.5, after  # a stall's (or a later one's)
     cfg = read_ros_params(PARAMS, "eha_plant")
     dt = 1.0 / cfg["rate"]
     hold = round(cfg["command_timeout"] / dt) + 5
@@ -159,7 +168,11 @@ def test_a_stalled_controller_puts_the_realtime_plant_in_its_safe_state_within_t
     for t_stop, t_cont in stalls:
         held = pos[(t >= t_stop) & (t <= t_cont)]
         assert len(held) > 100, (t_stop, t_cont, t[0], t[-1])  # the plant ran on through it
-        safe = volts[(t_in >= t_stop + hold * dt) & (t_in <= t_cont)]
+        # a tick is stamped with its deadline and takes the commands in by the time it runs:
+        # one run late (the tick thread behind by a few ms on a loaded machine; the benchmark's
+        # longest period is 6.6 ms) takes the controller's first answer after SIGCONT (seen
+        # once beside another system test). Beyond RESYNC_TICKS the ticker skips deadlines.
+        safe = volts[(t_in >= t_stop + hold * dt) & (t_in <= t_cont - RESYNC_TICKS * dt)]
         assert len(safe) > 50 and not safe.any(), (t_stop, safe)
         assert np.ptp(held) < bound, (t_stop, bound, [round(v * 1e3, 2) for v in held[::10]])
 
@@ -180,3 +193,45 @@ def stopping_distance(setpoint, hold_ticks: int, dt: float) -> float:
             xs.append(branch.position)
         worst = max(worst, float(np.max(np.abs(np.array(xs) - x0))))
     return worst
+
+
+def test_a_controller_stalled_under_a_load_resumes_without_overshoot(realtime_over):
+    """Holding 10 mm under 10 kN in real time, the controller stopped 0.5 s, then 0.9 s: the
+    piston sags in the safe state (the shorted winding does not hold the load) and comes back
+    to the setpoint without overshooting it by more than 0.5 mm (0.06-0.2 mm measured beside
+    two busy loops). Before the loop stepped over a stall (PositionController.step_over), its
+    integral took the whole gap as one step: 0.5-2.3 mm in the runs measured, and once beside
+    two busy loops a run to the end stop."""
+    plant = start("plant_node", "clock_mode:=realtime")
+    ctrl = start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.01")
+    load = start("load_node", "use_sim_time:=true", "profile.start:=1.0")
+    x, marks = [], []  # (wall s, m); (SIGSTOP, SIGCONT) wall s
+    try:
+        with ros_context(DOMAIN, events=True) as (ctx, ex):
+            probe = DiagnosticsProbe(context=ctx)
+            contract.subscription(probe, contract.JOINT_STATES, lambda m: x.append(
+                (contract.time_ns(m.header.stamp) * 1e-9, m.position[0])))
+            ex.add_node(probe)
+            loaded = lambda: len(x) > 3000 and abs(x[-1][1] - 0.01) < 1e-4 and \
+                probe.status.get("eha_plant: status", {}).get("watchdog") == "ok"  # noqa: E731
+            assert spin_for(ex, 60, loaded), [output(p) for p in (plant, ctrl, load)]
+            spin_for(ex, 1.0)
+            for stall in (0.5, 0.9):
+                t_stop = time.time()
+                ctrl.send_signal(signal.SIGSTOP)
+                spin_for(ex, stall)
+                marks.append((t_stop, time.time()))
+                ctrl.send_signal(signal.SIGCONT)
+                spin_for(ex, 3.0)
+    finally:
+        ctrl.send_signal(signal.SIGCONT)
+        codes = stop(plant, ctrl, load)
+        realtime_over()
+    assert codes == [0, 0, 0], [output(p) for p in (plant, ctrl, load)]
+    t, pos = np.array(x).T
+    for t_stop, t_cont in marks:
+        sag = pos[(t >= t_stop) & (t <= t_cont + 0.5)].min()
+        assert sag < 0.0095, (t_stop, sag)  # it did sag: the stall was real
+        after = pos[(t > t_cont) & (t < t_cont + 3.0)]
+        assert after.max() < 0.0105, (t_cont - t_stop, after.max())
+        assert abs(after[-500:] - 0.01).max() < 2e-4, (t_cont - t_stop, after[-500:].min())

@@ -118,15 +118,28 @@ def test_a_bad_datasheet_request_exits_2_naming_it(tmp_path):
 
 
 def test_fit_on_a_bag_writes_a_params_file_the_plant_loads_and_a_figure(tmp_path):
+    """The reference bag (of the default plant) cut to its first 3 s, as a user cuts a
+    record, fitted from a params file the user edited (viscous friction +30 %, bulk modulus
+    -20 %): the fit lands on the default plant, and the load's rate is said as recorded."""
+    from bag_helpers import copy_bag
+
     from eha_sim import load_params
 
+    bag = copy_bag(BAGS / "step_load", tmp_path / "cut", lambda topic, t: t <= 3e9)
+    start = tmp_path / "start.yaml"
+    text = (Path(__file__).parents[2] / "config" / "eha.yaml").read_text()
+    for old, new in (("    viscous_friction: 2000.0", "    viscous_friction: 2600.0"),
+                     ("bulk_modulus: 7.0e8", "bulk_modulus: 5.6e8")):
+        assert old in text
+        text = text.replace(old, new)
+    start.write_text(text)
     out, figure = tmp_path / "fitted.yaml", tmp_path / "fit.png"
-    r = run("fit", str(BAGS / "step_load"), "--free", "viscous_friction,bulk_modulus",
+    r = run("fit", str(bag), "--params", str(start), "--free", "viscous_friction,bulk_modulus",
             "--out", str(out), "--figure", str(figure))
     assert r.returncode == 0, r.stderr
     assert "viscous_friction" in r.stdout and "95 % interval" in r.stdout
+    assert "warning: the external force is sampled every 10 ticks (100 Hz)" in r.stdout, r.stdout
     fitted, default = load_params(out), load_params()
-    # the reference bag is of the default plant: the fit lands on it
     assert abs(fitted.viscous_friction / default.viscous_friction - 1) < 0.01
     assert abs(fitted.bulk_modulus / default.bulk_modulus - 1) < 0.01
     assert fitted.coulomb_friction == default.coulomb_friction  # not freed, not changed

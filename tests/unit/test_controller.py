@@ -133,3 +133,29 @@ def test_the_command_shaper_limits_rate_and_acceleration_and_arrives_at_rest():
     off = CommandShaper(0.0, 0.0)
     off.reset(0.0)
     assert off.update(target, dt) == target  # off: the command as it is
+
+
+@pytest.mark.parametrize("gap", [0.13, 0.5])
+def test_a_stall_is_stepped_over_bumplessly(gap):
+    """A controller (or plant) stopped for `gap` s while a load sags the piston 2.3 mm: the
+    first update after it integrates one period, not the whole gap, and the derivative starts
+    afresh instead of kicking on the distance moved; a dropped frame or two keeps its gap."""
+    from eha_controller.pid import STALL_S
+
+    kw = dict(kp=40000.0, ki=20000.0, kd=600.0, output_limit=270.0)
+    c = ctrl(**kw)
+    for _ in range(200):  # at rest on the setpoint, a steady integral
+        rest = c.update(0.01, 0.01, 0.0, 1e-3)
+    c._integral = rest = 5.0  # as under a load
+    error = 2.3e-3
+    dt = c.step_over(gap, 1e-3)
+    u = c.update(0.01, 0.01 - error, 0.0, dt)
+    assert dt == 1e-3
+    assert u == pytest.approx(kw["kp"] * error + rest + kw["ki"] * error * 1e-3)
+    naive = ctrl(**kw)
+    for _ in range(200):
+        naive.update(0.01, 0.01, 0.0, 1e-3)
+    naive._integral = 5.0
+    assert naive.update(0.01, 0.01 - error, 0.0, gap) > u + kw["ki"] * error * (gap - 2e-3)
+    assert c.step_over(3e-3, 1e-3) == 3e-3 and c.step_over(STALL_S, 1e-3) == STALL_S
+    assert c.step_over(0.1, 0.05) == 0.1  # at 20 Hz a dropped frame is no stall

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bag_helpers import copy_bag
 from drive_bags import EPOCH_NS, headless_run, write_drive_bag
 from fit_helpers import holds
 
@@ -96,6 +97,19 @@ def test_jitter_beyond_the_grid_s_tolerance_is_refused_as_jitter(tmp_path, run):
         trajectories(bag)
 
 
+def test_a_first_stamp_far_off_its_tick_does_not_shift_the_grid_under_the_others(tmp_path, run):
+    """The first state stamped 0.23 ms late (a drive's first sample, read late), the others
+    within +/-60 us: each stamp is on its tick (a grid through the first stamp would put a
+    third of the others beyond the tolerance), for the readers and for `eha fit`."""
+    bag = write_drive_bag(tmp_path / "b", run, epoch_ns=EPOCH_NS, jitter_ns=60_000,
+                          late={0: 230_000}, seed=1)
+    data = trajectories(bag)[""].data
+    assert len(data["t_ns"]) == len(run["t"]) and data["t_ns"][0] - EPOCH_NS > 200_000
+    assert np.array_equal(data["position"], run["position"])
+    record = Record.from_columns(data)
+    assert len(record.t) == len(run["t"]) and not np.isnan(record.measured["position"]).any()
+
+
 def test_a_hole_in_the_ticks_is_a_gap_with_its_size_to_the_readers_and_a_hole_to_the_fit(tmp_path, run):
     bag = write_drive_bag(tmp_path / "b", run, epoch_ns=EPOCH_NS, jitter_ns=50_000,
                           missing=range(300, 303))
@@ -161,11 +175,16 @@ def test_the_fit_says_what_it_leaves_out_of_a_record_with_holes(tmp_path, run, p
 
 
 def test_a_force_at_a_lower_rate_is_held_and_said(tmp_path, run, params):
-    """The load node's own rate, 100 Hz: held from each sample's stamp, and the fit warns."""
+    """The load node's own rate, 100 Hz: held from each sample's stamp, and the fit warns.
+    Four samples lost after the first (the load node's timer starting late, 50 ms into a 1 s
+    record) leave the rate said at 100 Hz."""
     bag = write_drive_bag(tmp_path / "b", run, epoch_ns=EPOCH_NS, latency_ns=300_000,
                           jitter_ns=50_000, force_every=10, seed=4)
     record = Record.from_columns(trajectories(bag, holes=True)[""].data)
     assert record.force_every == 10
+    late = copy_bag(bag, tmp_path / "late", lambda topic, t: topic != "/eha/external_force"
+                    or not EPOCH_NS + 5e6 < t < EPOCH_NS + 45e6)
+    assert Record.from_columns(trajectories(late, holes=True)[""].data).force_every == 10
     held = np.repeat(run["force"][::10], 10)[:len(run["force"])]
     assert np.array_equal(record.force, held)
     (said,) = left_out(Replay(record, params, FREE, segment=0.2, settle=0.01))

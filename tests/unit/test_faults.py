@@ -200,6 +200,9 @@ def test_dropped_frames_hold_the_last_voltage_until_they_are_back(params):
     ("friction size=x", "not key=number"),
     ("friction size=2 start=1 end=0.5", "must be after start"),
     ("winding_resistance size=0", "must be > 0"),
+    ("friction size=2 foo=1", r"fault friction: unknown key\(s\) \['foo'\]; a fault has name, "
+                              "size, start, ramp, end"),
+    ("friction size=2 ramp", "ramp=None must be a finite number"),
 ])
 def test_bad_fault_requests_are_refused_with_the_reason(text, words):
     with pytest.raises(FaultError, match=words):

@@ -1,8 +1,10 @@
 """The plant's lockstep handshake and real-time ticker, without ROS."""
 
+import numpy as np
+
 from eha_msgs_py.receipt import WINDOW, RecorderTable
 from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, HELLO_S, MATCH_S, Lockstep
-from eha_sim.nodes.realtime import Ticker
+from eha_sim.nodes.realtime import GridStamps, Ticker
 
 DT = 1_000_000  # ns
 
@@ -132,3 +134,41 @@ def test_the_ticker_is_late_while_many_recent_ticks_overran_not_for_ever():
     clock.sleep(0.003)  # one overrun now and then is not late
     ticker.wait()
     assert not ticker.late() and ticker.stats()["overruns"] == 21
+
+
+def test_tick_stamps_stay_on_the_grid_and_follow_a_stepped_clock():
+    """Readings of the node's clock within 0.2 ms of each deadline, some missing (a thread
+    held between its two readings of the ticker's clock), one 0.5 s off alone: every stamp on
+    the grid of the first reading. The clock stepped back 2 s, seen twice: the grid follows."""
+    grid = GridStamps(1e-3)
+    rng = np.random.default_rng(1)
+    origin = 1_766_000_000_123_456_789  # a wall-clock epoch, ns
+    index = np.cumsum(rng.integers(1, 4, 500))  # deadlines, some skipped
+    noise = rng.integers(-100_000, 100_001, 500)
+    readings = [origin + int(k) * DT + int(d) for k, d in zip(index, noise, strict=True)]
+    for i in (3, 40, 41, 300):
+        readings[i] = None
+    readings[200] += 500_000_000
+    stamps = [grid.stamp(int(k), r) for k, r in zip(index, readings, strict=True)]
+    first = readings[0] - int(index[0]) * DT
+    assert all(st == first + int(k) * DT and step == 0 for (st, step), k in zip(stamps, index, strict=True))
+    k = int(index[-1])
+    off = -2_000_000_000
+    assert grid.stamp(k + 1, origin + (k + 1) * DT + off) == (first + (k + 1) * DT, 0)  # once: not yet
+    stamp, step = grid.stamp(k + 2, origin + (k + 2) * DT + off + 50_000)
+    assert step == off + 50_000 - (first - origin) and stamp == origin + (k + 2) * DT + off + 50_000
+    assert grid.stamp(k + 3, None) == (stamp + DT, 0)
+
+
+def test_the_ticker_counts_its_deadlines_on_their_grid():
+    clock = FakeClock()
+    ticker = Ticker(1e-3, clock, clock.sleep)
+    for _ in range(5):
+        ticker.wait()
+    start = ticker.deadline - 5e-3
+    clock.sleep(0.05)  # 50 deadlines missed: this tick is deadline 6, late; the next skips
+    assert 0.048 < ticker.wait() < 0.05 and ticker.index == 6
+    assert abs(ticker.deadline - (start + 6e-3)) < 1e-12
+    ticker.wait()
+    assert ticker.index == 6 + 49 + 1 and abs(ticker.deadline - (start + 56e-3)) < 1e-12
+    assert 0 <= ticker.since_deadline() < 1e-4

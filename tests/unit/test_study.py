@@ -145,33 +145,3 @@ def test_histogram_bins_give_each_level_of_a_quantised_metric_its_own_bar():
     assert len(one) == 2 and one[0] < 2.0 < one[1]
     spread = bins(list(np.linspace(0.0, 1.0, 100)))
     assert len(spread) == BINS + 1 and spread[0] == 0.0 and spread[-1] == 1.0
-
-
-def test_a_ctrl_c_swallowed_in_a_ctypes_callback_still_ends_the_nominal_run(monkeypatch):
-    """Python drops an exception raised in a ctypes callback ("Exception ignored on calling
-    ctypes callback function"); numba loads its cached code through one, so a Ctrl-C that
-    lands there is lost by default. Within ctrl_c_kept it ends the block."""
-    import ctypes
-    import os
-    import signal
-    import sys
-
-    from eha_sim.tools.study import ctrl_c_kept
-
-    @ctypes.CFUNCTYPE(None)
-    def callback():
-        os.kill(os.getpid(), signal.SIGINT)
-        for _ in range(1000):  # the handler runs between these bytecodes
-            pass
-
-    printed = []  # what Python would print as "Exception ignored ..."
-    monkeypatch.setattr(sys, "unraisablehook", lambda info: printed.append(info.exc_type))
-    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # as from a terminal
-    try:
-        callback()  # outside: the default handler's KeyboardInterrupt is swallowed
-        assert printed == [KeyboardInterrupt]
-        with pytest.raises(KeyboardInterrupt), ctrl_c_kept():
-            callback()
-        assert printed == [KeyboardInterrupt]  # not printed again
-    finally:
-        signal.signal(signal.SIGINT, before)
