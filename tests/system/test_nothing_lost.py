@@ -114,13 +114,20 @@ def test_a_stopped_recorder_makes_lockstep_wait_and_loses_nothing(tmp_path):
         echo = subprocess.Popen([sys.executable, "-c", ECHO], env=env, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)  # a new subscriber joins mid-run
         wait_for(log, "stop_time", nodes[-1], timeout=60)
-        time.sleep(1.0)
+        # every state accounted for, or the recorder says the plant's topics are cut off
+        recorder_status(lambda s: counted(s) == TICKS or "/eha/joint_states" in s.get(
+            "cut_off", ""))
         assert stop(rec) == [0], output(rec)
     finally:
         stop(rec, *nodes)
         if echo is not None:
             echo.kill()
             echo.wait()
+    if refused_as_cut_off(bag):
+        # Fast DDS delivered nothing more to the recorder once it ran again (as in the
+        # real-time case below): the plant waited recorder_timeout, dropped it and went on
+        assert "dropped from the handshake" in log.read_text(), log.read_text()[-2000:]
+        return
     # the 2 s stall made simulated time (paced at real time) wait: held back by the receipts
     # (the plant's longest hold), or before the window is used up by the publisher itself (DDS
     # blocks a reliable writer whose stopped reader's shared-memory port is full: the run takes
@@ -250,14 +257,11 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     finally:
         rec.send_signal(signal.SIGCONT)
         stop(rec, *nodes)
-    data = custom_data(bag)
-    if counted(status) != ticks:  # cut off: the bag says so, and its readers refuse it
-        assert set(data["eha.cut_off"]) >= set(TICK_TOPICS) - {"/eha/voltage_command"}
-        with pytest.raises(BagError, match="nothing more of /eha/accumulator_pressure"):
-            check_recorded(bag)
+    if refused_as_cut_off(bag):
         assert counted(status) < ticks
         return
-    assert data["eha.cut_off"] == []
+    data = custom_data(bag)
+    assert counted(status) == ticks, (status, ticks)
     recorded = len(bag_messages(bag)["/eha/joint_states"])
     lost = data["eha.lost_messages"].get("/eha/joint_states", 0)
     before = data["eha.joined_after"].get("/eha/joint_states", 0)
@@ -268,6 +272,18 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     assert recorded + lost + before == ticks
     spans = [s for s in data["eha.lost_spans"] if s[0] == "/eha/joint_states"]
     assert sum(s[1] for s in spans) == lost and all(s[2] < s[3] for s in spans)
+
+
+def refused_as_cut_off(bag) -> bool:
+    """Whether the bag says the plant's tick topics were cut off (then its readers refuse
+    it, naming them); False for a bag that says nothing was."""
+    cut = custom_data(bag)["eha.cut_off"]
+    if not cut:
+        return False
+    assert set(cut) >= set(TICK_TOPICS) - {"/eha/voltage_command"}, cut
+    with pytest.raises(BagError, match="nothing more of /eha/accumulator_pressure"):
+        check_recorded(bag)
+    return True
 
 
 def counted(status) -> int:

@@ -165,16 +165,26 @@ def test_a_stalled_controller_puts_the_realtime_plant_in_its_safe_state_within_t
     bound = stopping_distance(SINE, hold, dt)
     t, pos = np.array(x).T  # the plant's stamps are its wall clock, as time.time()
     t_in, volts = np.array(applied).T
+    ran_on = 0
     for t_stop, t_cont in stalls:
-        held = pos[(t >= t_stop) & (t <= t_cont)]
-        assert len(held) > 100, (t_stop, t_cont, t[0], t[-1])  # the plant ran on through it
+        within = (t >= t_stop) & (t <= t_cont)
+        held = pos[within]
+        # the plant ran on through the stall, or the middleware held the plant itself: a
+        # stopped reader's full shared-memory port makes Fast DDS's send wait for its health
+        # check (1 s, the GIL held: no tick runs; seen in 1 window of ~40 beside the suite),
+        # which shows as a hole in the plant's tick grid (docs/nodes.md)
+        around = t[max(np.searchsorted(t, t_stop) - 1, 0):np.searchsorted(t, t_cont) + 1]
+        hole = np.diff(around).max() if len(around) > 1 else 0.0
+        assert len(held) > 100 or hole > 0.5, (t_stop, t_cont, len(held), hole)
+        ran_on += len(held) > 100
         # a tick is stamped with its deadline and takes the commands in by the time it runs:
         # one run late (the tick thread behind by a few ms on a loaded machine; the benchmark's
         # longest period is 6.6 ms) takes the controller's first answer after SIGCONT (seen
         # once beside another system test). Beyond RESYNC_TICKS the ticker skips deadlines.
         safe = volts[(t_in >= t_stop + hold * dt) & (t_in <= t_cont - RESYNC_TICKS * dt)]
-        assert len(safe) > 50 and not safe.any(), (t_stop, safe)
+        assert (len(safe) > 50 or len(held) <= 100) and not safe.any(), (t_stop, safe)
         assert np.ptp(held) < bound, (t_stop, bound, [round(v * 1e3, 2) for v in held[::10]])
+    assert ran_on >= 3, ran_on  # the watchdog was seen at work in most stalls
 
 
 def stopping_distance(setpoint, hold_ticks: int, dt: float) -> float:
