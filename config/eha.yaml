@@ -95,7 +95,7 @@ eha_plant:
 eha_controller:
   ros__parameters:
     rate: 1000.0                     # Hz, the control period of the first tick
-    position_limit: 0.045            # m: setpoints beyond +/- this are clamped (5 mm inside the end stops at 50 mm)
+    position_limit: 0.045            # m: setpoints beyond +/- this are clamped (5 mm inside the end stops at 50 mm; must be inside them, eha_plant stroke/2)
     # A position command from the topic is shaped as a drive's command input (the scripted
     # setpoints are not): at most this rate and acceleration, braking to arrive at rest.
     command_rate_limit: 0.2          # m/s, 0 = off; the no-load rate is about 0.25 m/s
@@ -111,7 +111,7 @@ eha_controller:
     ki: 20000.0                      # V/(m s)
     kd: 600.0                        # V s/m
     derivative_filter_time: 2.0e-3   # s
-    output_limit: 270.0              # V, the supply voltage
+    output_limit: 270.0              # V, the supply voltage (at most eha_plant supply_voltage)
     # Gain-variable PID, eq. (11): K_v = 1 + gain_k1 exp(-gain_t |xdot|) multiplies the
     # proportional term only (scaled_terms: p). Near standstill the larger P gain builds the
     # breakaway force from a smaller position error; at speed K_v -> 1 so the loop keeps the

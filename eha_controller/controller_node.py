@@ -19,11 +19,11 @@ from rclpy.node import Node
 from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
-from eha_msgs_py.node_params import WarnOnce, declare_section
+from eha_msgs_py.node_params import WarnOnce, declare_section, params_files
 from eha_msgs_py.silence import SilentInputs
 from eha_sim.experiments.profiles import Profile, profile_texts
-from eha_sim.model.params import node_section, texts
-from eha_sim.model.rules import check_rules
+from eha_sim.model.params import load_params, node_section, read_ros_file, texts
+from eha_sim.model.rules import Rule, check_rules, number
 
 from .pid import (
     CONTROLLER_NODE_KEYS,
@@ -37,6 +37,21 @@ from .pid import (
 from .shaping import CommandShaper
 from .timeline import Timeline, stale
 
+RESTART_ONLY = ("joint_prefix",)  # fixed while the node runs: the joints it reads and commands
+
+
+def actuator_rules(files=()) -> dict[str, Rule]:
+    """The rules of the limits that the actuator driven sets: a setpoint clamped inside its end
+    stops, a voltage within its supply; from the `eha_plant` section of the last params file
+    given that has one (the one the plant reads), else config/eha.yaml's."""
+    source = next((f for f in reversed(list(files)) if "eha_plant" in read_ros_file(f)), None)
+    plant = load_params(source)
+    half, supply = plant.stroke / 2, plant.supply_voltage
+    return {"position_limit": (number(lambda x: 0 < x < half),
+                               f"> 0 and < {half:g} m (inside the end stops, eha_plant stroke/2)"),
+            "output_limit": (number(lambda x: 0 < x <= supply),
+                             f"> 0 and <= {supply:g} V (eha_plant supply_voltage)")}
+
 
 def _law(values: dict) -> PidConfig:
     """The control law's settings among the node's (flat, dotted) parameters."""
@@ -45,14 +60,18 @@ def _law(values: dict) -> PidConfig:
 
 
 class ControllerNode(Node):
-    def __init__(self, **kwargs) -> None:
+    """`limits`: the rules of the actuator's limits (`actuator_rules`; default: from the
+    params files among the node's cli_args)."""
+
+    def __init__(self, limits: dict[str, Rule] | None = None, **kwargs) -> None:
         super().__init__("eha_controller", **kwargs)
+        self.limits = limits or actuator_rules(params_files(kwargs.get("cli_args")))
         self.warn_once = WarnOnce(self.get_logger())
         section, notes = node_section("eha_controller")
         setpoint_notes, setpoint_rules = profile_texts(SETPOINT, "m")
         self.values, self.unknown_parameters = declare_section(
             self, section, {**notes, **setpoint_notes},
-            {**texts({**CONTROLLER_NODE_RULES, **PID_RULES}), **setpoint_rules})
+            {**texts({**CONTROLLER_NODE_RULES, **PID_RULES, **self.limits}), **setpoint_rules})
         self.shaper: CommandShaper | None = None
         self._apply(self.values)
         self.controller = PositionController(_law(self.values))
@@ -80,6 +99,7 @@ class ControllerNode(Node):
     def _apply(self, values: dict) -> None:
         """Take the node's own settings (rate, scripted setpoint); nothing changes on error."""
         rate = check_rules(values, CONTROLLER_NODE_RULES)["rate"]
+        check_rules(values, self.limits)
         profile = Profile.under(values, SETPOINT)
         self.period, self.setpoint_profile = 1.0 / rate, profile
         self.joints = contract.joint_names(values["joint_prefix"])
@@ -92,6 +112,10 @@ class ControllerNode(Node):
         ours = {p.name: p.value for p in params if p.name in self.values}  # not use_sim_time
         if not ours:
             return SetParametersResult(successful=True)
+        fixed = [k for k in RESTART_ONLY if k in ours and ours[k] != self.values[k]]
+        if fixed:
+            return SetParametersResult(successful=False, reason=(
+                f"{fixed}: fixed while {self.get_name()} runs; restart the node"))
         candidate = {**self.values, **ours}
         try:
             law = _law(candidate)
@@ -179,7 +203,8 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(ControllerNode, args)
+    return run_node(lambda: ControllerNode(actuator_rules(params_files(
+        sys.argv if args is None else args))), args)
 
 
 if __name__ == "__main__":

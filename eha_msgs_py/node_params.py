@@ -141,6 +141,21 @@ def refuse_changes(node: Node, writable=None) -> None:
     node.add_on_set_parameters_callback(refuse)
 
 
+def params_files(args) -> list[str]:
+    """The `--params-file` paths among ROS command-line arguments, in their order (after
+    `--ros-args`, until `--`)."""
+    out, ros = [], False
+    args = list(args or [])
+    for i, a in enumerate(args):
+        if a == "--ros-args":
+            ros = True
+        elif a == "--":
+            ros = False
+        elif ros and a == "--params-file" and i + 1 < len(args):
+            out.append(args[i + 1])
+    return out
+
+
 def split(values: dict[str, Any], keys) -> tuple[dict[str, Any], dict[str, Any]]:
     """(the entries named in keys, the others)."""
     keys = set(keys)

@@ -50,6 +50,33 @@ def test_bad_controller_value_is_refused_with_reason_and_old_value_kept():
         assert res.successful and node.controller.config.ki == 123.0
 
 
+def test_the_controller_keeps_its_limits_within_the_actuator_it_drives(tmp_path):
+    """A setpoint limit beyond the end stops, an output beyond the supply: refused at run time
+    with the reason (the old value kept); the joints it reads only with a restart. The limits
+    come from the plant's section of the params file given (here a 0.15 m stroke)."""
+    with ros_context() as (ctx, _):
+        node = ControllerNode(context=ctx)
+        # the descriptor's range is the rule (rclpy refuses with it), its words say why
+        for key, value, why in (("position_limit", 0.2, "out of range Min: 0.0, Max: 0.05"),
+                                ("output_limit", 1000.0, "out of range Min: 0.0, Max: 270.0"),
+                                ("joint_prefix", "left_", "fixed while eha_controller runs; "
+                                 "restart the node")):
+            old = node.get_parameter(key).value
+            res = node.set_parameters([Parameter(key, value=value)])[0]
+            assert not res.successful and why in res.reason, res.reason
+            assert node.get_parameter(key).value == old
+        assert node.set_parameters([Parameter("position_limit", value=0.04)])[0].successful
+        assert node.get_parameter_or("joint_prefix").value == ""
+        for key, words in (("position_limit", "< 0.05 m (inside the end stops"),
+                           ("output_limit", "<= 270 V (eha_plant supply_voltage)")):
+            assert words in node.describe_parameter(key).additional_constraints
+    args = user_params(tmp_path, "    stroke: 0.1 ", "    stroke: 0.15 ")
+    args += ["-p", "position_limit:=0.07"]
+    with ros_context() as (ctx, _):
+        node = ControllerNode(context=ctx, cli_args=args)
+        assert node.values["position_limit"] == 0.07
+
+
 def test_bad_plant_or_load_value_stops_the_start_with_reason():
     with ros_context() as (ctx, _):
         with pytest.raises(ValueError, match=r"clock_mode='warp': must be one of"):
@@ -132,7 +159,10 @@ def test_recorder_and_player_settings_are_fixed_while_they_run(tmp_path):
     ("load", "lookahead", 0.0, "lookahead=0.0: must be > 0 s"),
     ("load", "rate", float("inf"), "rate=inf: must be > 0 and <= 100000 Hz"),
     ("load", "rate", 1e10, "rate=10000000000.0: must be > 0 and <= 100000 Hz"),
-    ("controller", "position_limit", -0.05, "position_limit=-0.05: must be > 0 m"),
+    ("controller", "position_limit", -0.05, "position_limit=-0.05: must be > 0 and < 0.05 m"),
+    ("controller", "position_limit", 0.06, "position_limit=0.06: must be > 0 and < 0.05 m "
+     "(inside the end stops"),
+    ("controller", "output_limit", 300.0, "output_limit=300.0: must be > 0 and <= 270 V"),
 ])
 def test_every_node_refuses_a_bad_start_value_with_its_rule(tmp_path, node, key, value, reason):
     from eha_sim.nodes.player_node import PlayerNode

@@ -1,9 +1,10 @@
 """The three nodes as OS processes from their installed commands, driven by a fourth node."""
 
 import time
+from pathlib import Path
 
 import numpy as np
-from process_helpers import DOMAIN, output, start, stop
+from process_helpers import DOMAIN, PARAMS, output, start, stop
 from ros_helpers import ros_context, spin_until
 
 from eha_msgs_py import contract
@@ -44,3 +45,22 @@ def test_processes_follow_a_setpoint_from_another_node_and_reject_the_load(tmp_p
     sag = 0.01 - x[t >= 2.5].min()
     assert abs(sag - ref["load_deviation_m"]) < 0.1 * ref["load_deviation_m"]  # as headless
     assert abs(x[-1] - 0.01) < 2e-4                          # and recovers
+
+
+def test_the_controller_command_takes_its_limits_from_the_plant_of_its_params_file(tmp_path):
+    """`controller_node --ros-args --params-file F`: position_limit inside the end stops of
+    F's plant (a 0.15 m stroke here), refused beyond them with the rule (exit 2)."""
+    mine = tmp_path / "mine.yaml"
+    mine.write_text(Path(PARAMS).read_text().replace("    stroke: 0.1 ", "    stroke: 0.15 "))
+    bad = start("controller_node", "position_limit:=0.07")  # config/eha.yaml: 0.1 m
+    good = start("controller_node", "position_limit:=0.07", params=mine)
+    try:
+        assert bad.wait(timeout=30) == 2
+        assert "cannot start: position_limit=0.07: must be > 0 and < 0.05 m (inside the end " \
+            "stops" in output(bad)
+        deadline = time.monotonic() + 30
+        while "PID: answers each state" not in output(good):
+            assert good.poll() is None and time.monotonic() < deadline, output(good)
+            time.sleep(0.1)
+    finally:
+        assert stop(good) == [0]
