@@ -35,7 +35,7 @@ from .pid import (
     PositionController,
 )
 from .shaping import CommandShaper
-from .timeline import Timeline, stale
+from .timeline import Timeline, on_wall_clock, stale
 
 RESTART_ONLY = ("joint_prefix",)  # fixed while the node runs: the joints it reads and commands
 
@@ -78,8 +78,12 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pub = contract.publisher(self, contract.VOLTAGE_COMMAND)
         self.silence = SilentInputs()
-        self.silence.subscribe(self, contract.subscription, contract.JOINT_STATES, self._on_state,
-                               raw=True)
+        # every state in turn (lockstep, a bag replayed); once the states are on the wall
+        # clock (a real-time plant) the newest only: `_newest_only`
+        self._states = self._subscribe_states(
+            contract.QOS, lambda data: None if self._newest else self._on_state(data))
+        self._newest = False
+        self._backlog = None  # the subscription of every state, while the newest-only one starts
         contract.subscription(self, contract.POSITION_COMMAND, self._on_command)
         self.command: float | None = None
         self.timeline = Timeline()
@@ -139,6 +143,29 @@ class ControllerNode(Node):
                             f"end +/-{limit} m")
         self.command = min(max(msg.data, -limit), limit)
 
+    def _subscribe_states(self, qos, callback):
+        return self.silence.subscribe(self, contract.subscription, contract.JOINT_STATES,
+                                      callback, qos=qos, raw=True)
+
+    def _newest_only(self) -> None:
+        """States on the wall clock: a real-time loop, in which a state answered late is
+        applied late (the loop closes over the delay) and a backlog after a stall of this
+        process or under load would be worked through state by state: from here the
+        subscription keeps the newest state only (the one of every state delivers nothing
+        more, and goes once the new one delivers). It comes with the first state, before any
+        answer: the plant waits in its safe state meanwhile."""
+        self._newest, self._backlog = True, self._states
+
+        def first(data: bytes) -> None:
+            if self._backlog is not None:
+                self.destroy_subscription(self._backlog)
+                self._backlog = None
+            self._on_state(data)
+
+        self._states = self._subscribe_states(contract.QOS_LATEST, first)
+        self.get_logger().info("states on the wall clock (a real-time plant): the newest only "
+                               "from here")
+
     def _on_state(self, data: bytes) -> None:
         try:  # validated before anything is done with it
             ns, x, v = contract.piston_measurement(data, self.joints)
@@ -146,7 +173,10 @@ class ControllerNode(Node):
             self.counts["rejected"] += 1
             self.warn_once("state", f"joint state refused: {exc}")
             return
-        if stale(ns, time.time_ns()):
+        now = time.time_ns()
+        if not self._newest and on_wall_clock(ns, now):
+            self._newest_only()
+        if stale(ns, now):
             self.counts["stale"] += 1
             return
         if math.isnan(x):  # the plant's sensors dropped the piston: nothing to act on, and

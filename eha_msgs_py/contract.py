@@ -84,6 +84,12 @@ _ALL_TYPES = {**TYPES, RECORDED: RECEIPT_TYPE}  # the receipts are not recorded
 # 1 kHz stream still gets every sample.
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.VOLATILE)
+# A real-time loop's intake (the plant's of commands; the controller's of states on the wall
+# clock): the newest only. A backlog (an executor behind after a stall or under load) would
+# be worked through in turn, each one late: the loop closed over that delay (up to 100 ticks,
+# 0.1 s, with a history of 100) goes unstable. In lockstep one tick is outstanding anyway.
+QOS_LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 # Subscribers that keep everything (recorder, probes): ~1 s of a 1 kHz stream waits in the
 # reader's history through a stall (real time; in lockstep the receipts bound the lag).
 QOS_KEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,

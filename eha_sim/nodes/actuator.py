@@ -49,8 +49,8 @@ class Actuator:
         self.applied_pub = contract.publisher(node, contract.APPLIED_INPUT, actuator=name) \
             if node.cfg["clock_mode"] == "realtime" else None
         self.applied: tuple[float, float] | None = None  # (V, N) of the last step, to send
-        contract.subscription(node, contract.VOLTAGE_COMMAND, self._on_voltage, raw=True,
-                              actuator=name)
+        contract.subscription(node, contract.VOLTAGE_COMMAND, self._on_voltage,
+                              qos=contract.QOS_LATEST, raw=True, actuator=name)
         contract.subscription(node, contract.EXTERNAL_FORCE, self._on_force, actuator=name)
 
     def topic(self, name: str) -> str:

@@ -208,10 +208,13 @@ def stopping_distance(setpoint, hold_ticks: int, dt: float) -> float:
 def test_a_controller_stalled_under_a_load_resumes_without_overshoot(realtime_over):
     """Holding 10 mm under 10 kN in real time, the controller stopped 0.5 s, then 0.9 s: the
     piston sags in the safe state (the shorted winding does not hold the load) and comes back
-    to the setpoint without overshooting it by more than 0.5 mm (0.06-0.2 mm measured beside
-    two busy loops). Before the loop stepped over a stall (PositionController.step_over), its
-    integral took the whole gap as one step: 0.5-2.3 mm in the runs measured, and once beside
-    two busy loops a run to the end stop."""
+    to the setpoint without overshooting it by more than 0.5 mm (0.05-0.28 mm in 7 runs
+    beside two busy loops). Before the loop stepped over a stall (PositionController.step_over),
+    its integral took the whole gap as one step: 0.5-2.3 mm in the runs measured, and once
+    beside two busy loops a run to the end stop. Before the plant took the newest command only
+    and the controller the newest state (contract.QOS_LATEST), their executors' backlogs after
+    the stall (histories of 100) closed the loop over 30-150 ms: 0.75 mm, and in 5 of 7 runs
+    on a slow 2-core machine a limit cycle of +/-35 mm to the end stop."""
     plant = start("plant_node", "clock_mode:=realtime")
     ctrl = start("controller_node", "setpoint.kind:=step", "setpoint.value:=0.01")
     load = start("load_node", "use_sim_time:=true", "profile.start:=1.0")
