@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import collections
 import json
+import math
 import queue
 import sys
 import threading
@@ -126,6 +127,7 @@ class RecorderNode(Node):
         self.stopped_plants: set[str] = set()  # namespaces whose plant said it stopped
         self.plants_heard: dict[str, float] = {}  # namespace -> monotonic time of its plant's status
         self.last_seen: dict[str, float] = {}  # tick topic -> monotonic time of its last message
+        self._cut_at: dict[str, float] = {}  # tick topic -> when it was seen cut off (`cut_off`)
         # (sent ns, plant time ns) of each /clock, or of each state while no /clock has come
         self._clocks: collections.deque = collections.deque(maxlen=1000)
         self._clock_seen = False
@@ -277,6 +279,9 @@ class RecorderNode(Node):
                 continue
             ns = namespace_of(values["state_topic"])
             self.plants_heard[ns] = time.monotonic()
+            if values.get("clock_mode") == "lockstep":
+                for t in [t for t in self._cut_at if namespace_of(self.bag_name[t]) == ns]:
+                    del self._cut_at[t]
             if values.get("stopped") == "true":
                 self.stopped_plants.add(ns)
                 if values.get("clock_mode") == "lockstep":
@@ -403,7 +408,9 @@ class RecorderNode(Node):
         status, while their publisher is matched and the plant has not said it stopped: the
         middleware no longer delivers them (Fast DDS after a stall of this process), and the
         count of their losses is short by what never came. (A lockstep plant whose time
-        stands still still sends its status.)"""
+        stands still still sends its status.) A topic once cut off stays so until one of its
+        messages comes, or a status of its plant in lockstep (time stood still): a real-time
+        plant's stop or status heard meanwhile does not bring back what never came."""
         now = time.monotonic()
 
         def silent(topic: str, handle) -> bool:
@@ -416,8 +423,13 @@ class RecorderNode(Node):
             except Exception:  # noqa: BLE001 - the context shut down: no publisher to ask
                 return False
 
-        return sorted(self.bag_name[t] for t, h, _, _ in self._subs
-                      if t in self.receipt.held and silent(t, h))
+        for t, h, _, _ in self._subs:
+            if t in self.receipt.held and silent(t, h):
+                self._cut_at.setdefault(t, now)
+        for t, at in list(self._cut_at.items()):
+            if self.last_seen.get(t, -math.inf) > at:  # delivered again
+                del self._cut_at[t]
+        return sorted(self.bag_name[t] for t in self._cut_at)
 
     def status(self) -> Status:
         lost, cut = self.losses(), self.cut_off()

@@ -284,7 +284,9 @@ def test_forces_on_another_clock_are_named_while_the_tick_waits_for_the_load():
 def test_the_recorder_says_a_tick_topic_is_cut_off_and_its_bag_is_refused(tmp_path):
     """Nothing more of a tick topic, nor of its plant's status, for CUT_OFF_S while its
     publisher is matched: cut off (WARN, and in the bag, which the readers refuse); not so
-    while the plant's status comes (lockstep time standing still) or once it said it stopped."""
+    while the plant's status comes or once it said it stopped. Once cut off, a lockstep
+    plant's status (time stood still) or a message of the topic clears it; a real-time
+    plant's stop does not bring back what never came."""
     import time
 
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -296,8 +298,8 @@ def test_the_recorder_says_a_tick_topic_is_cut_off_and_its_bag_is_refused(tmp_pa
     from eha_sim.bags.io import BagError, check_recorded
     from eha_sim.nodes.recorder_node import CUT_OFF_S
 
-    def plant_status(stopped: str):
-        values = {"state_topic": "/eha/joint_states", "stopped": stopped, "clock_mode": "realtime"}
+    def plant_status(stopped: str, mode: str = "realtime"):
+        values = {"state_topic": "/eha/joint_states", "stopped": stopped, "clock_mode": mode}
         return serialize_message(DiagnosticArray(status=[DiagnosticStatus(
             name="eha_plant: status", values=[KeyValue(key=k, value=v) for k, v in values.items()])]))
 
@@ -315,12 +317,16 @@ def test_the_recorder_says_a_tick_topic_is_cut_off_and_its_bag_is_refused(tmp_pa
         rec.last_seen[contract.JOINT_STATES] -= CUT_OFF_S + 0.5  # silent since
         level, message, values = rec.status()
         assert (level, values["cut_off"]) == (WARN, "/eha/joint_states"), message
-        rec._take(contract.DIAGNOSTICS, None, False, plant_status("false"), {})
+        rec._take(contract.DIAGNOSTICS, None, False, plant_status("false", "lockstep"), {})
         assert rec.cut_off() == []  # the plant speaks: time stands still
         (ns,) = rec.plants_heard
         rec.plants_heard[ns] -= CUT_OFF_S + 0.5
         assert rec.cut_off() == ["/eha/joint_states"]
         rec._take(contract.DIAGNOSTICS, None, False, plant_status("true"), {})
+        assert rec.cut_off() == ["/eha/joint_states"]  # real time: what did not come is lost
+        rec._take(contract.JOINT_STATES, handle, True, serialize_message(js), {})
+        assert rec.cut_off() == []  # delivered again
+        rec.last_seen[contract.JOINT_STATES] -= CUT_OFF_S + 0.5
         assert rec.cut_off() == []  # it stopped: no more to come
         rec.stopped_plants.clear()  # not said after all, and not heard since
         rec.plants_heard[ns] -= CUT_OFF_S + 0.5
