@@ -37,6 +37,7 @@ from .pid import (
 from .shaping import CommandShaper
 from .timeline import Timeline, on_wall_clock, stale
 
+SWITCH_NS = 1_000_000_000  # after `_newest_only`, states by the old subscription come this long
 RESTART_ONLY = ("joint_prefix",)  # fixed while the node runs: the joints it reads and commands
 
 
@@ -80,9 +81,8 @@ class ControllerNode(Node):
         self.silence = SilentInputs()
         # every state in turn (lockstep, a bag replayed); once the states are on the wall
         # clock (a real-time plant) the newest only: `_newest_only`
-        self._states = self._subscribe_states(
-            contract.QOS, lambda data: None if self._newest else self._on_state(data))
-        self._newest = False
+        self._states = self._subscribe_states(contract.QOS, self._on_state)
+        self._newest, self._switched_ns = False, -SWITCH_NS
         self._backlog = None  # the subscription of every state, while the newest-only one starts
         contract.subscription(self, contract.POSITION_COMMAND, self._on_command)
         self.command: float | None = None
@@ -151,9 +151,9 @@ class ControllerNode(Node):
         """States on the wall clock: a real-time loop, in which a state answered late is
         applied late (the loop closes over the delay) and a backlog after a stall of this
         process or under load would be worked through state by state: from here the
-        subscription keeps the newest state only (the one of every state delivers nothing
-        more, and goes once the new one delivers). It comes with the first state, before any
-        answer: the plant waits in its safe state meanwhile."""
+        subscription keeps the newest state only. The one of every state goes once the new
+        one delivers (a new reader takes a moment to match: no gap meanwhile); a state that
+        comes by both is acted on once."""
         self._newest, self._backlog = True, self._states
 
         def first(data: bytes) -> None:
@@ -176,6 +176,9 @@ class ControllerNode(Node):
         now = time.time_ns()
         if not self._newest and on_wall_clock(ns, now):
             self._newest_only()
+            self._switched_ns = now
+        elif now - self._switched_ns < SWITCH_NS and self._acted is not None and ns <= self._acted:
+            return  # while both subscriptions deliver: one already acted on, or older
         if stale(ns, now):
             self.counts["stale"] += 1
             return
