@@ -147,14 +147,14 @@ class ControllerNode(Node):
         return self.silence.subscribe(self, contract.subscription, contract.JOINT_STATES,
                                       callback, qos=qos, raw=True)
 
-    def _newest_only(self) -> None:
+    def _newest_only(self, now_ns: int) -> None:
         """States on the wall clock: a real-time loop, in which a state answered late is
         applied late (the loop closes over the delay) and a backlog after a stall of this
         process or under load would be worked through state by state: from here the
         subscription keeps the newest state only. The one of every state goes once the new
         one delivers (a new reader takes a moment to match: no gap meanwhile); a state that
         comes by both is acted on once."""
-        self._newest, self._backlog = True, self._states
+        self._newest, self._backlog, self._switched_ns = True, self._states, now_ns
 
         def first(data: bytes) -> None:
             if self._backlog is not None:
@@ -175,8 +175,7 @@ class ControllerNode(Node):
             return
         now = time.time_ns()
         if not self._newest and on_wall_clock(ns, now):
-            self._newest_only()
-            self._switched_ns = now
+            self._newest_only(now)
         elif now - self._switched_ns < SWITCH_NS and self._acted is not None and ns <= self._acted:
             return  # while both subscriptions deliver: one already acted on, or older
         if stale(ns, now):

@@ -8,7 +8,7 @@ from geometry_msgs.msg import WrenchStamped
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from rclpy.node import Node
-from ros_helpers import overrides, ros_context, spin_until
+from ros_helpers import overrides, ros_context, spin_for, spin_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
@@ -119,3 +119,44 @@ def test_random_messages_never_break_the_plant(live_loop, sp, volt, force, js, s
     assert abs(s.current) <= params.current_limit * (1 + 1e-6)
     assert math.isfinite(plant.actuators[0].force) and abs(plant.actuators[0].force) <= f_max
     assert not plant.failed
+
+
+def test_a_real_time_controller_acts_on_the_newest_state_not_a_backlog():
+    """States on the wall clock: the controller switches to a subscription of the newest
+    state (one subscriber left on the topic, no state taken twice or as a restart); a burst
+    of 50 states sent at once then gets far fewer answers than 50, the newest among them,
+    where a history of 100 would answer each in turn (contract.QOS_LATEST)."""
+    import time
+
+    from eha_msgs_py import cdr
+
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
+            setpoint__kind="step", setpoint__value=0.001))
+        user = Node("user", context=ctx)
+        pub = user.create_publisher(JointState, contract.JOINT_STATES, contract.QOS)
+        answers = []
+        contract.subscription(user, contract.VOLTAGE_COMMAND, lambda d: answers.append(
+            contract.voltage_of(d)[0]), contract.QOS_KEEP, raw=True)
+        for n in (ctrl, user):
+            ex.add_node(n)
+        spin_until(ex, lambda: pub.get_subscription_count() >= 1, 10)
+
+        def state(ns: int) -> bytes:
+            return cdr.joint_state(ns, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], contract.JOINTS, "")
+
+        ns = time.time_ns()
+        for _ in range(300):  # 1 kHz for 0.3 s
+            ns = max(ns + 1_000_000, time.time_ns())
+            pub.publish(state(ns))
+            ex.spin_once(timeout_sec=0.001)
+        spin_until(ex, lambda: ctrl._backlog is None and pub.get_subscription_count() == 1, 10)
+        assert ctrl.counts["held"] == 0 and ctrl.counts["states"] > 100, ctrl.counts
+        burst = [ns + 100_000 * (k + 1) for k in range(50)]
+        for t in burst:
+            pub.publish(state(t))
+        spin_until(ex, lambda: burst[-1] in answers, 10)
+        spin_for(ex, 0.3)  # nothing more comes
+    taken = [t for t in answers if t in burst]
+    assert len(taken) < 25, len(taken)
+    assert ctrl.counts["held"] == 0, ctrl.counts
