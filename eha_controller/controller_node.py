@@ -20,6 +20,7 @@ from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section, params_files
+from eha_msgs_py.priority import process_priority
 from eha_msgs_py.silence import SilentInputs
 from eha_sim.experiments.profiles import Profile, profile_texts
 from eha_sim.model.params import load_params, node_section, read_ros_file, texts
@@ -84,6 +85,7 @@ class ControllerNode(Node):
         self._states = self._subscribe_states(contract.QOS, self._on_state)
         self._newest, self._switched_ns = False, -SWITCH_NS
         self._backlog = None  # the subscription of every state, while the newest-only one starts
+        self.priority: bool | None = None  # real-time priority granted (None: not asked, or hosted)
         contract.subscription(self, contract.POSITION_COMMAND, self._on_command)
         self.command: float | None = None
         self.timeline = Timeline()
@@ -153,7 +155,8 @@ class ControllerNode(Node):
         process or under load would be worked through state by state: from here the
         subscription keeps the newest state only. The one of every state goes once the new
         one delivers (a new reader takes a moment to match: no gap meanwhile); a state that
-        comes by both is acted on once."""
+        comes by both is acted on once. The node's threads take real-time priority, as the
+        plant's do: a loop on the wall clock answers in time only so under load."""
         self._newest, self._backlog, self._switched_ns = True, self._states, now_ns
 
         def first(data: bytes) -> None:
@@ -165,6 +168,11 @@ class ControllerNode(Node):
         self._states = self._subscribe_states(contract.QOS_LATEST, first)
         self.get_logger().info("states on the wall clock (a real-time plant): the newest only "
                                "from here")
+        self.priority = process_priority()
+        if self.priority is False:
+            self.get_logger().warning(
+                "no real-time priority (SCHED_FIFO needs root, CAP_SYS_NICE or an rtprio "
+                "limit): beside CPU-bound processes the answers come late")
 
     def _on_state(self, data: bytes) -> None:
         try:  # validated before anything is done with it
@@ -230,6 +238,7 @@ class ControllerNode(Node):
                   else f"topic {self.command}",
                   "unknown_parameters": ",".join(self.unknown_parameters) or "none",
                   "silent_inputs": "; ".join(silent) or "none",
+                  "realtime_priority": str(self.priority).lower(),
                   **{f"{k}_count": v for k, v in self.counts.items()}}
         return level, "silent input: " + "; ".join(silent) if silent else "running", values
 

@@ -16,6 +16,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from eha_msgs_py.priority import own_process
+
 # a teardown that takes longer prints every thread's stack and exits 1
 SHUTDOWN_LIMIT_S = float(os.environ.get("EHA_SHUTDOWN_LIMIT_S", 10.0))
 # the node's own teardown done, rclpy's (the DDS participant's deletion) may take this long
@@ -58,6 +60,7 @@ def run_node(factory, args=None, start_errors: tuple[type[Exception], ...] = (),
     exit: a node that hangs (a callback that never returns, DDS, destroy_node) prints every
     thread's stack on stderr and exits 1 instead of blocking a supervisor for ever.
     """
+    own_process()
     rclpy.init(args=args if args is not None else sys.argv,
                signal_handler_options=SignalHandlerOptions.NO)
     for sig in (signal.SIGINT, signal.SIGTERM):

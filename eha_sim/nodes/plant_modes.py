@@ -17,9 +17,10 @@ import threading
 import time
 
 from eha_msgs_py import contract
+from eha_msgs_py.priority import TICK_PRIORITY, process_priority, realtime_priority
 from eha_msgs_py.start_gate import StartGate
 from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, MATCH_S, Lockstep
-from eha_sim.nodes.realtime import READING_S, GridStamps, Ticker, realtime_priority
+from eha_sim.nodes.realtime import READING_S, GridStamps, Ticker
 
 INPUT_TOPICS = {"voltage": contract.VOLTAGE_COMMAND, "load": contract.EXTERNAL_FORCE}
 
@@ -208,6 +209,7 @@ class RealtimeMode:
         node.create_timer(node.cfg["republish_period"], node.check_subscribers)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
+        self.priority: bool | None = None  # SCHED_FIFO granted (None: not asked yet)
 
     @property
     def tick(self) -> int:
@@ -245,8 +247,14 @@ class RealtimeMode:
         # The executor's thread must hand the GIL back within a fraction of a tick (Python's
         # default switch interval is 5 ms).
         sys.setswitchinterval(5e-5)
-        realtime_priority(threading.get_native_id())
         node = self.node
+        # every thread of the node's process (the executor's that takes the commands, DDS's),
+        # then the tick's above them
+        self.priority = process_priority() is not False and realtime_priority(0, TICK_PRIORITY)
+        if not self.priority:
+            node.get_logger().warning(
+                "no real-time priority (SCHED_FIFO needs root, CAP_SYS_NICE or an rtprio "
+                "limit): beside CPU-bound processes the ticks and the commands come late")
         self._await_subscribers()
         while not self._stop.is_set() and not node.stopped:
             self.ticker.wait()
@@ -335,4 +343,5 @@ class RealtimeMode:
         return None
 
     def values(self) -> dict:
-        return {f"period_{k}": v for k, v in self.ticker.stats().items()}
+        return {"realtime_priority": str(self.priority).lower(),
+                **{f"period_{k}": v for k, v in self.ticker.stats().items()}}

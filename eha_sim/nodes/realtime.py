@@ -6,7 +6,6 @@ the stamps of the ticks on the node's clock, on that grid (`GridStamps`)."""
 from __future__ import annotations
 
 import math
-import os
 import time
 
 import numpy as np
@@ -15,19 +14,9 @@ SPIN_S = 2e-4  # busy-wait this long before each tick's deadline
 PERIOD_WINDOW = 10_000  # tick periods kept for the statistics
 LATE_WINDOW = 1_000  # the plant is late while more than LATE_SHARE of these last ticks were
 LATE_SHARE = 0.01  # (a 2-vCPU VM's bare 1 kHz loop overruns 0.02-0.6 % of its ticks)
-RT_PRIORITY = 50  # SCHED_FIFO priority of the tick thread, where allowed
 RESYNC_TICKS = 10  # a tick this far behind its deadline resynchronises instead of bursting
 READING_S = 2e-4  # a clock reading that took longer (the thread held meanwhile) is not used
 CLOCK_STEP_NS = 10_000_000  # the node's clock this far off the tick grid twice running: stepped
-
-
-def realtime_priority(tid: int, priority: int = RT_PRIORITY) -> bool:
-    """SCHED_FIFO for a thread where allowed (root or CAP_SYS_NICE); False elsewhere."""
-    try:
-        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-        return True
-    except (OSError, AttributeError):
-        return False
 
 
 class Ticker:

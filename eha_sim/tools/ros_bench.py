@@ -156,9 +156,10 @@ def bare_loop_overruns(seconds: float = REALTIME_S) -> int:
     import subprocess
     import sys
 
-    from eha_sim.nodes.realtime import RT_PRIORITY, SPIN_S
+    from eha_msgs_py.priority import TICK_PRIORITY
+    from eha_sim.nodes.realtime import SPIN_S
 
-    loop = BARE_LOOP.format(priority=RT_PRIORITY, spin=SPIN_S)
+    loop = BARE_LOOP.format(priority=TICK_PRIORITY, spin=SPIN_S)
     out = subprocess.run([sys.executable, "-c", loop, str(round(seconds * 1000))],
                          capture_output=True, text=True, check=True, timeout=seconds + 30)
     return int(out.stdout)

@@ -1,4 +1,7 @@
-"""Real-time mode: the plant holds its rate on the wall clock with the controller in the loop."""
+"""Real-time mode: the plant holds its rate on the wall clock with the controller in the loop,
+on real-time priority (SCHED_FIFO: root, CAP_SYS_NICE or an rtprio limit), beside whatever
+else the machine runs: the suite's pure tests, or two CPU-bound processes on 2 cores (without
+the priority the controller answered 72-86 % of the ticks beside those)."""
 
 import time
 
@@ -40,10 +43,13 @@ def test_plant_holds_1khz_for_10s_with_the_controller():
                     t_end = time.monotonic() + RUN_S + 1.5  # + one diagnostics period
                 if t_end and time.monotonic() > t_end:
                     break
+            controller = probe.status.get("eha_controller: status", {})
     finally:
         codes = stop(*procs)
     assert codes == [0, 0], [output(p) for p in procs]
     assert first is not None, "no voltage command counted"
+    assert status["realtime_priority"] == "true", "this machine refuses SCHED_FIFO: " + output(procs[1])
+    assert controller.get("realtime_priority") == "true", (controller, output(procs[0]))
     ticks = int(status["ticks"]) - int(first["ticks"])
     wall = at - first_at  # between the two statuses' arrivals
     assert wall >= RUN_S and ticks >= (wall - 0.05) * 1000 * 0.98, (wall, first, status)
