@@ -156,18 +156,24 @@ def test_a_fit_of_a_real_time_recording_recovers_its_changed_parameters(tmp_path
     # 1-3 % of its ticks (longest period 20-330 ms) in 8 runs of 11, and then the fit
     # recovers as on a lockstep recording; in the others it overran 7-13 % (once after an
     # 8.3 s stall at tick 1), and the fit either recovered (the position residual up to 1.5
-    # noise scales) or said the parameters are not identifiable: never a confident wrong value
+    # noise scales) or said the parameters are not identifiable or not separable: never a
+    # confident wrong value. And on whether the recorder kept up: on a slower day
+    # (2026-12-24) the plant kept its ticks but 11-23 % of them had no state or no applied
+    # input in the bag (the recorder behind, its loss counted), the segments were cut around
+    # the holes, and the position residual came to 1.7-3.4 noise scales.
     overruns, longest = plant_ticks(bag)
-    if overruns <= 0.05 * ticks and longest < 0.5:
+    whole = min(len(sent[contract.APPLIED_INPUT]), sum(
+        1 for _ in read_messages(bag, [contract.JOINT_STATES]))) >= 0.95 * ticks
+    if overruns <= 0.05 * ticks and longest < 0.5 and whole:
         assert_recovered(truth, fitted_file, r.stdout)
         assert after < 1.5 * FIT_NOISE["position"], r.stdout
         return
     fitted = load_params(fitted_file)
     for key, true in truth.items():
         low, high = map(float, re.search(rf"{key} .*\[(\S+), (\S+)\]", r.stdout).groups())
-        said = re.search(rf"{key}: not identifiable", r.stdout) is not None
+        said = re.search(rf"{key}: not (identifiable|separable)", r.stdout) is not None
         assert said or abs(getattr(fitted, key) / true - 1) < 0.03 and holds(low, high, true), \
-            f"{key}: {overruns} overruns, longest period {longest:.3f} s\n{r.stdout}"
+            f"{key}: {overruns} overruns, longest period {longest:.3f} s, whole {whole}\n{r.stdout}"
 
 
 def plant_ticks(bag) -> tuple[int, float]:
