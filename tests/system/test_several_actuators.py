@@ -1,9 +1,12 @@
 """Two actuators on one graph, started from the installed commands under two namespaces
 (`--ros-args -r __ns:=/left`): each follows its own setpoint and load, exactly as its own
 headless run in lockstep (one plant node hosting both on one clock), and to its own setpoint in
-real time (two plant nodes), with its joints prefixed and its own /diagnostics status."""
+real time (two plant nodes, beside two CPU-bound processes), with its joints prefixed and its
+own /diagnostics status."""
 
 import dataclasses
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -28,13 +31,13 @@ def side_args(name):
     return ctrl, load
 
 
-def headless_runs(duration, with_load=True):
+def headless_runs(duration):
     base = load_scenarios()["step_load"]
     out = {}
     for name, (x, t_x, f, t_f) in SIDES.items():
         s = dataclasses.replace(base, duration=duration,
                                 setpoint=dataclasses.replace(base.setpoint, value=x, start=t_x),
-                                load=dataclasses.replace(base.load, value=f * with_load, start=t_f))
+                                load=dataclasses.replace(base.load, value=f, start=t_f))
         out[name] = run_scenario(s)["nonlinear"]
     return out
 
@@ -96,17 +99,27 @@ def _moving_for(x: list[float]) -> int:
     return len(x) - moved[0] if moved.size else 0
 
 
-@pytest.mark.slow("3 s of real time on each of two plants after their discovery")
-@pytest.mark.realtime("a real-time plant at 1 kHz of wall time")
-def test_two_realtime_plants_under_two_namespaces_each_follow_their_setpoint():
+BUSY_S = 10.0  # s of states per actuator beside the CPU-bound processes
+BAND = 2e-4  # m around the setpoint, from SETTLE_S after the piston first moved
+SETTLE_S = 1.0
+
+
+@pytest.mark.slow("10 s of real time on each of two plants beside two CPU-bound processes")
+@pytest.mark.realtime("two real-time plants at 1 kHz and two CPU-bound processes of the test's")
+def test_two_realtime_actuators_beside_two_cpu_bound_processes_hold_their_setpoints():
+    """Overload: two real-time actuators (a plant and a controller each, under two namespaces)
+    and two CPU-bound processes on the machine's cores. On real-time priority the loops keep
+    their rate beside them: each piston settles on its setpoint and stays within BAND of it,
+    nowhere near an end stop; each plant and controller says it ran on that priority."""
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
     nodes = []
-    for name in SIDES:
-        ctrl, _ = side_args(name)
-        nodes += [start("plant_node", "clock_mode:=realtime", f"joint_prefix:={name}_",
-                        ns=f"/{name}"),
-                  start("controller_node", f"joint_prefix:={name}_", *ctrl, ns=f"/{name}")]
-    x = {name: [] for name in SIDES}
     try:
+        for name in SIDES:
+            ctrl, _ = side_args(name)
+            nodes += [start("plant_node", "clock_mode:=realtime", f"joint_prefix:={name}_",
+                            ns=f"/{name}"),
+                      start("controller_node", f"joint_prefix:={name}_", *ctrl, ns=f"/{name}")]
+        x = {name: [] for name in SIDES}
         with ros_context(DOMAIN) as (ctx, ex):
             probe = DiagnosticsProbe(context=ctx)
             for name in SIDES:
@@ -116,21 +129,26 @@ def test_two_realtime_plants_under_two_namespaces_each_follow_their_setpoint():
                     lambda d, n=name, j=joints: x[n].append(contract.piston_measurement(d, j)[1]),
                     contract.QOS, raw=True)
             ex.add_node(probe)
-            deadline = time.monotonic() + 30
-            while time.monotonic() < deadline and not all(  # 3 s of states each since the
-                    _moving_for(v) > 3000 for v in x.values()):  # controller first answered
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and not all(  # BUSY_S of states each since the
+                    _moving_for(v) > BUSY_S * 1000 for v in x.values()):  # controller answered
                 spin_for(ex, 0.2)
             spin_for(ex, 1.5)
             statuses = dict(probe.status)
     finally:
         codes = stop(*nodes)
+        for p in busy:
+            p.kill()
+            p.wait()
     assert codes == [0] * len(nodes), [output(p) for p in nodes]
-    headless = headless_runs(3.0, with_load=False)  # no load node: settled on the setpoint
-    for name in SIDES:
-        settled = np.mean(headless[name]["position"][-200:])
-        assert abs(settled - SIDES[name][0]) < 5e-5
-        # real time is not to the bit: the piston stops within the friction's stick band
-        assert abs(np.mean(x[name][-200:]) - settled) < 1e-4, name
-        st = statuses[f"{name}/eha_plant: status"]
-        assert st["joints"] == f"{name}_piston,{name}_motor" and st["clock_mode"] == "realtime"
-        assert f"{name}/eha_controller: status" in statuses
+    for name, (setpoint, *_) in SIDES.items():
+        moved = np.asarray(x[name][-_moving_for(x[name]):])
+        assert len(moved) > 0.9 * BUSY_S * 1000, (name, len(moved))  # the probe had the states
+        assert np.abs(moved).max() < 0.045, name  # never near the end stops at 50 mm
+        off = np.abs(moved[round(SETTLE_S * 1000):] - setpoint).max()
+        assert off < BAND, (name, off)
+        plant, controller = (statuses[f"{name}/eha_{n}: status"] for n in ("plant", "controller"))
+        assert plant["realtime_priority"] == controller["realtime_priority"] == "true", name
+        assert plant["joints"] == f"{name}_piston,{name}_motor" and plant["clock_mode"] == "realtime"
+        assert abs(float(plant["period_mean_ms"]) - 1.0) < 0.02, (name, plant)
+        assert int(plant["overruns_count"]) < 0.01 * int(plant["ticks"]), (name, plant)
