@@ -15,11 +15,14 @@ from eha_sim.tools.ros_run import rss_mb
 pytestmark = pytest.mark.realtime("a 10 kHz flood of wall time")
 
 FLOOD_S = 6.0
+FLOOD_PRIORITY = 40  # SCHED_FIFO of the flooder, below the nodes' (eha_msgs_py.priority)
 FLOODER = f"""
 import os, time, rclpy
 from std_msgs.msg import Float64
 from eha_msgs_py import contract
+from eha_msgs_py.priority import realtime_priority
 
+realtime_priority(0, {FLOOD_PRIORITY})  # and every thread it starts
 rclpy.init(domain_id={DOMAIN})
 n = rclpy.create_node("flooder")
 pub = n.create_publisher(Float64, contract.POSITION_COMMAND, contract.QOS)
@@ -62,8 +65,10 @@ def test_setpoint_flood_at_10khz():
     finally:
         stop(ctrl, plant)
     # a flood: several times the plant's 1 kHz sent (7-10 kHz from Python on a 2-core
-    # machine beside the plant and controller), and the controller took more of it than one
-    # setpoint per tick (it takes 40-60 % of it there: a message costs it about 0.4 ms)
+    # machine beside the plant and controller; the flooder on real-time priority, as the
+    # nodes are: on the default scheduler beside two CPU-bound processes it sent 4.3 kHz),
+    # and the controller took more of it than one setpoint per tick (it takes 40-60 % of it
+    # there: a message costs it about 0.4 ms)
     assert rate > 5000
     assert int(ctrl_st["commands_count"]) > 1000 * FLOOD_S
     ticks = int(st["ticks"]) - ticks0
