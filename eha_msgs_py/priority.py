@@ -1,7 +1,7 @@
 """Real-time scheduling of a node's threads (SCHED_FIFO), where the system allows it: as
 root, with CAP_SYS_NICE, or within an rtprio limit (/etc/security/limits.conf). A real-time
 loop on a loaded machine holds its rate only so: under the default scheduler two CPU-bound
-processes on 2 cores take the time a 1 kHz loop needs (docs/nodes.md, "Real time")."""
+processes on 2 cores take the time a 1 kHz loop needs (docs/nodes.md, "Real-time priority")."""
 
 from __future__ import annotations
 

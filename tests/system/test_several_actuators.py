@@ -93,13 +93,7 @@ def test_one_plant_hosts_two_actuators_in_lockstep_each_equal_to_its_headless_ru
     assert abs(probes["right"].trajectory()["position"][600] + 0.005) < 2e-4
 
 
-def _moving_for(x: list[float]) -> int:
-    """States since the piston first moved (a loaded machine can start a controller late)."""
-    moved = np.flatnonzero(np.abs(np.asarray(x)) > 1e-5)
-    return len(x) - moved[0] if moved.size else 0
-
-
-BUSY_S = 10.0  # s of states per actuator beside the CPU-bound processes
+BUSY_S = 10.0  # s of wall time per actuator beside the CPU-bound processes, once it moved
 BAND = 2e-4  # m around the setpoint, from SETTLE_S after the piston first moved
 SETTLE_S = 1.0
 
@@ -119,21 +113,20 @@ def test_two_realtime_actuators_beside_two_cpu_bound_processes_hold_their_setpoi
             nodes += [start("plant_node", "clock_mode:=realtime", f"joint_prefix:={name}_",
                             ns=f"/{name}"),
                       start("controller_node", f"joint_prefix:={name}_", *ctrl, ns=f"/{name}")]
-        x = {name: [] for name in SIDES}
+        x = {name: [] for name in SIDES}  # (stamp ns, position m) as the probe gets them
         with ros_context(DOMAIN) as (ctx, ex):
             probe = DiagnosticsProbe(context=ctx)
             for name in SIDES:
                 joints = contract.joint_names(f"{name}_")
                 probe.create_subscription(
                     contract.TYPES[contract.JOINT_STATES], f"/{name}/eha/joint_states",
-                    lambda d, n=name, j=joints: x[n].append(contract.piston_measurement(d, j)[1]),
+                    lambda d, n=name, j=joints: x[n].append(contract.piston_measurement(d, j)[:2]),
                     contract.QOS, raw=True)
             ex.add_node(probe)
-            deadline = time.monotonic() + 60
-            while time.monotonic() < deadline and not all(  # BUSY_S of states each since the
-                    _moving_for(v) > BUSY_S * 1000 for v in x.values()):  # controller answered
+            deadline = time.monotonic() + 60  # start-up, discovery, the controllers' first answers
+            while time.monotonic() < deadline and not all(_moved(v) is not None for v in x.values()):
                 spin_for(ex, 0.2)
-            spin_for(ex, 1.5)
+            spin_for(ex, BUSY_S + 1.5)  # + a status of each
             statuses = dict(probe.status)
     finally:
         codes = stop(*nodes)
@@ -142,13 +135,24 @@ def test_two_realtime_actuators_beside_two_cpu_bound_processes_hold_their_setpoi
             p.wait()
     assert codes == [0] * len(nodes), [output(p) for p in nodes]
     for name, (setpoint, *_) in SIDES.items():
-        moved = np.asarray(x[name][-_moving_for(x[name]):])
-        assert len(moved) > 0.9 * BUSY_S * 1000, (name, len(moved))  # the probe had the states
-        assert np.abs(moved).max() < 0.045, name  # never near the end stops at 50 mm
-        off = np.abs(moved[round(SETTLE_S * 1000):] - setpoint).max()
+        moved_ns = _moved(x[name])
+        assert moved_ns is not None, name
+        after = np.array([p for t, p in x[name] if t >= moved_ns + SETTLE_S * 1e9])
+        # the probe, of the default scheduler, beside four CPU-bound processes (two of the
+        # suite's run) had 6134 states of one actuator in up to 60 s: it samples the loop;
+        # the plant's status counts the ticks
+        assert len(after) > 100, (name, len(after))
+        assert np.abs(after).max() < 0.045, name  # never near the end stops at 50 mm
+        off = np.abs(after - setpoint).max()
         assert off < BAND, (name, off)
         plant, controller = (statuses[f"{name}/eha_{n}: status"] for n in ("plant", "controller"))
         assert plant["realtime_priority"] == controller["realtime_priority"] == "true", name
         assert plant["joints"] == f"{name}_piston,{name}_motor" and plant["clock_mode"] == "realtime"
+        assert int(plant["ticks"]) > BUSY_S * 1000, (name, plant)
         assert abs(float(plant["period_mean_ms"]) - 1.0) < 0.02, (name, plant)
         assert int(plant["overruns_count"]) < 0.01 * int(plant["ticks"]), (name, plant)
+
+
+def _moved(states) -> int | None:
+    """The stamp (ns) of the first state whose piston has left 0 (the controller answered)."""
+    return next((t for t, p in states if abs(p) > 1e-5), None)
