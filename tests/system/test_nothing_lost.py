@@ -16,7 +16,7 @@ import yaml
 from process_helpers import DOMAIN, EHA, output, recorder_status, start, stop, wait_for_tick
 from ros_helpers import overrides
 
-from eha_sim.bags.io import BagError, BagWriter, check_recorded, read_raw
+from eha_sim.bags.io import BagError, BagWriter, check_recorded, read_raw, recorded_losses
 
 DURATION = 4.0
 TICKS = round(DURATION * 1000) + 1
@@ -270,8 +270,12 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
     # wait with it (then its 9 s took 2 s more); either way the count is exact
     assert lost > 100 or wall > RT_STOP_S + 1.5, (lost, recorded, before, ticks, wall)
     assert recorded + lost + before == ticks
+    # the gaps in the publisher's sequence, each with the stamps around it; what the bag's
+    # full write queue dropped has none (recorded_losses: (topic, n, 0, 0)): beside two busy
+    # loops 2024 of 4071 were, the writer behind the burst that comes after SIGCONT
     spans = [s for s in data["eha.lost_spans"] if s[0] == "/eha/joint_states"]
-    assert sum(s[1] for s in spans) == lost and all(s[2] < s[3] for s in spans)
+    assert sum(s[1] for s in spans) <= lost and all(s[2] < s[3] for s in spans)
+    assert sum(n for t, n, _, _ in recorded_losses(bag) if t == "/eha/joint_states") == lost
 
 
 def refused_as_cut_off(bag) -> bool:
