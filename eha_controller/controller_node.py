@@ -20,7 +20,7 @@ from eha_msgs_py import contract
 from eha_msgs_py.diagnostics import OK, WARN, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section, params_files
-from eha_msgs_py.priority import process_priority
+from eha_msgs_py.priority import REFUSED, process_priority
 from eha_msgs_py.silence import SilentInputs
 from eha_sim.experiments.profiles import Profile, profile_texts
 from eha_sim.model.params import load_params, node_section, read_ros_file, texts
@@ -170,9 +170,7 @@ class ControllerNode(Node):
                                "from here")
         self.priority = process_priority()
         if self.priority is False:
-            self.get_logger().warning(
-                "no real-time priority (SCHED_FIFO needs root, CAP_SYS_NICE or an rtprio "
-                "limit): beside CPU-bound processes the answers come late")
+            self.get_logger().warning(REFUSED.format(what="the answers"))
 
     def _on_state(self, data: bytes) -> None:
         try:  # validated before anything is done with it

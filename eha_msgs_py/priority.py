@@ -9,6 +9,8 @@ import os
 
 TICK_PRIORITY = 50  # the real-time plant's tick thread
 NODE_PRIORITY = 45  # every other thread of a real-time node: executor, DDS's receivers
+REFUSED = ("no real-time priority (SCHED_FIFO needs root, CAP_SYS_NICE or an rtprio limit): "
+           "beside CPU-bound processes {what} come late")  # the WARN of a node refused it
 _OWN = {"process": False}  # the node runs as a process of its own (`run_node`)
 
 

@@ -17,7 +17,7 @@ import threading
 import time
 
 from eha_msgs_py import contract
-from eha_msgs_py.priority import TICK_PRIORITY, process_priority, realtime_priority
+from eha_msgs_py.priority import REFUSED, TICK_PRIORITY, process_priority, realtime_priority
 from eha_msgs_py.start_gate import StartGate
 from eha_sim.nodes.lockstep import FORCE_HORIZON_NS, MATCH_S, Lockstep
 from eha_sim.nodes.realtime import READING_S, GridStamps, Ticker
@@ -252,9 +252,7 @@ class RealtimeMode:
         # then the tick's above them
         self.priority = process_priority() is not False and realtime_priority(0, TICK_PRIORITY)
         if not self.priority:
-            node.get_logger().warning(
-                "no real-time priority (SCHED_FIFO needs root, CAP_SYS_NICE or an rtprio "
-                "limit): beside CPU-bound processes the ticks and the commands come late")
+            node.get_logger().warning(REFUSED.format(what="the ticks and the commands"))
         self._await_subscribers()
         while not self._stop.is_set() and not node.stopped:
             self.ticker.wait()
