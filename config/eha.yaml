@@ -16,6 +16,7 @@ eha_plant:
     command_timeout: 0.01            # s (wall), real time: no voltage command for 10 ticks -> safe state (0 = off)
     max_external_force: 1.0e+5       # N: a larger external force is clamped (and counted); 10x the paper's load
     start_subscribers: 0             # tick 0 waits for this many /eha/joint_states subscribers
+    start_recorders: 0               # lockstep: tick 0 waits for this many recorders in the handshake
     discovery_time: 3.5              # s (wall), lockstep: tick 0 no sooner (Fast DDS re-announces each node every 3 s)
     recorder_timeout: 10.0           # s (wall), lockstep: a recorder waited for that holds nothing more this long is dropped
     # Several actuators (docs/nodes.md, "Several actuators"): the topics are relative (eha/...),

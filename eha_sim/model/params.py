@@ -45,6 +45,7 @@ PLANT_NODE_RULES: dict[str, Rule] = {
     "initial_position": (number(math.isfinite), "within the stroke, -stroke/2 to stroke/2 (m)"),
     "republish_period": (number(lambda x: x > 0), "> 0 s"),
     "start_subscribers": (integer(0), "an integer >= 0"),
+    "start_recorders": (integer(0), "an integer >= 0"),
     "clock_divider": (integer(1), "an integer >= 1"),
     "command_timeout": (number(lambda x: x >= 0), ">= 0 s (0 = off)"),
     "max_external_force": (number(lambda x: x > 0), "> 0 N"),

@@ -110,12 +110,16 @@ class LockstepMode:
 
     def _start_if_ready(self) -> None:
         """Publish tick 0 once the handshake allows it (Lockstep.may_start: discovered, every
-        recorder heard, every subscriber of the state topics matched) and start_subscribers
+        recorder heard, start_recorders of them at least, every subscriber of the state topics
+        matched) and start_subscribers
         subscribers are known (the graph knows a subscriber a little before its data path is
         matched, so that count must hold over one more republish period)."""
         node, lock = self.node, self.lock
         left_out = lock.left_out
-        unheard = sum(map(node.count_publishers, self._receipt_topics)) - len(node.recorders.holds)
+        # a recorder the graph shows, or one of start_recorders not in the graph yet (its
+        # receipt publisher can be discovered after its subscriptions are matched)
+        unheard = max(sum(map(node.count_publishers, self._receipt_topics)),
+                      node.cfg["start_recorders"]) - len(node.recorders.holds)
         unmatched = node.unmatched_subscribers()
         if not lock.may_start(time.monotonic() - node.t_start, unheard, unmatched):
             return

@@ -74,10 +74,11 @@ def params_for(s: Scenario, run: Run, params_file: Path | str | None = None,
     src = params_file or config_dir() / "eha.yaml"
     plant = read_ros_params(src, "eha_plant")
     # the graph is known: tick 0 waits for its state subscribers (the controller, the probe of
-    # run_over_ros, the recorder), not for discovery_time
+    # run_over_ros, the recorder) and its recorders (the probe, the recorder), not for
+    # discovery_time
     plant.update({**s.plant, **run.plant, "stop_time": s.duration, "model": run.model,
                   "rate": 1.0 / s.control_period, "clock_mode": "lockstep", "discovery_time": 0.0,
-                  "start_subscribers": 2 + bool(record)})
+                  "start_subscribers": 2 + bool(record), "start_recorders": 1 + bool(record)})
     ctrl = read_ros_params(src, "eha_controller")
     ctrl.update({**s.controller, **run.controller, "rate": 1.0 / s.control_period,
                  "setpoint": asdict(s.setpoint), "use_sim_time": True})

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from ros_helpers import overrides, ros_context, spin_until
+from ros_helpers import overrides, ros_context, spin_for, spin_until
 
 from eha_controller.controller_node import ControllerNode
 from eha_sim.experiments.scenarios import load_scenarios, run_scenario
@@ -161,3 +161,21 @@ def test_a_recorder_in_the_handshake_is_sent_every_state_topic():
         plant.mode._on_receipt(contract.receipt_message("/a_recorder", GONE_NS))  # it left
         plant.check_subscribers()  # (the republish timer's)
         assert sent_in_a_tick() == [0] * 4
+
+
+def test_tick_0_waits_for_start_recorders_recorders():
+    """start_recorders: tick 0 waits until that many recorders are in the handshake, even one
+    whose receipt publisher the graph does not show yet (`eha ros` missed its probe's first
+    ticks that way under load); the recorder that comes late then holds every tick."""
+    with ros_context() as (ctx, ex):
+        ctrl = ControllerNode(context=ctx, parameter_overrides=overrides(
+            use_sim_time=True, setpoint__kind="step", setpoint__value=0.01))
+        plant = PlantNode(context=ctx, parameter_overrides=overrides(
+            stop_time=0.2, wait_for_load=False, discovery_time=0.0, start_recorders=1))
+        for n in (ctrl, plant):
+            ex.add_node(n)
+        assert not spin_for(ex, 1.5, lambda: plant.mode.started)  # no recorder: no tick 0
+        probe = StateProbe(context=ctx)
+        ex.add_node(probe)
+        spin_until(ex, lambda: probe.complete(round(0.2e9)), 60)
+        assert sorted(probe.samples) == list(range(0, round(0.2e9) + 1, 10**6))
