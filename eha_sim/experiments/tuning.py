@@ -142,35 +142,46 @@ def _margins(spec: Any) -> tuple[tuple[str, float], ...]:
 
 
 def robustness(t: Tuning, gains: dict[str, float]) -> dict[str, Any]:
-    """What the tune file bounds, for some gains: the linear loop's margins with each law (the
-    params file's and the first objective scenario's settings, these gains), the holds, and
-    the bounds they break (the holds are not run when a margin is broken already)."""
+    """What the tune file bounds, for some gains, on every plant the objective runs (the
+    nominal, or the `robust:` set): the linear loop's margins with each law (the params
+    file's and the first objective scenario's settings, these gains; per law the worst over
+    the plants), the holds, and the bounds they break, naming the plant where there are
+    several (the holds are not run when a margin is broken already)."""
     name = next(iter(t.objective))
     s, run = t.scenarios[name], t.scenarios[name].runs[0]
-    params = load_params(t.params_file, **{k: v for k, v in {**s.plant, **run.plant}.items()
-                                           if k in PLANT_KEYS})
     cfg = controller_config({**s.controller, **run.controller, **gains}, t.params_file)
-    out: dict[str, Any] = {"margins": linear_loop.law_margins(params, cfg, s.control_period),
-                           "holds": [], "broken": []}
-    for law, m in out["margins"].items():
-        if not m["stable"]:
-            out["broken"].append(f"{law}: the linear loop is unstable")
-        for key, bound in t.margins:
-            value, side = m[MARGINS[key][0]], MARGINS[key][1]
-            if side * (value - bound) > 0 or not math.isfinite(value) and side > 0:
-                out["broken"].append(f"{law}: {key} {value:.3g} ({'at most' if side > 0 else 'at least'} "
-                                     f"{bound:g})")
+    out: dict[str, Any] = {"margins": {}, "holds": [], "broken": []}
+    for i, plant in enumerate(t.plants):
+        on = f" on plant {i + 1} of {len(t.plants)}" if len(t.plants) > 1 else ""
+        params = load_params(t.params_file, **{k: v for k, v in {
+            **s.plant, **run.plant, **plant}.items() if k in PLANT_KEYS})
+        for law, m in linear_loop.law_margins(params, cfg, s.control_period).items():
+            worst = out["margins"].setdefault(law, dict(m))
+            worst["stable"] = worst["stable"] and m["stable"]
+            for field, side in MARGINS.values():
+                worst[field] = side * max(side * worst[field], side * m[field])
+            if not m["stable"]:
+                out["broken"].append(f"{law}: the linear loop is unstable{on}")
+            for key, bound in t.margins:
+                value, side = m[MARGINS[key][0]], MARGINS[key][1]
+                if side * (value - bound) > 0 or not math.isfinite(value) and side > 0:
+                    out["broken"].append(f"{law}: {key} {value:.3g} ({'at most' if side > 0 else 'at least'} "
+                                         f"{bound:g}){on}")
     if out["broken"]:
         return out
-    for h in t.holds:
-        for r in h.runs:
-            m = run_metrics(h, replace(r, controller={**r.controller, **gains}), t.params_file)
-            out["holds"].append({"run": r.name, "load_n": h.load.value,
-                                 "peak_to_peak_m": m["peak_to_peak_m"], "slips_last": m["slips_last"]})
-            if m["slips_last"] or not m["peak_to_peak_m"] <= t.hold_peak_to_peak:
-                out["broken"].append(f"hold {h.load.value / 1e3:g} kN, {r.name}: "
-                                     f"{m['peak_to_peak_m'] * 1e6:.3g} um peak-to-peak, "
-                                     f"{int(m['slips_last'])} slips at the end")
+    for i, plant in enumerate(t.plants):
+        on = f" on plant {i + 1} of {len(t.plants)}" if len(t.plants) > 1 else ""
+        for h in t.holds:
+            for r in h.runs:
+                m = run_metrics(h, replace(r, plant={**r.plant, **plant},
+                                           controller={**r.controller, **gains}), t.params_file)
+                out["holds"].append({"run": r.name, "load_n": h.load.value, "plant": i + 1,
+                                     "peak_to_peak_m": m["peak_to_peak_m"],
+                                     "slips_last": m["slips_last"]})
+                if m["slips_last"] or not m["peak_to_peak_m"] <= t.hold_peak_to_peak:
+                    out["broken"].append(f"hold {h.load.value / 1e3:g} kN, {r.name}: "
+                                         f"{m['peak_to_peak_m'] * 1e6:.3g} um peak-to-peak, "
+                                         f"{int(m['slips_last'])} slips at the end{on}")
     return out
 
 

@@ -1,6 +1,8 @@
 """Gain tuning: the objective is 1 per weight at the starting gains (alone or over a Monte Carlo
 set of plants), better gains score lower, and a bad tune file is refused naming the key."""
 
+from dataclasses import replace
+
 import pytest
 import yaml
 
@@ -97,3 +99,22 @@ def test_a_bad_robustness_section_is_refused(tmp_path, change, words):
     with pytest.raises(StudyError) as err:
         tuning(tmp_path, **change)
     assert words in str(err.value)
+
+
+def test_the_margins_bound_every_plant_of_the_robust_set(tmp_path):
+    """With `robust:` the margins are those of the worst plant of the set: a bound the
+    nominal plant keeps (sensitivity peak 2.016 at standstill) and one plant of the
+    tolerance study breaks (2.030, the softest oil) is broken there, and named."""
+    margins = {"margins": {"sensitivity_peak": 2.025}}
+    nominal = robustness(tuning(tmp_path, **margins), START)
+    assert nominal["broken"] == []
+    assert nominal["margins"]["gain_variable"]["sensitivity_peak"] == pytest.approx(2.016, abs=1e-3)
+    t = tuning(tmp_path, robust={"study": "mc.yaml", "samples": 4}, **margins)
+    r = robustness(t, START)
+    peaks = [robustness(replace(t, plants=(p,)), START)["margins"]["gain_variable"]["sensitivity_peak"]
+             for p in t.plants]
+    assert max(peaks) == pytest.approx(2.030, abs=1e-3) and sorted(peaks)[-2] < 2.025
+    assert r["margins"]["gain_variable"]["sensitivity_peak"] == max(peaks)
+    (broken,) = r["broken"]
+    assert broken.startswith("gain_variable: sensitivity_peak 2.03 (at most 2.025) on plant ")
+    assert broken.endswith(f"{peaks.index(max(peaks)) + 1} of 4")
