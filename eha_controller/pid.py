@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from eha_sim.errors import GainError
 from eha_sim.model.rules import JOINT_PREFIX, Rule, check_keys, check_rules, number
 
 MODES = ("fixed", "gain_variable")
@@ -42,9 +43,6 @@ STALL_PERIODS = 5  # control periods is a stall (step_over)
 SETPOINT = "setpoint"
 CONTROLLER_NODE_KEYS = (*CONTROLLER_NODE_RULES, SETPOINT)
 
-
-class GainError(ValueError):
-    """A controller setting that cannot be used."""
 
 
 @dataclass(frozen=True)

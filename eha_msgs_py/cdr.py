@@ -13,12 +13,11 @@ from __future__ import annotations
 import struct
 from functools import lru_cache
 
+from eha_sim.errors import CdrError
+
 ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little endian
 _U32 = struct.Struct("<I")
 
-
-class CdrError(ValueError):
-    """Bytes that are not the message they should be."""
 
 _STAMP = struct.Struct("<iI")
 

@@ -36,6 +36,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState, TimeReference
 from std_msgs.msg import Float64
 
+from eha_sim.errors import MessageError
+
 from . import cdr, dropouts
 from .topics import (  # noqa: F401 - the topic names are part of the contract
     ACCUMULATOR_PRESSURE,
@@ -134,9 +136,6 @@ class PlantStateLike(Protocol):
     p2: float
     p_acc: float
 
-
-class MessageError(ValueError):
-    """A message that cannot be used (wrong layout, non-finite values)."""
 
 
 def to_stamp(t: float) -> Time:

@@ -17,6 +17,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from eha_msgs_py.priority import own_process
+from eha_sim.errors import EhaError
 
 # a teardown that takes longer prints every thread's stack and exits 1
 SHUTDOWN_LIMIT_S = float(os.environ.get("EHA_SHUTDOWN_LIMIT_S", 10.0))
@@ -48,13 +49,14 @@ def make_executor(context=None):
     return EventsExecutor(context=context)
 
 
-def run_node(factory, args=None, start_errors: tuple[type[Exception], ...] = (), until=None) -> int:
+def run_node(factory, args=None, until=None) -> int:
     """Create the node, spin until Ctrl-C or SIGTERM, then shut down cleanly.
 
-    A node that cannot start (a bad parameter, or one of `start_errors`) prints why and exits
-    with status 2. `until(node)` may end the node with an exit status (the player at the end of
-    its bag); None keeps it running. The loop
-    spins once at a time: the EventsExecutor's own spin() does not return on every error.
+    A node that cannot start (an EhaError: a bad parameter, a bag it cannot use) prints why
+    and exits with status 2; any other exception there is a bug and shows its traceback.
+    `until(node)` may end the node with an exit status (the player at the end of its bag);
+    None keeps it running. The loop spins once at a time: the EventsExecutor's own spin()
+    does not return on every error.
     Ctrl-C and SIGTERM take one path (`_stop`): the node stops after its current callback,
     and from the signal on the rest is bounded by SHUTDOWN_LIMIT_S up to the interpreter's
     exit: a node that hangs (a callback that never returns, DDS, destroy_node) prints every
@@ -67,7 +69,7 @@ def run_node(factory, args=None, start_errors: tuple[type[Exception], ...] = (),
         signal.signal(sig, _stop)
     try:
         node = factory()
-    except (ValueError, KeyError, TypeError, *start_errors) as exc:  # ParameterError is a ValueError
+    except EhaError as exc:
         print(f"cannot start: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2

@@ -22,6 +22,8 @@ from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from eha_sim.errors import ParameterError
+
 ROS_BUILTIN = {"use_sim_time", "start_type_description_service"}
 
 
@@ -67,7 +69,7 @@ def declare_section(node: Node, section: dict[str, Any], notes: dict[str, str] |
         except ParameterException as exc:  # a value outside the range, or of another type
             given = overrides[key].value if key in overrides else value
             rule = rules.get(key) or f"of the type of {value!r}"
-            raise ValueError(f"{key}={given!r}: must be {rule}") from exc
+            raise ParameterError(f"{key}={given!r}: must be {rule}") from exc
     node.add_pre_set_parameters_callback(lambda params: [
         Parameter(p.name, value=coerce(p.value, defaults[p.name])) if p.name in defaults else p
         for p in params])

@@ -19,6 +19,8 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from eha_sim.errors import BagError
+
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 # What the nodes offer (eha_msgs_py.contract.QOS): reliable, keep last 100, volatile.
@@ -29,9 +31,6 @@ STAMPED = {"sensor_msgs/msg/JointState", "sensor_msgs/msg/FluidPressure",
            "geometry_msgs/msg/WrenchStamped", "rosgraph_msgs/msg/Clock",
            "diagnostic_msgs/msg/DiagnosticArray"}
 
-
-class BagError(RuntimeError):
-    """A bag that cannot be written or read (with the path and the reason)."""
 
 
 class BagWriter:

@@ -16,7 +16,8 @@ from typing import BinaryIO
 
 from rosbags.rosbag2.storage_mcap import decompress  # the chunk codecs rosbags reads with
 
-from eha_sim.bags.io import BagError, BagWriter
+from eha_sim.bags.io import BagWriter
+from eha_sim.errors import BagError
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_DATA_END = 0x03, 0x04, 0x05, 0x06, 0x0F

@@ -9,10 +9,11 @@ import yaml
 
 from eha_msgs_py import topics
 from eha_msgs_py.dropouts import FRAMES, TOPIC_CHANNEL, Silences, faults_of, unsent_values
-from eha_sim.bags.io import BagError, bag_index, check_grid, check_recorded, read_messages
+from eha_sim.bags.io import bag_index, check_grid, check_recorded, read_messages
+from eha_sim.errors import BagError, GridError
 from eha_sim.experiments.closed_loop import Trajectory
 from eha_sim.experiments.scenarios import Scenario, load_scenarios
-from eha_sim.experiments.ticks import GridError, anchor, place, place_holes, tick_period
+from eha_sim.experiments.ticks import anchor, place, place_holes, tick_period
 from eha_sim.model.params import config_dir
 
 _PRESSURES = {t: c for t, c in TOPIC_CHANNEL.items() if t != topics.MOTOR_CURRENT}

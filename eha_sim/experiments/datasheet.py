@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from eha_controller import PidConfig, PositionController
+from eha_sim.errors import DatasheetError
 from eha_sim.experiments import linear_loop, sinestream
 from eha_sim.experiments.closed_loop import Trajectory, run_closed_loop
 from eha_sim.experiments.metrics import holding
@@ -109,14 +110,14 @@ class Spec:
 
     @classmethod
     def load(cls, path: Path | str | None = None, **overrides: Any) -> Spec:
-        """The spec of a file (default: config/datasheet.yaml) with overrides; ValueError
+        """The spec of a file (default: config/datasheet.yaml) with overrides; DatasheetError
         naming an unknown key or a value against its rule."""
         path = Path(path or config_dir() / "datasheet.yaml")
         values = read_ros_file(path)
-        check_keys(overrides, SPEC_RULES, "datasheet", required=False)
+        check_keys(overrides, SPEC_RULES, "datasheet", DatasheetError, required=False)
         values.update(overrides)
-        check_keys(values, SPEC_RULES, f"datasheet ({path})")
-        check_rules(values, SPEC_RULES)
+        check_keys(values, SPEC_RULES, f"datasheet ({path})", DatasheetError)
+        check_rules(values, SPEC_RULES, DatasheetError)
         return cls(**values)
 
     def check(self, act: Actuator) -> None:
@@ -126,18 +127,18 @@ class Spec:
         nyquist = 0.5 / act.dt
         for key in ("frequency_min", "stiffness_frequency_min"):
             if getattr(self, key) >= self.frequency_max:
-                raise ValueError(f"{key}={getattr(self, key)!r}: must be below frequency_max")
+                raise DatasheetError(f"{key}={getattr(self, key)!r}: must be below frequency_max")
         if self.frequency_max >= nyquist:
-            raise ValueError(f"frequency_max={self.frequency_max!r}: must be below half the "
-                             f"control rate ({nyquist:g} Hz)")
+            raise DatasheetError(f"frequency_max={self.frequency_max!r}: must be below half the "
+                                 f"control rate ({nyquist:g} Hz)")
         for key, value in (("amplitudes", max(self.amplitudes)), ("rate_step", self.rate_step),
                            ("threshold_max", self.threshold_max)):
             if value >= half:
-                raise ValueError(f"{key}: {value!r} m is beyond the stroke (+/- {half:g} m)")
+                raise DatasheetError(f"{key}: {value!r} m is beyond the stroke (+/- {half:g} m)")
         if self.threshold_min >= self.threshold_max:
-            raise ValueError("threshold_min must be below threshold_max")
+            raise DatasheetError("threshold_min must be below threshold_max")
         if not self.hold_settle_time < self.hold_time or not self.hold_last <= self.hold_time:
-            raise ValueError("hold_settle_time and hold_last must lie within hold_time")
+            raise DatasheetError("hold_settle_time and hold_last must lie within hold_time")
 
     def grid(self, low: float) -> list[float]:
         """Log-spaced frequencies from `low` to frequency_max (any frequency: each is measured

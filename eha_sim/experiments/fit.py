@@ -29,13 +29,14 @@ from scipy.signal import savgol_filter
 from scipy.sparse import lil_matrix
 from scipy.stats import t as student_t
 
-from eha_sim.experiments.ticks import GridError, anchor, place_holes, tick_period
+from eha_sim.errors import FitError, GridError, IntegrationError, ParameterError
+from eha_sim.experiments.ticks import anchor, place_holes, tick_period
 from eha_sim.model.assembled import N_STATES, StateIndex
 from eha_sim.model.friction import friction_force
 from eha_sim.model.jack import end_stop_force
 from eha_sim.model.motor import protected_voltage
-from eha_sim.model.params import EhaParams, ParameterError, pack
-from eha_sim.solvers.plant import EhaPlant, IntegrationError
+from eha_sim.model.params import EhaParams, pack
+from eha_sim.solvers.plant import EhaPlant
 
 # The signals a fit can compare, with their default noise scales (a typical sensor's noise:
 # the weights of the residuals; the intervals use the residuals' own variance).
@@ -59,9 +60,6 @@ MIN_SEGMENTS = 2  # with fewer a record is refused (the intervals' clusters are 
 JOINT_NFEV = 40
 _RULE_BOUNDS = {"positive": (0.0, math.inf), "nonnegative": (0.0, math.inf)}
 
-
-class FitError(ValueError):
-    """A record or a request the fit cannot use (the message names what is wrong)."""
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from eha_sim.errors import ScenarioError
 from eha_sim.experiments.closed_loop import Trajectory
 from eha_sim.experiments.scenarios import Run, Scenario, run_faults, run_run
 from eha_sim.model.faults import Fault
@@ -214,13 +215,13 @@ def check_claims(s: Scenario) -> None:
     for name in s.claims:
         claim = CLAIMS.get(name)
         if claim is None:
-            raise ValueError(f"scenario {s.name}: claims: {name!r} must be one of {sorted(CLAIMS)}")
+            raise ScenarioError(f"scenario {s.name}: claims: {name!r} must be one of {sorted(CLAIMS)}")
         if claim.kind != s.kind:
-            raise ValueError(f"scenario {s.name}: claim {name} is of kind {claim.kind}, "
-                             f"the scenario of kind {s.kind}")
+            raise ScenarioError(f"scenario {s.name}: claim {name} is of kind {claim.kind}, "
+                                f"the scenario of kind {s.kind}")
         if not set(claim.runs) <= runs:
-            raise ValueError(f"scenario {s.name}: claim {name} compares the runs {list(claim.runs)}; "
-                             f"the scenario has {sorted(runs)}")
+            raise ScenarioError(f"scenario {s.name}: claim {name} compares the runs {list(claim.runs)}; "
+                                f"the scenario has {sorted(runs)}")
 
 
 def claims(s: Scenario, m: dict[str, dict[str, float]]) -> list[tuple[str, bool]]:

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from eha_sim.errors import ScenarioError
 from eha_sim.model.rules import check_keys
 
 KINDS = ("off", "step", "ramp", "sine")
@@ -35,18 +36,18 @@ class Profile:
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
-            raise ValueError(f"profile kind={self.kind!r}: must be one of {KINDS}")
+            raise ScenarioError(f"profile kind={self.kind!r}: must be one of {KINDS}")
         for key in ("start", "value", "offset", "slope", "amplitude", "frequency"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ValueError(f"profile {key}={v!r}: must be a finite number")
+                raise ScenarioError(f"profile {key}={v!r}: must be a finite number")
         if self.frequency < 0:
-            raise ValueError(f"profile frequency={self.frequency!r}: must be >= 0 Hz")
+            raise ScenarioError(f"profile frequency={self.frequency!r}: must be >= 0 Hz")
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> Profile:
         values = dict(values or {})
-        check_keys(values, cls.__dataclass_fields__, "profile", ValueError, required=False)
+        check_keys(values, cls.__dataclass_fields__, "profile", ScenarioError, required=False)
         return cls(**values)
 
     @classmethod

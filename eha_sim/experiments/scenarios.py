@@ -11,6 +11,7 @@ import yaml
 
 from eha_controller import PidConfig, PositionController
 from eha_controller.pid import CONTROLLER_NODE_KEYS
+from eha_sim.errors import ScenarioError
 from eha_sim.experiments.closed_loop import Trajectory, run_closed_loop
 from eha_sim.experiments.profiles import Profile
 from eha_sim.model.faults import Fault, FaultState, parse_faults
@@ -65,22 +66,23 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
-            raise ValueError(f"scenario {self.name}: kind={self.kind!r} must be one of {KINDS}")
+            raise ScenarioError(f"scenario {self.name}: kind={self.kind!r} must be one of {KINDS}")
         for key in ("duration", "control_period"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-                raise ValueError(f"scenario {self.name}: {key}={value!r} must be a number > 0 s")
+                raise ScenarioError(f"scenario {self.name}: {key}={value!r} must be a number > 0 s")
         if not self.runs:
-            raise ValueError(f"scenario {self.name}: runs must name at least one run")
+            raise ScenarioError(f"scenario {self.name}: runs must name at least one run")
         for run in self.runs:
             if run.model not in PLANT_MODELS:
-                raise ValueError(
+                raise ScenarioError(
                     f"scenario {self.name}, run {run.name}: model must be one of {PLANT_MODELS}")
         if self.kind == "fault" and sum(bool(run_faults(self, r)) for r in self.runs) != 1:
-            raise ValueError(f"scenario {self.name}: a fault scenario has one run with plant.faults")
+            raise ScenarioError(f"scenario {self.name}: a fault scenario has one run with plant.faults")
         for key, rule in KIND_METRICS.get(self.kind, {}).items():
             if key not in self.metrics:
-                raise ValueError(f"scenario {self.name}: a {self.kind} scenario needs metrics.{key} ({rule})")
+                raise ScenarioError(
+                    f"scenario {self.name}: a {self.kind} scenario needs metrics.{key} ({rule})")
         from eha_sim.experiments.metrics import check_claims  # the claims live beside the measures
 
         check_claims(self)
@@ -92,49 +94,49 @@ def load_scenarios(path: Path | str | None = None) -> dict[str, Scenario]:
     with path.open() as fh:
         doc = yaml.safe_load(fh)
     if not isinstance(doc, dict) or not doc:
-        raise ValueError(f"{path}: must map scenario names to their entries")
+        raise ScenarioError(f"{path}: must map scenario names to their entries")
     out = {}
     for name, spec in doc.items():
         try:
             out[name] = _scenario(str(name), spec)
         except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from None
+            raise ScenarioError(f"{path}: {exc}") from None
     return out
 
 
 def _scenario(name: str, spec: Any) -> Scenario:
-    """One entry of a scenarios file; ValueError naming the key and its rule."""
+    """One entry of a scenarios file; ScenarioError naming the key and its rule."""
     if not isinstance(spec, dict):
-        raise ValueError(f"scenario {name}: must be a mapping of {list(SCENARIO_KEYS)}")
+        raise ScenarioError(f"scenario {name}: must be a mapping of {list(SCENARIO_KEYS)}")
     unknown = sorted(set(spec) - set(SCENARIO_KEYS))
     missing = [k for k in ("kind", "duration", "control_period", "runs") if k not in spec]
     if unknown or missing:
-        raise ValueError(f"scenario {name}: " + "; ".join(
+        raise ScenarioError(f"scenario {name}: " + "; ".join(
             [f"unknown key(s) {unknown}: the keys are {list(SCENARIO_KEYS)}"] * bool(unknown)
             + [f"missing key(s) {missing}"] * bool(missing)))
     spec = dict(spec)
     runs = spec.pop("runs")
     if not isinstance(runs, dict):
-        raise ValueError(f"scenario {name}: runs must map run names to their overrides ({list(RUN_KEYS)})")
+        raise ScenarioError(f"scenario {name}: runs must map run names to their overrides ({list(RUN_KEYS)})")
     for key in ("controller", "plant", "metrics"):
         if not isinstance(spec.get(key, {}), dict):
-            raise ValueError(f"scenario {name}: {key} must be a mapping")
+            raise ScenarioError(f"scenario {name}: {key} must be a mapping")
     claims = spec.pop("claims", None) or []
     if not (isinstance(claims, list) and all(isinstance(c, str) for c in claims)):
-        raise ValueError(f"scenario {name}: claims must be a list of claim names")
+        raise ScenarioError(f"scenario {name}: claims must be a list of claim names")
     out = []
     for r, v in runs.items():
         v = v or {}
         if not isinstance(v, dict) or set(v) - set(RUN_KEYS) or not all(
                 isinstance(v.get(k, {}), dict) for k in ("plant", "controller")):
-            raise ValueError(f"scenario {name}, run {r}: must map some of {list(RUN_KEYS)} "
-                             "(plant and controller: mappings)")
+            raise ScenarioError(f"scenario {name}, run {r}: must map some of {list(RUN_KEYS)} "
+                                "(plant and controller: mappings)")
         out.append(Run(name=str(r), **v))
     try:
         setpoint = Profile.from_dict(spec.pop("setpoint", None))
         load = Profile.from_dict(spec.pop("load", None))
     except (TypeError, KeyError, ValueError) as exc:
-        raise ValueError(f"scenario {name}: {exc}") from None
+        raise ScenarioError(f"scenario {name}: {exc}") from None
     return Scenario(name=name, runs=tuple(out), setpoint=setpoint, load=load, claims=tuple(claims),
                     **spec)
 

@@ -24,6 +24,7 @@ import yaml
 from scipy import stats
 
 from eha_controller import PidConfig
+from eha_sim.errors import StudyError
 from eha_sim.experiments.metrics import run_metrics
 from eha_sim.experiments.scenarios import Run, Scenario, build, load_scenarios
 from eha_sim.model.params import EhaParams, config_dir, read_yaml
@@ -35,9 +36,6 @@ KINDS = ("grid", "normal", "uniform")
 PLANT_KEYS = tuple(f.name for f in fields(EhaParams) if f.type in ("float", float))
 CONTROLLER_KEYS = tuple(f.name for f in fields(PidConfig) if f.type in ("float", float))
 
-
-class StudyError(ValueError):
-    """A study file that cannot be run: names the key and the rule."""
 
 
 @dataclass(frozen=True)

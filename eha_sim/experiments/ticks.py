@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from eha_sim.errors import GridError
+
 JITTER = 0.25  # of a tick: how far a stamp may lie from its tick's time and still be placed on it
 OFF_GRID = 0.05  # of the stamps, at most, off their ticks where holes are read (`place_holes`)
 
-
-class GridError(ValueError):
-    """Stamps that cannot be placed on a tick grid: the message says where and by how much."""
 
 
 def tick_period(stamps_ns) -> int:

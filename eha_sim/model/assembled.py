@@ -9,6 +9,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from eha_sim.errors import ParameterError
 from eha_sim.model._jit import jit
 from eha_sim.model.friction import friction_force
 from eha_sim.model.jack import end_stop_force, hydraulic_force, pressure_rates
@@ -94,8 +95,8 @@ def initial_state(p, position: float = 0.0) -> np.ndarray:
     at `position` inside the stroke (ValueError outside it: the end stops would fling it)."""
     half = p[P.X_MAX]  # packed as stroke / 2
     if not abs(position) <= half:
-        raise ValueError(f"initial_position={position!r}: must be within the stroke, "
-                         f"-{half:g} to {half:g} m")
+        raise ParameterError(f"initial_position={position!r}: must be within the stroke, "
+                             f"-{half:g} to {half:g} m")
     y = np.zeros(N_STATES)
     y[S.POSITION] = position
     y[S.P1] = y[S.P2] = p[P.PACI]

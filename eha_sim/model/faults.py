@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from eha_sim.errors import FaultError
 from eha_sim.model.params import ParamIndex
 from eha_sim.model.sensors import CHANNELS, Sensors
 
@@ -51,9 +52,6 @@ FAULTS: dict[str, tuple[float, str]] = {
     **{k: v[:2] for k, v in PLANT_FAULTS.items()},
     **{f"{c}_{kind}": v for c in CHANNELS for kind, v in SENSOR_FAULTS.items()}}
 
-
-class FaultError(ValueError):
-    """A fault request that cannot be used (the message says why)."""
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from eha_sim.errors import ParameterError
 from eha_sim.model.rules import (
     ACTUATOR_NAME,
     JOINT_PREFIX,
@@ -60,9 +61,6 @@ PLANT_NODE_KEYS = tuple(PLANT_NODE_RULES)
 # The keys of eha_plant that are not model parameters: the node's and the sensors'.
 NOT_MODEL_KEYS = (*PLANT_NODE_KEYS, *SENSOR_KEYS)
 
-
-class ParameterError(ValueError):
-    """A parameter value (or key) that the model cannot take."""
 
 
 def _f(unit: str, rule: str, doc: str, index: str | None = None) -> Any:

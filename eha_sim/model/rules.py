@@ -11,6 +11,8 @@ import re
 from collections.abc import Callable
 from typing import Any
 
+from eha_sim.errors import ParameterError
+
 Rule = tuple[Callable[[Any], bool], str]  # (test, what is allowed)
 
 
@@ -42,15 +44,16 @@ def strings(test: Callable[[str], bool] = lambda _: True) -> Callable[[Any], boo
     return lambda x: isinstance(x, list) and all(isinstance(t, str) and test(t) for t in x)
 
 
-def check_rules(values: dict[str, Any], rules: dict[str, Rule]) -> dict[str, Any]:
-    """`values` if each key of `rules` passes; else ValueError naming key, value and rule."""
+def check_rules(values: dict[str, Any], rules: dict[str, Rule],
+                error: type[Exception] = ParameterError) -> dict[str, Any]:
+    """`values` if each key of `rules` passes; else `error` naming key, value and rule."""
     for key, (ok, allowed) in rules.items():
         if not ok(values[key]):
-            raise ValueError(f"{key}={values[key]!r}: must be {allowed}")
+            raise error(f"{key}={values[key]!r}: must be {allowed}")
     return values
 
 
-def check_keys(values: dict[str, Any], known, what: str, error: type[Exception] = ValueError,
+def check_keys(values: dict[str, Any], known, what: str, error: type[Exception] = ParameterError,
                required: bool = True) -> None:
     """Raise `error` for keys of `values` not in `known` (and, if required, for missing ones)."""
     unknown = sorted(set(values) - set(known))

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from eha_sim.errors import SensorError
 from eha_sim.model.rules import Rule, check_keys, check_rules, integer, number
 
 CHANNELS = ("position", "velocity", "motor_angle", "motor_speed", "p1", "p2", "p_acc", "current")
@@ -43,9 +44,6 @@ SPEC_RULES: dict[str, Rule] = {
     "high": _FINITE,
 }
 
-
-class SensorError(ValueError):
-    """A sensor setting that cannot be used."""
 
 
 @dataclass(frozen=True)

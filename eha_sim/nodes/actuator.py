@@ -13,10 +13,10 @@ import time
 from dataclasses import replace
 
 from eha_msgs_py import contract, dropouts
-from eha_sim.model.faults import FaultError, FaultState
+from eha_sim.errors import FaultError, IntegrationError
+from eha_sim.model.faults import FaultState
 from eha_sim.model.sensors import true_values
 from eha_sim.nodes.watchdog import Watchdog
-from eha_sim.solvers import IntegrationError
 
 RETRY_SPLIT = 10  # a tick the integrator fails is retried in this many parts
 

@@ -23,9 +23,10 @@ from eha_msgs_py.diagnostics import ERROR, OK, WARN, Status, publish_statuses, s
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import WarnOnce, declare_section, refuse_changes, split
 from eha_msgs_py.receipt import RecorderTable
+from eha_sim.errors import FaultError
 from eha_sim.model import EhaParams, initial_state, pack, sensors
 from eha_sim.model._jit import COMPILED
-from eha_sim.model.faults import Fault, FaultError, parse_faults
+from eha_sim.model.faults import Fault, parse_faults
 from eha_sim.model.params import (
     PLANT_NODE_KEYS,
     PLANT_NODE_RULES,

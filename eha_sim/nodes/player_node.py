@@ -31,7 +31,8 @@ from eha_msgs_py.diagnostics import ERROR, OK, Status, publish_status
 from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section, refuse_changes
 from eha_msgs_py.start_gate import StartGate
-from eha_sim.bags.io import BagError, bag_index, check_recorded, read_raw
+from eha_sim.bags.io import bag_index, check_recorded, read_raw
+from eha_sim.errors import BagError, ParameterError
 from eha_sim.model.params import node_section, texts
 from eha_sim.model.rules import check_rules, integer, is_bool, number, strings
 
@@ -63,7 +64,7 @@ def parse_remaps(remap: list[str]) -> dict[str, str]:
     for item in remap:
         old, sep, new = item.partition(":=")
         if not sep or not old.startswith("/") or not new.startswith("/"):
-            raise ValueError(f"remap={item!r}: must be /old:=/new")
+            raise ParameterError(f"remap={item!r}: must be /old:=/new")
         out[old] = new
     return out
 
@@ -76,8 +77,8 @@ class PlayerNode(Node):
         check_rules(v, RULES)
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         if self.sim_time and v["clock"]:
-            raise ValueError(f"clock={v['clock']!r}: must be 0 with use_sim_time (the running "
-                             "plant's /clock sets the time; a second /clock would move it back)")
+            raise ParameterError(f"clock={v['clock']!r}: must be 0 with use_sim_time (the running "
+                                 "plant's /clock sets the time; a second /clock would move it back)")
         self.rate, self.loop, self.bag = float(v["rate"]), v["loop"], v["bag"]
         self.need = v["wait_for_subscribers"]
         self.remaps = parse_remaps(list(v["remap"]))
@@ -248,7 +249,7 @@ def played_out(node: PlayerNode) -> int | None:
 
 
 def main(args=None) -> int:
-    return run_node(PlayerNode, args, start_errors=(BagError,), until=played_out)
+    return run_node(PlayerNode, args, until=played_out)
 
 
 if __name__ == "__main__":

@@ -49,7 +49,7 @@ from eha_msgs_py.node_main import run_node
 from eha_msgs_py.node_params import declare_section, refuse_changes
 from eha_msgs_py.receipt import GONE_NS, Receipt, Sequence
 from eha_msgs_py.topics import namespace_of
-from eha_sim.bags.io import STAMPED, STORAGES, BagError, BagWriter
+from eha_sim.bags.io import STAMPED, STORAGES, BagWriter
 from eha_sim.model.params import node_section, texts
 from eha_sim.model.rules import check_rules, is_bool, strings
 
@@ -505,7 +505,7 @@ class RecorderNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(RecorderNode, args, start_errors=(BagError,))
+    return run_node(RecorderNode, args)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.linalg import expm
 
 import eha_sim.model.assembled as model
+from eha_sim.errors import FaultError
 from eha_sim.model.assembled import N_STATES
 from eha_sim.model.params import EhaParams, pack
 from eha_sim.solvers.plant import EhaPlant
@@ -72,5 +73,5 @@ class LinearEhaPlant(EhaPlant):
 
     @property
     def packed(self):
-        raise ValueError("faults act on the nonlinear model; the linear one is fixed at its "
+        raise FaultError("faults act on the nonlinear model; the linear one is fixed at its "
                          "operating point")

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 import eha_sim.model.assembled as model
+from eha_sim.errors import IntegrationError, ParameterError
 from eha_sim.model.assembled import N_STATES, StateIndex
 from eha_sim.model.params import EhaParams, pack
 from eha_sim.model.refeeding import low_pressure_side
@@ -30,9 +31,6 @@ CONDITION_NAMES = {
     model.RELIEF_OPEN: "relief_open",
 }
 
-
-class IntegrationError(RuntimeError):
-    """The integrator could not advance the state; the state is left as it was."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,7 +72,7 @@ class EhaPlant:
         else:
             y = np.array(initial, dtype=float)
         if y.shape != (N_STATES,) or not np.all(np.isfinite(y)):
-            raise ValueError(f"initial state must be {N_STATES} finite values, got {y!r}")
+            raise ParameterError(f"initial state must be {N_STATES} finite values, got {y!r}")
         self._y = y
         self._t = 0.0 if not isinstance(initial, PlantState) else initial.time
         self._u = np.zeros(2)
@@ -86,7 +84,7 @@ class EhaPlant:
     def step(self, dt: float, voltage: float, external_force: float) -> None:
         """Advance by dt (s) with the voltage command (V) and external force (N) held."""
         if not dt > 0:
-            raise ValueError(f"dt={dt!r}: must be > 0 s")
+            raise ParameterError(f"dt={dt!r}: must be > 0 s")
         self._u[0] = voltage
         self._u[1] = external_force
         self._advance(dt)

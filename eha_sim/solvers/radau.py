@@ -9,9 +9,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import eha_sim.model.assembled as model
+from eha_sim.errors import IntegrationError
 from eha_sim.model.assembled import N_STATES
 from eha_sim.model.jacobian import jacobian
-from eha_sim.solvers.plant import ATOL, EhaPlant, IntegrationError
+from eha_sim.solvers.plant import ATOL, EhaPlant
 
 
 class ReferencePlant(EhaPlant):

@@ -23,9 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from eha_sim.bags.io import BagError
+from eha_sim.errors import EhaError, ScenarioError
 from eha_sim.experiments import claims, evaluate, load_scenarios, run_scenario
-from eha_sim.model.params import ParameterError
 from eha_sim.tools.signals import ctrl_c_kept
 
 UNITS = (("_pct", "%", 1.0), ("_mps", "mm/s", 1e3), ("_m", "mm", 1e3), ("_pa", "MPa", 1e-6),
@@ -56,7 +55,7 @@ def _select(scenarios: dict, names: list[str], default: list[str]) -> list[str]:
         return list(scenarios)
     unknown = [n for n in names if n not in scenarios]
     if unknown:
-        raise ValueError(f"unknown scenario(s) {unknown}; known: {list(scenarios)}")
+        raise ScenarioError(f"unknown scenario(s) {unknown}; known: {list(scenarios)}")
     return names
 
 
@@ -350,7 +349,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with ctrl_c_kept():  # a Ctrl-C while numba loads the compiled model is not swallowed
             return args.func(args)
-    except (ParameterError, ValueError, OSError, BagError) as exc:
+    except (EhaError, OSError) as exc:  # bad input or a file; anything else is a bug
         print(f"eha: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -17,7 +17,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from eha_sim.bags.reference import trajectories  # noqa: E402
-from eha_sim.experiments.fit import FitError, FitResult, Record, Replay, fit  # noqa: E402
+from eha_sim.errors import FitError
+from eha_sim.experiments.fit import FitResult, Record, Replay, fit  # noqa: E402
 from eha_sim.model.params import load_params, write_ros_file  # noqa: E402
 
 _UNITS = {"position": ("mm", 1e3), "velocity": ("mm/s", 1e3), "p1": ("MPa", 1e-6),

@@ -160,3 +160,23 @@ def test_a_real_time_controller_acts_on_the_newest_state_not_a_backlog():
     taken = [t for t in answers if t in burst]
     assert len(taken) < 25, len(taken)
     assert ctrl.counts["held"] == 0, ctrl.counts
+
+
+@pytest.mark.parametrize("raised, code, shown", [
+    ("ParameterError('rate=-1.0: must be > 0 Hz')", 2, "cannot start: rate=-1.0: must be > 0 Hz"),
+    ("KeyError('rate')", 1, "Traceback"),  # a bug, not the user's input
+])
+def test_a_node_that_cannot_start_says_why_and_a_bug_shows_its_traceback(raised, code, shown):
+    """run_node (every node's main): an EhaError at the start is bad input, said in one line
+    with exit 2; any other exception is a bug and keeps its traceback (not "cannot start")."""
+    import subprocess
+    import sys
+
+    program = ("from eha_msgs_py.node_main import run_node\n"
+               "from eha_sim.errors import ParameterError\n"
+               f"def factory():\n    raise {raised}\n"
+               "raise SystemExit(run_node(factory, ['node']))\n")
+    r = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=60)
+    assert r.returncode == code and shown in r.stderr, r.stderr
+    assert ("Traceback" in r.stderr) == (code != 2), r.stderr
+

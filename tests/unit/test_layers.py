@@ -1,7 +1,7 @@
 """The dependency rule of the house: the core (model, solvers, experiments and the control
 law) imports nothing of the contract, the bags, the nodes or the tools, and nothing of ROS; the
-contract (eha_msgs_py) imports nothing of eha_sim or eha_controller; the nodes import no
-tool."""
+contract (eha_msgs_py) imports nothing of eha_sim but its errors, nor of eha_controller; the
+nodes import no tool; the errors module imports nothing of the project."""
 
 import ast
 import subprocess
@@ -12,6 +12,7 @@ ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("eha_sim", "eha_controller", "eha_msgs_py")
 # layer -> the module prefixes in it (the longest prefix decides)
 LAYERS = {
+    "errors": ("eha_sim.errors",),
     "model": ("eha_sim.model", "eha_sim.lazy"),
     "law": ("eha_controller.pid", "eha_controller.timeline", "eha_controller.shaping"),
     "solvers": ("eha_sim.solvers",),
@@ -23,10 +24,11 @@ LAYERS = {
 }
 # the packages' own __init__: what they export decides their layer
 INITS = {"eha_sim": "solvers", "eha_controller": "law"}
-CORE = {"model", "law", "solvers", "experiments"}
+CORE = {"errors", "model", "law", "solvers", "experiments"}
 # what the core may not import from outside: ROS, its messages, bag files
 NOT_IN_CORE = ("rclpy", "rosbags", "rcl_interfaces", "builtin_interfaces", "rosidl", "mcap")
-ALLOWED = {
+ALLOWED = {layer: {"errors"} | allowed for layer, allowed in {
+    "errors": set(),
     "model": {"model"},
     "law": {"model", "law"},
     "solvers": {"model", "solvers"},
@@ -35,7 +37,7 @@ ALLOWED = {
     "bags": CORE | {"contract", "bags"},
     "nodes": CORE | {"contract", "bags", "nodes"},
     "tools": set(LAYERS),
-}
+}.items()}
 
 
 def layer_of(module: str) -> str | None:
@@ -121,3 +123,25 @@ def test_a_lazy_package_lists_its_exports_without_loading_them():
             "'numba' in sys.modules, eha_sim.load_params.__module__)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["True", "True", "False", "eha_sim.model.params"]
+
+
+def test_bad_input_is_raised_as_an_eha_error_of_the_errors_module():
+    """One errors module: the exception classes of bad input are defined in eha_sim/errors.py
+    only, each an EhaError (what the shells catch), and the project raises no bare ValueError,
+    TypeError or KeyError of its own (a shell would take it for a bug; tracebacks are for
+    those). StudyInterrupted (tools/study.py) is a Ctrl-C carried out of a study, not input."""
+    import eha_sim.errors as errors
+
+    defined, raised = [], []
+    for path in sources():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef) and any(
+                    getattr(b, "id", "").endswith(("Error", "Exception")) for b in node.bases):
+                defined.append(f"{module_name(path)}.{node.name}")
+            if isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call) and getattr(
+                    node.exc.func, "id", "") in ("ValueError", "TypeError", "KeyError"):
+                raised.append(f"{module_name(path)}:{node.lineno}")
+    mine = {f"eha_sim.errors.{c.__name__}" for c in vars(errors).values()
+            if isinstance(c, type) and issubclass(c, errors.EhaError)}
+    assert sorted(set(defined) - mine) == ["eha_sim.tools.study.StudyInterrupted"]
+    assert len(mine) >= 14 and raised == []
