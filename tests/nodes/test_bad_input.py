@@ -145,12 +145,19 @@ def test_a_real_time_controller_acts_on_the_newest_state_not_a_backlog():
         def state(ns: int) -> bytes:
             return cdr.joint_state(ns, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], contract.JOINTS, "")
 
-        ns = time.time_ns()
-        for _ in range(300):  # 1 kHz for 0.3 s
+        def switched() -> bool:  # the newest-only reader delivered, the other one is gone
+            return ctrl._backlog is None and pub.get_subscription_count() == 1
+
+        ns, sent, end = time.time_ns(), 0, time.monotonic() + 10
+        # 1 kHz for 0.3 s at least, and on until the switch is done: the new reader matches
+        # when DDS gets to it (seen later than 0.3 s under load), and only a state sent after
+        # that completes the switch
+        while (sent < 300 or not switched()) and time.monotonic() < end:
             ns = max(ns + 1_000_000, time.time_ns())
             pub.publish(state(ns))
+            sent += 1
             ex.spin_once(timeout_sec=0.001)
-        spin_until(ex, lambda: ctrl._backlog is None and pub.get_subscription_count() == 1, 10)
+        assert switched(), "the newest-only reader never delivered"
         assert ctrl.counts["held"] == 0 and ctrl.counts["states"] > 100, ctrl.counts
         burst = [ns + 100_000 * (k + 1) for k in range(50)]
         for t in burst:
