@@ -280,14 +280,19 @@ def test_a_stopped_realtime_recorder_counts_exactly_what_it_misses(tmp_path):
 
 def refused_as_cut_off(bag) -> bool:
     """Whether the bag says the plant's tick topics were cut off (then its readers refuse
-    it, naming them); False for a bag that says nothing was."""
-    cut = custom_data(bag)["eha.cut_off"]
+    it, naming them, and the plant's counts are short); False for a bag that says nothing
+    was, or only the controller's voltage command: a cut-off is per writer (Fast DDS
+    delivers nothing more of one writer after the reader's process stood still), the plant's
+    five topics together or the controller's one (seen once in five runs), and the plant's
+    counts are whole then."""
+    cut = set(custom_data(bag)["eha.cut_off"])
     if not cut:
         return False
-    assert set(cut) >= set(TICK_TOPICS) - {"/eha/voltage_command"}, cut
-    with pytest.raises(BagError, match="nothing more of /eha/accumulator_pressure"):
+    plant = set(TICK_TOPICS) - {"/eha/voltage_command"}
+    assert plant <= cut or cut == {"/eha/voltage_command"}, cut
+    with pytest.raises(BagError, match=f"nothing more of {sorted(cut)[0]}"):
         check_recorded(bag)
-    return True
+    return plant <= cut
 
 
 def counted(status) -> int:

@@ -78,7 +78,13 @@ def test_realtime_plant_survives_a_killed_controller():
             assert spin_for(ex, 10, lambda: status().get("watchdog") == "active"), (
                 str(status()), history)
             assert status()["level"] == "ERROR"
-            assert abs(x[-1][1]) < 1.0  # motor braked to a stop (rad/s)
+            # the safe state brakes the motor to a stop and keeps it there (rad/s); the state
+            # of the trip's first report can be before that: the chambers' pressure back-drives
+            # the pump for a moment after the voltage goes (2.1 rad/s seen then)
+            assert spin_for(ex, 2, lambda: abs(x[-1][1]) < 1.0), x[-5:]
+            braked = len(x)
+            spin_for(ex, 0.5)
+            assert len(x) > braked + 100 and max(abs(v) for _, v in x[braked:]) < 1.0, x[-5:]
             assert plant.poll() is None  # still up
             # another setpoint: the piston's reaching it is the new controller's doing
             probe.status.pop(CONTROLLER, None)  # the killed one's
@@ -175,14 +181,17 @@ def test_a_stalled_controller_puts_the_realtime_plant_in_its_safe_state_within_t
         # which shows as a hole in the plant's tick grid (docs/nodes.md)
         around = t[max(np.searchsorted(t, t_stop) - 1, 0):np.searchsorted(t, t_cont) + 1]
         hole = np.diff(around).max() if len(around) > 1 else 0.0
-        assert len(held) > 100 or hole > 0.5, (t_stop, t_cont, len(held), hole)
-        ran_on += len(held) > 100
+        # ran on: the grid goes on through the window, a hole of ticks skipped or of states
+        # the probe missed at most (94 states of a 156 ms window seen, 31 ms the longest hole)
+        ran = hole < 0.5
+        assert not ran or len(held) > 50, (t_stop, t_cont, len(held), hole)
+        ran_on += ran
         # a tick is stamped with its deadline and takes the commands in by the time it runs:
         # one run late (the tick thread behind by a few ms on a loaded machine; the benchmark's
         # longest period is 6.6 ms) takes the controller's first answer after SIGCONT (seen
         # once beside another system test). Beyond RESYNC_TICKS the ticker skips deadlines.
         safe = volts[(t_in >= t_stop + hold * dt) & (t_in <= t_cont - RESYNC_TICKS * dt)]
-        assert (len(safe) > 50 or len(held) <= 100) and not safe.any(), (t_stop, safe)
+        assert (len(safe) > 30 or not ran) and not safe.any(), (t_stop, safe)
         assert np.ptp(held) < bound, (t_stop, bound, [round(v * 1e3, 2) for v in held[::10]])
     assert ran_on >= 3, ran_on  # the watchdog was seen at work in most stalls
 
