@@ -145,8 +145,13 @@ def test_a_real_time_controller_acts_on_the_newest_state_not_a_backlog():
         def state(ns: int) -> bytes:
             return cdr.joint_state(ns, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], contract.JOINTS, "")
 
+        topic = ctrl.resolve_topic_name(contract.JOINT_STATES)
+
+        def readers() -> int:  # the controller's own: another node of the domain may read too
+            return sum(s.topic_name == topic for s in ctrl.subscriptions)
+
         def switched() -> bool:  # the newest-only reader delivered, the other one is gone
-            return ctrl._backlog is None and pub.get_subscription_count() == 1
+            return ctrl._backlog is None and readers() == 1
 
         ns, sent, end = time.time_ns(), 0, time.monotonic() + 10
         # 1 kHz for 0.3 s at least, and on until the switch is done: the new reader matches
@@ -157,7 +162,8 @@ def test_a_real_time_controller_acts_on_the_newest_state_not_a_backlog():
             pub.publish(state(ns))
             sent += 1
             ex.spin_once(timeout_sec=0.001)
-        assert switched(), "the newest-only reader never delivered"
+        assert switched(), ("the newest-only reader never delivered", ctrl._backlog is None,
+                            readers(), pub.get_subscription_count(), sent)
         assert ctrl.counts["held"] == 0 and ctrl.counts["states"] > 100, ctrl.counts
         burst = [ns + 100_000 * (k + 1) for k in range(50)]
         for t in burst:
