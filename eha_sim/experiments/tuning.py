@@ -151,8 +151,9 @@ def robustness(t: Tuning, gains: dict[str, float]) -> dict[str, Any]:
     s, run = t.scenarios[name], t.scenarios[name].runs[0]
     cfg = controller_config({**s.controller, **run.controller, **gains}, t.params_file)
     out: dict[str, Any] = {"margins": {}, "holds": [], "broken": []}
-    for i, plant in enumerate(t.plants):
-        on = f" on plant {i + 1} of {len(t.plants)}" if len(t.plants) > 1 else ""
+    n = len(t.plants)
+    ons = [f" on plant {i + 1} of {n}" if n > 1 else "" for i in range(n)]  # in what breaks
+    for plant, on in zip(t.plants, ons, strict=True):
         params = load_params(t.params_file, **{k: v for k, v in {
             **s.plant, **run.plant, **plant}.items() if k in PLANT_KEYS})
         for law, m in linear_loop.law_margins(params, cfg, s.control_period).items():
@@ -169,8 +170,7 @@ def robustness(t: Tuning, gains: dict[str, float]) -> dict[str, Any]:
                                          f"{bound:g}){on}")
     if out["broken"]:
         return out
-    for i, plant in enumerate(t.plants):
-        on = f" on plant {i + 1} of {len(t.plants)}" if len(t.plants) > 1 else ""
+    for i, (plant, on) in enumerate(zip(t.plants, ons, strict=True)):
         for h in t.holds:
             for r in h.runs:
                 m = run_metrics(h, replace(r, plant={**r.plant, **plant},
